@@ -1,0 +1,1 @@
+"""Environments: the protocol, VirtualHome, fault injection."""

@@ -1,0 +1,1 @@
+"""Planners: oracle (gold programs), LLM planner, replanner with failure history."""

@@ -1,0 +1,1 @@
+"""Manipulation: Pinocchio kinematics, a PyBullet tabletop scene, meshcat views."""

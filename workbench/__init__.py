@@ -1,0 +1,1 @@
+"""The people's side: the Textual app, notebook widgets, replay and annotation."""

@@ -203,7 +203,8 @@ class SessionWriter:
         try:
             self._file = open(self._path, "x", encoding="utf-8", newline="\n")
         except FileExistsError:
-            raise SessionError(f"{self._path}: session file exists; refusing to overwrite it") from None
+            raise SessionError(
+                f"{self._path}: session file exists; refusing to overwrite it") from None
         except OSError as e:
             raise SessionError(f"{self._path}: cannot create session file ({e.strerror})") from None
         self._write_line(line)
@@ -252,7 +253,8 @@ class SessionWriter:
             self.write_step(record)
             return
         if kind in ("header", "footer") or not kind:
-            raise ValueError(f"cannot write a {kind!r} record with write(); use close() for the footer")
+            raise ValueError(
+                f"cannot write a {kind!r} record with write(); use close() for the footer")
         self._record(kind, record)
 
     def close(self, footer: dict[str, Any] | None = None) -> None:

@@ -1,0 +1,146 @@
+"""Batch benchmark: variants x tasks x seeds x fault rates x threshold scales.
+
+>>> out = bench(["27_2"], ["flat", "full"], seeds=[0], fault_rates=[0.1],
+...             session_dir=None)                                  # doctest: +SKIP
+>>> out["variants"]["full"]["tsr"]                                  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing as mp
+from collections.abc import Callable, Iterable
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from hecg.exceptions import ConfigError, UnknownTaskError
+from hecg.metrics import EpisodeResult, summarize
+from hecg.policy import VARIANTS
+from hecg.runner import EpisodeConfig, run_episode
+
+
+def read_task_file(path: Path) -> list[str]:
+    """Task ids, one per line (blank lines and ``#`` comments ignored)."""
+    try:
+        lines = path.read_text().splitlines()
+    except OSError as exc:
+        raise ConfigError(f"cannot read task file {path}: {exc.strerror}") from None
+    ids = [ln.split("#", 1)[0].strip() for ln in lines]
+    ids = [i for i in ids if i]
+    if not ids:
+        raise ConfigError(f"task file {path} lists no task ids")
+    return ids
+
+
+def check_tasks(ids: Iterable[str]) -> list[str]:
+    from hecg.envs.virtualhome import task_ids
+
+    known = set(task_ids())
+    ids = list(ids)
+    bad = [i for i in ids if i not in known]
+    if bad:
+        raise UnknownTaskError(f"unknown task id(s): {', '.join(bad[:5])}"
+                               + (f" and {len(bad) - 5} more" if len(bad) > 5 else ""))
+    return ids
+
+
+def parse_variants(text: str) -> list[str]:
+    vs = [v.strip() for v in text.split(",") if v.strip()]
+    bad = [v for v in vs if v not in VARIANTS]
+    if bad or not vs:
+        raise ConfigError(f"unknown variant(s) {', '.join(bad) or '(none)'}; "
+                          f"choose from {', '.join(VARIANTS)}")
+    return vs
+
+
+def episode_configs(tasks, variants, seeds, fault_rates, threshold_scales=(1.0,), faults=None,
+                    hardware_rate=0.0) -> list[EpisodeConfig]:
+    return [EpisodeConfig(t, v, s, fr, dict(faults or {}), hardware_rate, "gold", ts)
+            for fr in fault_rates for ts in threshold_scales for v in variants
+            for t in tasks for s in seeds]
+
+
+def _run_one(job: tuple[dict, str | None]) -> dict:
+    cfg_json, session_dir = job
+    cfg = EpisodeConfig.from_json(cfg_json)
+    res = run_episode(cfg, session_dir=session_dir, record=session_dir is not None)
+    d = res.to_json()
+    d["threshold_scale"] = cfg.threshold_scale
+    return d
+
+
+def default_session_dir() -> Path:
+    return Path("sessions") / f"bench-{datetime.now(UTC):%Y%m%d-%H%M%S}"
+
+
+def run_jobs(configs: list[EpisodeConfig], session_dir: Path | None, workers: int = 1,
+             on_result: Callable[[dict], None] | None = None) -> list[dict]:
+    """Run every episode (in a process pool when ``workers > 1``), in config order."""
+    if workers < 1:
+        raise ConfigError("--workers must be at least 1")
+    jobs = [(c.to_json(), str(session_dir) if session_dir else None) for c in configs]
+    out: list[dict | None] = [None] * len(jobs)
+    if workers == 1:
+        for i, job in enumerate(jobs):
+            out[i] = _run_one(job)
+            if on_result:
+                on_result(out[i])
+    else:
+        ctx = mp.get_context("fork")
+        with ctx.Pool(workers) as pool:
+            for i, res in pool.imap_unordered(_indexed, list(enumerate(jobs)), chunksize=4):
+                out[i] = res
+                if on_result:
+                    on_result(res)
+    return [r for r in out if r is not None]
+
+
+def _indexed(item):
+    i, job = item
+    return i, _run_one(job)
+
+
+def aggregate(rows: list[dict]) -> dict[str, Any]:
+    """Summaries per variant (all rows), and per fault rate and threshold scale."""
+    by_variant: dict[str, list[EpisodeResult]] = {}
+    by_rate: dict[str, dict[str, list[EpisodeResult]]] = {}
+    by_scale: dict[str, dict[str, list[EpisodeResult]]] = {}
+    for d in rows:
+        r = EpisodeResult.from_json(d)
+        by_variant.setdefault(r.variant, []).append(r)
+        by_rate.setdefault(f"{r.fault_rate:g}", {}).setdefault(r.variant, []).append(r)
+        by_scale.setdefault(f"{d.get('threshold_scale', 1.0):g}", {}).setdefault(
+            r.variant, []).append(r)
+    order = [v for v in VARIANTS if v in by_variant]
+    return {
+        "variants": {v: summarize(by_variant[v]) for v in order},
+        "by_fault_rate": {k: {v: summarize(rs[v]) for v in order if v in rs}
+                          for k, rs in by_rate.items()},
+        "by_threshold_scale": {k: {v: summarize(rs[v]) for v in order if v in rs}
+                               for k, rs in by_scale.items()},
+    }
+
+
+def bench(tasks: list[str], variants: list[str], seeds: list[int], fault_rates: list[float],
+          threshold_scales: list[float] = (1.0,), faults: dict | None = None,
+          hardware_rate: float = 0.0, workers: int = 1, session_dir: Path | None = None,
+          on_result: Callable[[dict], None] | None = None) -> dict[str, Any]:
+    configs = episode_configs(tasks, variants, seeds, fault_rates, threshold_scales, faults,
+                              hardware_rate)
+    rows = run_jobs(configs, session_dir, workers, on_result)
+    out = aggregate(rows)
+    out["config"] = {"tasks": len(tasks), "variants": variants, "seeds": seeds,
+                     "fault_rates": fault_rates, "threshold_scales": list(threshold_scales),
+                     "faults": faults or {}, "hardware_rate": hardware_rate,
+                     "episodes": len(rows), "sessions": str(session_dir) if session_dir else None}
+    out["episodes"] = rows
+    return out
+
+
+def fmt(x: Any) -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, float):
+        return "nan" if math.isnan(x) else f"{x:.3f}"
+    return str(x)

@@ -1,0 +1,167 @@
+"""The ``hecg`` command: run, replay, bench, and small inspection tools.
+
+Every error a user can cause ends in one line on stderr and a non-zero exit status.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from hecg.exceptions import ConfigError, HECGError
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, exit 2
+        sys.stderr.write(f"hecg: error: {message} (see {self.prog} --help)\n")
+        raise SystemExit(2)
+
+
+def _seeds(text: str) -> list[int]:
+    """``1,2,5`` or ``1-5`` (inclusive) or a mix: ``1-3,7``."""
+    out: list[int] = []
+    try:
+        for part in text.split(","):
+            part = part.strip()
+            if "-" in part[1:]:
+                a, b = part.split("-", 1)
+                lo, hi = int(a), int(b)
+                if hi < lo:
+                    raise ValueError
+                out.extend(range(lo, hi + 1))
+            elif part:
+                out.append(int(part))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"bad seed list {text!r} (use 1,2,3 or 1-5)") from None
+    if not out:
+        raise argparse.ArgumentTypeError("empty seed list")
+    return out
+
+
+def _rate(text: str) -> float:
+    try:
+        r = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 0.0 <= r <= 1.0:
+        raise argparse.ArgumentTypeError(f"a rate must be within 0..1, got {r}")
+    return r
+
+
+def _rates(text: str) -> list[float]:
+    return [_rate(t) for t in text.split(",") if t.strip()]
+
+
+def _scales(text: str) -> list[float]:
+    try:
+        vals = [float(t) for t in text.split(",") if t.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"bad threshold scale list {text!r}") from None
+    if not vals or any(v <= 0 for v in vals):
+        raise argparse.ArgumentTypeError("threshold scales must be positive numbers")
+    return vals
+
+
+def _faults(text: str) -> dict[str, float]:
+    from hecg.envs.faults import parse_faults
+
+    try:
+        return parse_faults(text)
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _episode_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--plans", default="gold", help="plan source: gold (the dataset's programs)")
+    p.add_argument("--fault-rate", type=_rate, default=0.0, metavar="R",
+                   help="fault probability per step, spread over the recoverable kinds")
+    p.add_argument("--faults", type=_faults, default={}, metavar="KIND=RATE,...",
+                   help="fault rates kind by kind (overrides --fault-rate)")
+    p.add_argument("--hardware-rate", type=_rate, default=0.0, metavar="R",
+                   help="hardware fault probability per step (needs a human; default 0)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from hecg import __version__
+    from hecg.policy import VARIANTS
+
+    p = _Parser(prog="hecg", description="Hierarchical Error-Corrective Graph execution")
+    p.add_argument("--version", action="version", version=f"hecg {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    r = sub.add_parser("run", help="run one episode headless, printing each step")
+    r.add_argument("--task", required=True, help="task id (see `hecg tasks`)")
+    _episode_options(r)
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--variant", default="full", choices=VARIANTS)
+    r.add_argument("--threshold-scale", type=float, default=1.0)
+    r.add_argument("--graph", type=Path, help="run this plan graph JSON instead of building one")
+    r.add_argument("--sessions", type=Path, default=None, help="session folder (default sessions/)")
+    r.add_argument("--no-session", action="store_true", help="do not record a session")
+    r.add_argument("--quiet", "-q", action="store_true", help="print only the summary")
+
+    rp = sub.add_parser("replay", help="replay a recorded session headless")
+    rp.add_argument("session", type=Path)
+    rp.add_argument("--check", action="store_true",
+                    help="re-execute and verify every state hash; non-zero exit on a mismatch")
+    rp.add_argument("--quiet", "-q", action="store_true")
+
+    b = sub.add_parser("bench", help="variants x tasks x seeds x fault rates")
+    b.add_argument("--tasks", type=Path, help="file with one task id per line (default: all)")
+    b.add_argument("--limit", type=int, default=None, help="use only the first N tasks")
+    b.add_argument("--variants", default=",".join(VARIANTS),
+                   help=f"comma list from {', '.join(VARIANTS)}")
+    b.add_argument("--seeds", type=_seeds, default=[0], help="comma list or range, e.g. 1-5")
+    _episode_options(b)
+    b.set_defaults(fault_rate=None)
+    b.add_argument("--fault-rates", type=_rates, default=None, metavar="R,...",
+                   help="several fault rates (a sweep)")
+    b.add_argument("--threshold-scale", type=_scales, default=[1.0], metavar="S,...")
+    b.add_argument("--workers", type=int, default=1, help="process pool size")
+    b.add_argument("--sessions", type=Path, default=None,
+                   help="session folder (default sessions/bench-<timestamp>/)")
+    b.add_argument("--no-sessions", action="store_true", help="record no sessions")
+    b.add_argument("--json", type=Path, default=None, help="write the results here")
+
+    t = sub.add_parser("tasks", help="list task ids and names")
+    t.add_argument("search", nargs="?", default="", help="filter by id or name")
+
+    sub.add_parser("emc", help="print the error signature table and the error matrix")
+
+    g = sub.add_parser("graph", help="build and export a task's plan graph")
+    g.add_argument("--task", required=True)
+    g.add_argument("--format", choices=("json", "dot", "mermaid"), default="json")
+    g.add_argument("--out", type=Path, default=None)
+
+    v = sub.add_parser("validate", help="validate a plan graph JSON file")
+    v.add_argument("graph", type=Path)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    from hecg import commands
+
+    try:
+        return getattr(commands, f"cmd_{args.command}")(args)
+    except HECGError as exc:
+        sys.stderr.write(f"hecg: error: {exc}\n")
+        return exc.exit_code
+    except KeyboardInterrupt:
+        sys.stderr.write("hecg: interrupted; everything recorded so far is on disk\n")
+        return 130
+    except BrokenPipeError:
+        return 1
+
+
+def _dump(path: Path | None, text: str) -> None:
+    if path is None:
+        sys.stdout.write(text)
+    else:
+        path.write_text(text)
+
+
+__all__ = ["main", "build_parser", "json"]

@@ -1,0 +1,266 @@
+"""What each ``hecg`` sub-command does (argument parsing is in :mod:`hecg.cli`)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.table import Table
+
+from hecg.events import StepEvent
+from hecg.exceptions import ConfigError, HECGError
+
+out = Console(highlight=False)
+err = Console(stderr=True, highlight=False)
+
+
+# -- printing steps -------------------------------------------------------------------------
+def _num(x: float) -> str:
+    return "inf" if x == float("inf") else f"{x:.2f}"
+
+
+def print_step(ev: StepEvent, console: Console = out) -> None:
+    """One line per step, then the edge probabilities of a decision."""
+    head = f"[bold]#{ev.index:<3}[/] {ev.kind:<8} {ev.node:<16}"
+    if ev.kind == "action":
+        ok = "[green]ok[/]" if not ev.failed else "[red]FAIL[/]"
+        line = (f"{head} {ev.action}  e={_num(ev.e)} (eps {_num(ev.eps)}, max {_num(ev.eps_max)})"
+                f" {ok}")
+        if ev.report.type != "None":
+            line += (f"  EMC {ev.report.type} / {ev.report.source} / {ev.report.severity}"
+                     f" -> {ev.report.level} {ev.report.handler}")
+        console.print(line)
+        shown = [s for s in ev.scores if s.admissible]
+        if ev.failed and shown:
+            parts = []
+            for s in sorted(shown, key=lambda s: -s.p):
+                mark = "*" if s.key == ev.chosen else " "
+                parts.append(f"{mark}{s.kind}/{s.handler or '-'}->{s.target} p={s.p:.2f}")
+            console.print("      edges: " + "  ".join(parts))
+    elif ev.kind == "replan":
+        console.print(f"{head} [yellow]L3[/] {ev.note}")
+    elif ev.kind == "escalate":
+        ans = f" answered {ev.answer.kind} ({ev.answer.by})" if ev.answer else ""
+        console.print(f"{head} [magenta]L4[/] {ev.escalation.reason if ev.escalation else ''}{ans}")
+    elif ev.kind in ("human", "override"):
+        what = ev.answer.kind if ev.answer else ev.chosen
+        console.print(f"{head} human: {what} {ev.note}")
+    else:
+        console.print(f"{head} {ev.note}")
+
+
+def print_result(res, console: Console = out) -> None:
+    g = res.goal
+    console.print(
+        f"[bold]{res.task_id}[/] {res.variant} seed {res.seed}: state {res.state}, goals "
+        f"{g['node_met'] + g['edge_met'] + g['action_met']}/"
+        f"{g['node_total'] + g['edge_total'] + g['action_total']}"
+        f" ({'success' if g['success'] else 'not reached'}), {res.steps} steps, "
+        f"{res.failures} failures, corrections {res.corrections}, "
+        f"{res.escalations} escalations")
+    if g.get("unmet"):
+        console.print("  unmet: " + "; ".join(g["unmet"]))
+    if res.session:
+        console.print(f"  session: {res.session}")
+
+
+# -- L4 on a terminal -----------------------------------------------------------------------
+def terminal_human(esc):
+    from hecg.events import HumanAnswer
+
+    err.print(f"[magenta]L4 escalation[/] at {esc.node} ({esc.action}): {esc.reason}")
+    for h in esc.history[-5:]:
+        err.print(f"  step {h['step']}: {h['action']} -> {h['type']} {h['message']}")
+    while True:
+        err.print(f"answer [{'/'.join(esc.options)}] (alternative EDGE_KEY, replan HINT): ", end="")
+        line = sys.stdin.readline()
+        if not line:
+            return HumanAnswer("abort")
+        kind, _, rest = line.strip().partition(" ")
+        try:
+            if kind == "alternative":
+                return HumanAnswer("alternative", edge=rest.strip())
+            if kind == "replan":
+                return HumanAnswer("replan", hint=rest.strip() or None)
+            return HumanAnswer(kind)
+        except ConfigError as exc:
+            err.print(str(exc))
+
+
+# -- commands -------------------------------------------------------------------------------
+def cmd_run(args) -> int:
+    from hecg.executor import AutoHuman, Executor
+    from hecg.graph import PlanGraph, check
+    from hecg.runner import (
+        EpisodeConfig,
+        SessionRecorder,
+        make_env,
+        make_policy,
+        session_header,
+        start_episode,
+    )
+    from hecg.session import SessionWriter, new_session_path
+
+    cfg = EpisodeConfig(args.task, args.variant, args.seed, args.fault_rate, args.faults,
+                        args.hardware_rate, args.plans, args.threshold_scale)
+    _check_task(args.task)
+    human = terminal_human if sys.stdin.isatty() else AutoHuman()
+    ep = start_episode(cfg, args.sessions, record=args.graph is None and not args.no_session,
+                       human=human)
+    if args.graph is not None:
+        try:
+            text = args.graph.read_text()
+        except OSError as exc:
+            raise ConfigError(f"cannot read plan graph {args.graph}: {exc.strerror}") from None
+        env = make_env(cfg)
+        graph = check(PlanGraph.loads(text), env.action_vocabulary())
+        observers = []
+        writer = None
+        if not args.no_session:
+            writer = SessionWriter(new_session_path(args.sessions, cfg.task_id, cfg.variant,
+                                                    cfg.seed), session_header(cfg, graph, env))
+            observers.append(SessionRecorder(writer))
+        ep.executor = Executor(graph, env, make_policy(cfg), planner=ep.executor.planner,
+                               observers=observers, human=human)
+        ep.writer = writer
+    ex = ep.executor
+    try:
+        while not ex.done:
+            ev = ex.step()
+            if not args.quiet:
+                print_step(ev)
+    except BaseException:
+        if ep.writer is not None and not ep.writer.closed:
+            ep.writer.close({"status": "aborted"})
+        raise
+    res = ep.close()
+    print_result(res)
+    return 0 if res.goal["success"] else 1
+
+
+def cmd_replay(args) -> int:
+    from hecg.replay import Replayer
+    from hecg.session import read_session
+
+    s = read_session(args.session)
+    if not args.check:
+        for rec in s.steps:
+            print_step(StepEvent.from_json(rec["event"]))
+        status = s.footer.get("status") if s.footer else "no footer (interrupted)"
+        out.print(f"{len(s.steps)} steps; {status}" + ("; torn last line dropped" if s.torn else ""))
+        return 0
+    r = Replayer.from_session(s)
+    n = 0
+    for ev in r.events(check=True):
+        n += 1
+        if not args.quiet:
+            print_step(ev)
+    out.print(f"[green]replay check passed[/]: {n} steps, every state hash matches")
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from hecg.bench import bench, check_tasks, default_session_dir, fmt, parse_variants, read_task_file
+    from hecg.envs.virtualhome import task_ids
+
+    if args.workers < 1:
+        raise ConfigError("--workers must be at least 1")
+    tasks = read_task_file(args.tasks) if args.tasks else task_ids()
+    tasks = check_tasks(tasks)[: args.limit] if args.limit else check_tasks(tasks)
+    variants = parse_variants(args.variants)
+    rates = args.fault_rates or [args.fault_rate if args.fault_rate is not None else 0.0]
+    session_dir = None if args.no_sessions else (args.sessions or default_session_dir())
+    n = len(tasks) * len(variants) * len(args.seeds) * len(rates) * len(args.threshold_scale)
+    if args.json is not None and args.json.parent and not args.json.parent.exists():
+        raise ConfigError(f"folder of --json does not exist: {args.json.parent}")
+    with Progress(TextColumn("bench"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+                  console=err, transient=False) as prog:
+        bar = prog.add_task("episodes", total=n)
+        result = bench(tasks, variants, args.seeds, rates, args.threshold_scale, args.faults,
+                       args.hardware_rate, args.workers, session_dir,
+                       on_result=lambda _: prog.advance(bar))
+    cols = ["n_episodes", "tsr", "tsr_r", "tsr_c", "er", "aa", "efficiency", "goal_sr", "exec_sr",
+            "recovery_steps", "escalations", "replans", "emc_macro_accuracy"]
+    for rate, per_variant in result["by_fault_rate"].items():
+        t = Table(title=f"fault rate {rate}, {len(tasks)} tasks x {len(args.seeds)} seeds")
+        t.add_column("variant")
+        for c in cols:
+            t.add_column(c, justify="right")
+        for v, summ in per_variant.items():
+            t.add_row(v, *[fmt(summ.get(c)) for c in cols])
+        out.print(t)
+    if args.json is not None:
+        args.json.write_text(json.dumps(result, indent=1, default=str))
+        out.print(f"results: {args.json}")
+    if session_dir:
+        out.print(f"sessions: {session_dir}")
+    return 0
+
+
+def cmd_tasks(args) -> int:
+    from hecg.envs.virtualhome import task_ids, task_name
+
+    q = args.search.lower()
+    for tid in task_ids():
+        name = task_name(tid)
+        if q in tid.lower() or q in name.lower():
+            out.print(f"{tid:<10} {name}")
+    return 0
+
+
+def cmd_emc(args) -> int:
+    from hecg.emc import ErrorMatrix
+
+    sys.stdout.write(ErrorMatrix.default().render())
+    return 0
+
+
+def cmd_graph(args) -> int:
+    from hecg.graph import to_dot, to_mermaid
+    from hecg.runner import EpisodeConfig, build_plan, make_env
+
+    _check_task(args.task)
+    cfg = EpisodeConfig(args.task)
+    graph, _ = build_plan(cfg, make_env(cfg))
+    text = {"json": graph.dumps, "dot": lambda: to_dot(graph),
+            "mermaid": lambda: to_mermaid(graph)}[args.format]()
+    if args.out:
+        args.out.write_text(text)
+    else:
+        sys.stdout.write(text if text.endswith("\n") else text + "\n")
+    return 0
+
+
+def cmd_validate(args) -> int:
+    from hecg.graph import PlanGraph, validate
+
+    try:
+        text = Path(args.graph).read_text()
+    except OSError as exc:
+        raise ConfigError(f"cannot read {args.graph}: {exc.strerror}") from None
+    problems = validate(PlanGraph.loads(text))
+    if problems:
+        for p in problems:
+            err.print(f"{args.graph}: {p}")
+        return 1
+    out.print(f"{args.graph}: valid")
+    return 0
+
+
+def _check_task(task_id: str) -> None:
+    from hecg.envs.virtualhome import task_ids
+
+    if task_id not in set(task_ids()):
+        import difflib
+
+        close = difflib.get_close_matches(task_id, task_ids(), n=3)
+        hint = f"; did you mean {', '.join(close)}?" if close else "; see `hecg tasks`"
+        from hecg.exceptions import UnknownTaskError
+
+        raise UnknownTaskError(f"unknown task id {task_id!r}{hint}")
+
+
+__all__ = ["cmd_run", "cmd_replay", "cmd_bench", "HECGError"]

@@ -1,0 +1,516 @@
+"""The error-driven traversal of paper section 3.4, one decision at a time.
+
+>>> ex = Executor(graph, env, policy)            # doctest: +SKIP
+>>> ev = ex.step()                               # -> StepEvent
+>>> ex.state                                     # RUNNING | AWAITING_HUMAN | DONE | FAILED
+>>> ex.resume(HumanAnswer("retry"))              # answers an L4 escalation
+>>> ex.override(edge_key)                        # a human takes another edge of the last node
+
+Each :meth:`Executor.step` executes the current node's action, measures the error
+``e_i = delta(o_t, o_hat_i)``, classifies it with the error matrix, scores the outgoing
+edges with the transition policy and moves along the chosen edge:
+
+- a ``corr`` edge is an L1 local correction (a retry after the node's local rule, or a
+  correction node that re-walks / re-finds and returns);
+- an ``opt`` edge is an L2 option switch (reroute, or another instance of the object);
+- ``fb`` to the replanning node is L3: the planner replans with the failure history and the
+  new plan is spliced into the graph; ``fb`` to the human node is L4.
+
+Observers (e.g. the session recorder) see every StepEvent and never steer.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from collections import defaultdict
+from collections.abc import Callable
+from dataclasses import replace
+from typing import Any, Protocol
+
+from hecg.build import from_actions
+from hecg.emc import ErrorMatrix, ErrorReport
+from hecg.envs.base import (
+    BLOCKED,
+    FAULT,
+    OK,
+    REFUSED,
+    TIMEOUT,
+    UNKNOWN_ACTION,
+    Action,
+    Condition,
+    Environment,
+    Observation,
+)
+from hecg.events import (
+    AWAITING_HUMAN,
+    DONE,
+    FAILED,
+    RUNNING,
+    Escalation,
+    HumanAnswer,
+    LLMExchange,
+    StepEvent,
+)
+from hecg.exceptions import ExecutorStateError
+from hecg.graph import CORR, FB, HUMAN, HUMAN_NODE, MAIN, OPT, REPLAN, REPLAN_NODE, PlanGraph
+from hecg.policy import Context, TransitionPolicy
+
+LEVEL_OF_KIND = {CORR: "L1", OPT: "L2"}
+LOCAL_RULE_ACTIONS = {"reinit_sensors", "recalibrate"}
+
+
+class Observer(Protocol):
+    def on_step(self, event: StepEvent, executor: Executor) -> None: ...
+
+
+class Retriever(Protocol):
+    """Experience retrieval at decision points (CCGR plugs in here)."""
+
+    def retrieve(self, context: dict[str, Any], k: int) -> list[dict[str, Any]]: ...
+
+
+class Planner(Protocol):
+    def replan(self, request: ReplanRequest) -> tuple[list[Action], list[LLMExchange]]: ...
+
+
+class ReplanRequest:
+    """What a replanner gets: the failed node, the failure history, rejected actions, a hint."""
+
+    def __init__(self, executor: Executor, failed_node: str, hint: str | None):
+        self.graph = executor.graph
+        self.env = executor.env
+        self.failed_node = failed_node
+        self.history = list(executor.failure_history)
+        self.rejected = sorted(executor.rejected)
+        self.executed = [a.script() for a in executor.executed]
+        self.hint = hint
+        self.task = executor.graph.task
+
+    def remaining(self) -> list[Action]:
+        """The nominal actions from the failed node to the end of the plan."""
+        out, cur, seen = [], self.failed_node, set()
+        g = self.graph
+        while cur and cur not in seen and g.has_node(cur):
+            seen.add(cur)
+            n = g.node(cur)
+            if n.corrects:
+                cur = n.corrects
+                continue
+            if n.action is not None:
+                out.append(n.action)
+            if n.terminal:
+                break
+            cur = g.main_successor(cur)
+        return out
+
+
+def measure(obs: Observation, o_hat: list[Condition],
+            env: Environment) -> tuple[float, list[Condition] | None, bool]:
+    """The local error ``e_i = delta(o_t, o_hat_i)``.
+
+    Returns ``(e, unmet, sensors_ok)``: ``e`` is the fraction of expected post-conditions
+    that do not hold (0 when all hold); 1 when the action did not run (refused, timed out,
+    blocked, unknown) or when the sensors could not tell; infinity on a hardware fault. A
+    perception mismatch (the action reached another instance) adds 0.5.
+    """
+    if obs.status == FAULT:
+        return math.inf, None, True
+    if obs.status in (TIMEOUT, BLOCKED, UNKNOWN_ACTION) or obs.status not in (OK, REFUSED):
+        return 1.0, None, True
+    if obs.status == REFUSED and obs.sim_error != "additional_step":
+        return 1.0, None, True
+    if obs.diff is None:
+        return 1.0, None, False
+    held = [env.holds(c) for c in o_hat]
+    if any(h is None for h in held):
+        return 1.0, None, False
+    unmet = [c for c, h in zip(o_hat, held, strict=True) if not h]
+    e = len(unmet) / len(o_hat) if o_hat else 0.0
+    if obs.perceived is not None and tuple(obs.perceived) != obs.action.object_ids:
+        e = min(1.0, e + 0.5)
+    return e, unmet, True
+
+
+class AutoHuman:
+    """The automatic L4 handler of batch runs.
+
+    A hardware fault is fixed and the node retried; any other escalation is retried once
+    per node (the human clears the situation), then the node is skipped.
+    """
+
+    def __init__(self):
+        self.retried: set[str] = set()
+
+    def __call__(self, esc: Escalation) -> HumanAnswer:
+        if esc.report.type == "HardwareFault" or esc.node not in self.retried:
+            self.retried.add(esc.node)
+            return HumanAnswer("retry", by="auto")
+        return HumanAnswer("skip", by="auto")
+
+
+class Executor:
+    """Runs a plan graph in an environment, one decision per :meth:`step`.
+
+    Parameters
+    ----------
+    graph : the plan graph (copied; the executor splices replans into its copy).
+    env : the environment.
+    policy : the transition policy (its variant decides flat / fixed priority / softmax).
+    emc : the error matrix (default table if omitted).
+    retriever : experience retrieval, called at decision points only.
+    planner : the replanner for L3 (without one, L3 escalates to a human).
+    observers : see every StepEvent (the session recorder is one).
+    human : an automatic L4 handler; ``None`` leaves the executor AWAITING_HUMAN.
+    max_node_attempts : failures at one node after which only fallback edges remain.
+    max_replans : replans after which L3 turns into L4.
+    max_steps : decision budget (default: 6 per planned node + 20).
+    """
+
+    def __init__(self, graph: PlanGraph, env: Environment, policy: TransitionPolicy,
+                 emc: ErrorMatrix | None = None, retriever: Retriever | None = None,
+                 planner: Planner | None = None, observers: list[Observer] | None = None,
+                 human: Callable[[Escalation], HumanAnswer] | None = None,
+                 max_node_attempts: int = 8, max_replans: int = 3, max_steps: int | None = None,
+                 hash_states: bool = False, track_goals: bool = False, retrieve_k: int = 3):
+        self.graph = graph.copy()
+        self.env = env
+        self.policy = policy
+        self.emc = emc or ErrorMatrix.default()
+        self.retriever = retriever
+        self.planner = planner
+        self.observers = list(observers or [])
+        self.human = human
+        self.max_node_attempts = max_node_attempts
+        self.max_replans = max_replans
+        n_plan = sum(1 for n in self.graph.nodes() if n.origin == "plan")
+        self.max_steps = max_steps or 6 * n_plan + 20
+        self.hash_states = hash_states or any(getattr(o, "wants_hashes", False)
+                                              for o in self.observers)
+        self.track_goals = track_goals
+        self.retrieve_k = retrieve_k
+        self.state = RUNNING if self.graph.root else DONE
+        self.current: str | None = self.graph.root
+        self.events: list[StepEvent] = []
+        self.executed: list[Action] = []        # actions the environment carried out
+        self.attempted: list[Action] = []       # every action sent to the environment
+        self.failure_history: list[dict[str, Any]] = []
+        self.rejected: set[str] = set()
+        self.node_failures: dict[str, int] = defaultdict(int)
+        self.edge_failures: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
+        self._via: dict[str, str] = {}          # node -> recovery edge last taken from it
+        self._pending_rule: dict[str, str] = {}
+        self._fallback_from: str | None = None
+        self._hint: str | None = None
+        self._escalation: Escalation | None = None
+        self._last_decided: str | None = None
+        self.replans = 0
+        self.escalations = 0
+
+    # -- public API -------------------------------------------------------------------------
+    @property
+    def done(self) -> bool:
+        return self.state in (DONE, FAILED)
+
+    def step(self) -> StepEvent:
+        """Take one decision and return its event."""
+        if self.state == AWAITING_HUMAN:
+            raise ExecutorStateError("waiting for a human answer: call resume(answer)")
+        if self.done:
+            raise ExecutorStateError(f"the episode is over ({self.state})")
+        t0 = time.perf_counter()
+        node = self.graph.node(self.current)
+        if len(self.events) >= self.max_steps:
+            ev = StepEvent(len(self.events), "budget", node.id, note="step budget spent")
+            self.state = FAILED
+        elif node.kind == REPLAN:
+            ev = self._replan_step()
+        elif node.kind == HUMAN:
+            ev = self._escalate_step()
+        else:
+            ev = self._action_step(node)
+        return self._emit(ev, t0)
+
+    def run(self, max_steps: int | None = None) -> list[StepEvent]:
+        """Step until done, an escalation without an automatic handler, or ``max_steps``."""
+        out = []
+        while not self.done and self.state != AWAITING_HUMAN:
+            if max_steps is not None and len(out) >= max_steps:
+                break
+            out.append(self.step())
+        return out
+
+    def resume(self, answer: HumanAnswer) -> StepEvent:
+        """Answer the pending L4 escalation."""
+        if self.state != AWAITING_HUMAN or self._escalation is None:
+            raise ExecutorStateError("no escalation is waiting for an answer")
+        t0 = time.perf_counter()
+        ev = self._apply_answer(answer)
+        return self._emit(ev, t0)
+
+    def override(self, edge_key: str) -> StepEvent:
+        """Take another outgoing edge of the node decided last (recorded as an override)."""
+        if self.done:
+            raise ExecutorStateError(f"the episode is over ({self.state})")
+        src = self._last_decided
+        if src is None:
+            raise ExecutorStateError("nothing decided yet: step first")
+        keys = {e.key: e for e in self.graph.out_edges(src)}
+        if edge_key not in keys:
+            raise ExecutorStateError(f"{edge_key!r} is not an outgoing edge of {src!r}; "
+                                     f"choose from {', '.join(keys)}")
+        t0 = time.perf_counter()
+        if self.state == AWAITING_HUMAN:
+            self._escalation = None
+        self.state = RUNNING
+        edge = keys[edge_key]
+        ev = StepEvent(len(self.events), "override", src, chosen=edge_key, chosen_by="human",
+                       correction=self._level_of(edge), handler=edge.handler)
+        self._take(src, edge, None)
+        return self._emit(ev, t0)
+
+    def pending_escalation(self) -> Escalation | None:
+        return self._escalation if self.state == AWAITING_HUMAN else None
+
+    def goal_report(self):
+        return self.env.goal_report(self.executed)
+
+    def snapshot(self) -> dict[str, Any]:
+        """The executor's and the environment's state, to come back to with :meth:`restore`."""
+        keep = {k: v for k, v in self.__dict__.items()
+                if k not in ("env", "policy", "emc", "retriever", "planner", "observers",
+                             "human", "events")}
+        return {"env": self.env.snapshot(), "executor": copy.deepcopy(keep),
+                "n_events": len(self.events), "human": copy.deepcopy(self.human)}
+
+    def restore(self, snap: dict[str, Any]) -> None:
+        self.env.restore(snap["env"])
+        self.__dict__.update(copy.deepcopy(snap["executor"]))
+        self.events = self.events[: snap["n_events"]]
+        self.human = copy.deepcopy(snap["human"])
+
+    # -- steps ------------------------------------------------------------------------------
+    def _action_step(self, node) -> StepEvent:
+        action = node.action
+        rule = self._pending_rule.pop(node.id, None)
+        if rule in LOCAL_RULE_ACTIONS:
+            self.env.reinit_sensors()
+        retrying = self.node_failures[node.id] > 0
+        if retrying and node.o_hat and all(self.env.holds(c) for c in node.o_hat):
+            obs = Observation(action, message="expected outcome already holds; not re-executed")
+        else:
+            obs = self.env.execute(action)
+            self.attempted.append(action)
+            if obs.status == OK:
+                self.executed.append(obs.action)
+        e, unmet, sensors_ok = measure(obs, node.o_hat, self.env)
+        eps, eps_max = self.policy.thresholds(node)
+        failed = e > eps
+        report = self.emc.classify(obs, e, unmet, self.node_failures[node.id], sensors_ok)
+        if failed:
+            self._last_report = report
+            self.node_failures[node.id] += 1
+            via = self._via.get(node.id)
+            if via:
+                self.edge_failures[node.id][via] += 1
+            self.failure_history.append({
+                "step": len(self.events), "node": node.id, "action": action.script(),
+                "type": report.type, "source": report.source, "level": report.level,
+                "message": obs.message})
+            if report.type == "ActionExecutionError.unrecoverable":
+                self.rejected.add(action.script())
+        ev = StepEvent(len(self.events), "action", node.id, action.script(), obs.to_json(), e,
+                       eps, eps_max, report, injected=obs.injected)
+        if node.terminal and not failed:
+            self.state = DONE
+            ev.note = "terminal node reached"
+            self._last_decided = node.id
+            return ev
+        if failed and self.retriever is not None:
+            ev.retrieved = self.retriever.retrieve(self._retrieval_context(node, report),
+                                                   self.retrieve_k)
+        ctx = Context(node, e, report, self._progress(node), dict(self.edge_failures[node.id]),
+                      self.node_failures[node.id], self.policy.threshold_scale,
+                      extra={"retrieved": ev.retrieved})
+        edges = self.graph.out_edges(node.id)
+        force_fb = failed and self.node_failures[node.id] >= self.max_node_attempts
+        decision = self.policy.decide(ctx, edges, force_fallback=force_fb)
+        ev.scores = decision.scores
+        self._last_decided = node.id
+        if decision.chosen is None:
+            self.state = FAILED
+            ev.note = "no admissible edge: " + ("stopped at the first failure"
+                                                if self.policy.variant == "flat" else
+                                                "nothing left to try")
+            return ev
+        edge = next(x for x in edges if x.key == decision.chosen)
+        ev.chosen, ev.chosen_by = edge.key, ("priority" if self.policy.variant == "no_transition"
+                                             else "policy")
+        if failed:
+            ev.correction, ev.handler = self._level_of(edge), edge.handler
+        self._take(node.id, edge, report if failed else None)
+        return ev
+
+    def _replan_step(self) -> StepEvent:
+        failed = self._fallback_from
+        ev = StepEvent(len(self.events), "replan", REPLAN_NODE, correction="L3", handler="replan")
+        if self.planner is None or self.replans >= self.max_replans or failed is None:
+            ev.note = ("no replanner" if self.planner is None else
+                       f"replan budget ({self.max_replans}) spent")
+            self.current = HUMAN_NODE
+            return ev
+        request = ReplanRequest(self, failed, self._hint)
+        actions, calls = self.planner.replan(request)
+        ev.llm_calls = list(calls)
+        repeated = [a.script() for a in actions if a.script() in self.rejected]
+        if not actions or repeated:
+            ev.note = ("replanner returned no plan" if not actions else
+                       "new plan repeats rejected actions: " + ", ".join(repeated))
+            self.current = HUMAN_NODE
+            return ev
+        self.replans += 1
+        prefix = f"r{self.replans}."
+        from_actions(actions, self.env, prefix=prefix, origin="replan", graph=self.graph,
+                     eps=self.graph.node(failed).eps, eps_max=self.graph.node(failed).eps_max)
+        ev.new_nodes = [f"{prefix}{i}" for i in range(len(actions))]
+        ev.new_plan = [a.script() for a in actions]
+        ev.next_node = self.current = ev.new_nodes[0]
+        ev.note = f"replanned {len(actions)} actions after failures at {failed}"
+        self._hint = None
+        return ev
+
+    def _escalate_step(self) -> StepEvent:
+        failed = self._fallback_from
+        last = self._last_report or ErrorReport()
+        n = self.graph.node(failed) if failed else None
+        esc = Escalation(failed or "", n.action.script() if n and n.action else None, last,
+                         reason=self._escalation_reason(last, failed),
+                         history=self.failure_history[-10:], options=self._answer_options(failed))
+        self.escalations += 1
+        ev = StepEvent(len(self.events), "escalate", HUMAN_NODE, correction="L4",
+                       handler="human", escalation=esc)
+        self._escalation = esc
+        self.state = AWAITING_HUMAN
+        if self.human is not None:
+            answer = self.human(esc)
+            sub = self._apply_answer(answer)
+            ev.answer, ev.next_node, ev.note = answer, sub.next_node, sub.note
+            ev.chosen_by = answer.by
+        return ev
+
+    def _apply_answer(self, answer: HumanAnswer) -> StepEvent:
+        esc = self._escalation
+        failed = esc.node if esc else None
+        ev = StepEvent(len(self.events), "human", HUMAN_NODE, answer=answer,
+                       chosen_by=answer.by, correction="L4", handler=answer.kind)
+        self._escalation = None
+        self.state = RUNNING
+        if answer.kind == "abort" or not failed:
+            self.state = FAILED
+            ev.note = "aborted by the human" if answer.kind == "abort" else "nothing to resume"
+        elif answer.kind == "retry":
+            self.env.human_reset()
+            self.node_failures[failed] = 0
+            self.edge_failures[failed].clear()
+            self._via.pop(failed, None)
+            self.current = failed
+        elif answer.kind == "skip":
+            node = self.graph.node(failed)
+            nxt = self.graph.main_successor(failed)
+            if node.corrects:
+                nxt = self.graph.main_successor(node.corrects)
+            if nxt is None:
+                self.state = DONE
+                ev.note = "skipped the last node"
+            else:
+                self.current = nxt
+        elif answer.kind == "alternative":
+            edges = {e.key: e for e in self.graph.out_edges(failed)}
+            if answer.edge not in edges:
+                raise ExecutorStateError(f"{answer.edge!r} is not an outgoing edge of {failed!r}")
+            self._take(failed, edges[answer.edge], None)
+        elif answer.kind == "replan":
+            self._hint = answer.hint
+            self.replans = min(self.replans, self.max_replans - 1)
+            self._fallback_from = failed
+            self.current = REPLAN_NODE
+        ev.next_node = self.current if self.state == RUNNING else None
+        return ev
+
+    # -- helpers ----------------------------------------------------------------------------
+    _last_report: ErrorReport | None = None
+
+    def _take(self, src: str, edge, report: ErrorReport | None) -> None:
+        self._last_report = report or self._last_report
+        if edge.kind == MAIN:
+            self._via.pop(src, None)
+        elif edge.kind in (CORR, OPT):
+            self._via[src] = edge.key
+            if edge.target == src and report is not None:
+                self._pending_rule[src] = report.handler
+            if edge.substitute:
+                self._substitute(edge.target, dict(edge.substitute))
+        elif edge.kind == FB:
+            self._via[src] = edge.key
+            self._fallback_from = src
+        self.current = edge.target
+
+    def _substitute(self, start: str, mapping: dict[int, int]) -> None:
+        """After switching to another object instance, the rest of the plan uses it."""
+        cur, seen = self.graph.main_successor(start), set()
+        while cur and cur not in seen:
+            seen.add(cur)
+            n = self.graph.node(cur)
+            if n.action is not None and any(i in mapping for i in n.action.object_ids):
+                args = tuple((c, mapping.get(i, i)) for c, i in n.action.args)
+                act = Action(n.action.name, args)
+                self.graph.replace_node(replace(n, action=act, o_hat=self.env.expected_outcome(act)))
+            if n.terminal:
+                break
+            cur = self.graph.main_successor(cur)
+
+    @staticmethod
+    def _level_of(edge) -> str:
+        if edge.kind == FB:
+            return "L4" if edge.handler == "human" or edge.target == HUMAN_NODE else "L3"
+        return LEVEL_OF_KIND.get(edge.kind, "-") if edge.kind != MAIN else "-"
+
+    def _progress(self, node) -> float:
+        n = max(1, sum(1 for x in self.graph.nodes() if x.origin in ("plan",)))
+        return (node.index or 0) / n
+
+    def _retrieval_context(self, node, report: ErrorReport) -> dict[str, Any]:
+        return {"task": self.graph.task, "node": node.id, "action": node.action.script(),
+                "objects": [c for c, _ in node.objects], "error": report.type,
+                "history": self.failure_history[-5:]}
+
+    def _escalation_reason(self, report: ErrorReport, failed: str | None) -> str:
+        if report.type == "HardwareFault":
+            return "hardware fault: the robot stopped and needs a human"
+        n = self.node_failures.get(failed or "", 0)
+        return f"{report.type} at {failed} after {n} failed attempt(s); {report.severity} severity"
+
+    def _answer_options(self, failed: str | None) -> list[str]:
+        opts = ["retry", "skip", "replan", "abort"]
+        if failed and any(e.kind in (OPT, CORR) for e in self.graph.out_edges(failed)):
+            opts.insert(2, "alternative")
+        return opts
+
+    def _emit(self, ev: StepEvent, t0: float) -> StepEvent:
+        if ev.next_node is None and self.state == RUNNING:
+            ev.next_node = self.current
+        ev.state = self.state
+        if self.hash_states:
+            ev.state_hash = self.env.state_hash()
+        if self.track_goals:
+            ev.goal = self.goal_report().to_json()
+        ev.wall_s = time.perf_counter() - t0
+        self.events.append(ev)
+        for obs in self.observers:
+            obs.on_step(ev, self)
+        return ev
+
+
+__all__ = ["Executor", "AutoHuman", "ReplanRequest", "measure", "HumanAnswer", "StepEvent",
+           "RUNNING", "AWAITING_HUMAN", "DONE", "FAILED", "HUMAN", "REPLAN"]

@@ -1,0 +1,383 @@
+"""The plan graph of paper section 3.2.
+
+A :class:`PlanGraph` holds nodes ``v_i = <t_i, a_i, o_hat_i, eps_i, eps_max_i, C_i, n_i>`` and
+typed edges ``(v_i, k, v_j)`` with ``k`` in ``main | opt | corr | fb`` on a networkx
+``MultiDiGraph``. The successors ``n_i`` are the graph's out-edges.
+
+Besides action nodes there are two control nodes: ``fb.replan`` (task-level replanning, L3)
+and ``fb.human`` (a human in the loop, L4). They carry no action.
+
+Examples
+--------
+>>> from hecg.envs.base import Action
+>>> g = PlanGraph()
+>>> _ = g.add_node(Node("n0", Action("WALK", (("kitchen", 205),)), subtask="walk kitchen"))
+>>> _ = g.add_node(Node("n1", Action("SWITCHON", (("stove", 311),)), terminal=True))
+>>> g.add_edge("n0", "n1", MAIN)
+'n0>n1:main'
+>>> validate(g)
+[]
+>>> [e.kind for e in g.out_edges("n0")]
+['main']
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import networkx as nx
+
+from hecg.envs.base import Action, Condition
+from hecg.exceptions import PlanError, PlanValidationError
+
+MAIN, OPT, CORR, FB = "main", "opt", "corr", "fb"
+EDGE_KINDS = (MAIN, OPT, CORR, FB)
+
+ACTION, REPLAN, HUMAN = "action", "replan", "human"
+NODE_KINDS = (ACTION, REPLAN, HUMAN)
+REPLAN_NODE, HUMAN_NODE = "fb.replan", "fb.human"
+
+DEFAULT_EPS = 0.1
+DEFAULT_EPS_MAX = 1.0
+
+GRAPH_FORMAT = "hecg-plan-graph"
+GRAPH_VERSION = 1
+
+
+@dataclass
+class Node:
+    """A plan node.
+
+    Parameters
+    ----------
+    id : unique name in the graph.
+    action : the primitive ``a_i`` (``None`` for the control nodes).
+    subtask : ``t_i``, the subtask name; its objects are the action's arguments.
+    o_hat : expected outcome, a list of checkable post-conditions.
+    eps, eps_max : local and maximum tolerable error.
+    rules : ``C_i``, the local correction rules (handler names) this node allows.
+    kind : ``action``, ``replan`` or ``human``.
+    terminal : the task is done once this node succeeds.
+    origin : ``plan``, ``correction``, ``alternative`` or ``replan`` (where the node came from).
+    corrects : for correction nodes, the node they return to.
+    """
+
+    id: str
+    action: Action | None = None
+    subtask: str = ""
+    o_hat: list[Condition] = field(default_factory=list)
+    eps: float = DEFAULT_EPS
+    eps_max: float = DEFAULT_EPS_MAX
+    rules: tuple[str, ...] = ()
+    kind: str = ACTION
+    terminal: bool = False
+    origin: str = "plan"
+    corrects: str | None = None
+    index: int | None = None
+
+    @property
+    def objects(self) -> tuple[tuple[str, int], ...]:
+        return self.action.args if self.action else ()
+
+    def label(self) -> str:
+        return self.action.script() if self.action else self.kind.upper()
+
+    def to_json(self) -> dict[str, Any]:
+        d: dict[str, Any] = {"id": self.id, "kind": self.kind, "subtask": self.subtask,
+                             "eps": self.eps, "eps_max": self.eps_max, "origin": self.origin}
+        if self.action is not None:
+            d["action"] = self.action.to_json()
+        if self.o_hat:
+            d["o_hat"] = [c.to_json() for c in self.o_hat]
+        if self.rules:
+            d["rules"] = list(self.rules)
+        if self.terminal:
+            d["terminal"] = True
+        if self.corrects:
+            d["corrects"] = self.corrects
+        if self.index is not None:
+            d["index"] = self.index
+        return d
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> Node:
+        try:
+            return cls(
+                id=str(d["id"]),
+                action=Action.from_json(d["action"]) if d.get("action") else None,
+                subtask=d.get("subtask", ""),
+                o_hat=[Condition.from_json(c) for c in d.get("o_hat", [])],
+                eps=float(d.get("eps", DEFAULT_EPS)),
+                eps_max=float(d.get("eps_max", DEFAULT_EPS_MAX)),
+                rules=tuple(d.get("rules", ())),
+                kind=d.get("kind", ACTION),
+                terminal=bool(d.get("terminal", False)),
+                origin=d.get("origin", "plan"),
+                corrects=d.get("corrects"),
+                index=d.get("index"),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise PlanError(f"bad node {d!r}: {exc}") from None
+
+
+@dataclass(frozen=True)
+class Edge:
+    """A typed transition ``(source, kind, target)``.
+
+    ``handler`` names the correction it performs (``retry``, ``reposition``, ``refind``,
+    ``reroute``, ``alternative``, ``replan``, ``human``...); ``substitute`` maps object ids
+    for an alternative-object edge (the rest of the plan uses the other instance).
+    """
+
+    source: str
+    target: str
+    kind: str
+    handler: str = ""
+    cost: float | None = None
+    substitute: tuple[tuple[int, int], ...] = ()
+
+    @property
+    def key(self) -> str:
+        return edge_key(self.source, self.target, self.kind, self.handler)
+
+    def to_json(self) -> dict[str, Any]:
+        d: dict[str, Any] = {"source": self.source, "target": self.target, "kind": self.kind}
+        if self.handler:
+            d["handler"] = self.handler
+        if self.cost is not None:
+            d["cost"] = self.cost
+        if self.substitute:
+            d["substitute"] = [list(p) for p in self.substitute]
+        return d
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> Edge:
+        try:
+            return cls(str(d["source"]), str(d["target"]), str(d["kind"]), d.get("handler", ""),
+                       d.get("cost"), tuple((int(a), int(b)) for a, b in d.get("substitute", [])))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise PlanError(f"bad edge {d!r}: {exc}") from None
+
+
+def edge_key(source: str, target: str, kind: str, handler: str = "") -> str:
+    """The unique key of an edge: ``source>target:kind[/handler]``."""
+    return f"{source}>{target}:{kind}" + (f"/{handler}" if handler else "")
+
+
+class PlanGraph:
+    """Nodes and typed edges on a ``networkx.MultiDiGraph`` (edge key = :func:`edge_key`)."""
+
+    def __init__(self, task: str = "", root: str | None = None):
+        self.g = nx.MultiDiGraph()
+        self.task = task
+        self.root = root
+
+    # -- building ---------------------------------------------------------------------------
+    def add_node(self, node: Node) -> Node:
+        if node.id in self.g:
+            raise PlanError(f"duplicate node id {node.id!r}")
+        self.g.add_node(node.id, node=node)
+        if self.root is None and node.kind == ACTION:
+            self.root = node.id
+        return node
+
+    def add_edge(self, source: str, target: str, kind: str, handler: str = "",
+                 cost: float | None = None, substitute: tuple = ()) -> str:
+        edge = Edge(source, target, kind, handler, cost, tuple(substitute))
+        self.g.add_edge(source, target, key=edge.key, edge=edge)
+        return edge.key
+
+    def remove_edge(self, key: str) -> None:
+        e = self.edge(key)
+        self.g.remove_edge(e.source, e.target, key=key)
+
+    def replace_node(self, node: Node) -> None:
+        self.g.nodes[node.id]["node"] = node
+
+    # -- reading ----------------------------------------------------------------------------
+    def node(self, node_id: str) -> Node:
+        try:
+            return self.g.nodes[node_id]["node"]
+        except KeyError:
+            raise PlanError(f"no node {node_id!r} in the plan graph") from None
+
+    def has_node(self, node_id: str) -> bool:
+        return node_id in self.g and "node" in self.g.nodes[node_id]
+
+    def nodes(self) -> list[Node]:
+        return [d["node"] for _, d in self.g.nodes(data=True) if "node" in d]
+
+    def edges(self) -> list[Edge]:
+        return [d["edge"] for _, _, d in self.g.edges(data=True)]
+
+    def edge(self, key: str) -> Edge:
+        for _, _, k, d in self.g.edges(keys=True, data=True):
+            if k == key:
+                return d["edge"]
+        raise PlanError(f"no edge {key!r} in the plan graph")
+
+    def out_edges(self, node_id: str) -> list[Edge]:
+        """The outgoing edges ``n_i`` of a node, in a stable order (main, opt, corr, fb)."""
+        order = {k: i for i, k in enumerate(EDGE_KINDS)}
+        es = [d["edge"] for _, _, d in self.g.out_edges(node_id, data=True)]
+        return sorted(es, key=lambda e: (order.get(e.kind, 9), e.handler, e.target))
+
+    def main_successor(self, node_id: str) -> str | None:
+        for e in self.out_edges(node_id):
+            if e.kind == MAIN:
+                return e.target
+        return None
+
+    def main_path(self) -> list[Node]:
+        """The nominal path from the root along main edges."""
+        out, seen, cur = [], set(), self.root
+        while cur is not None and cur not in seen:
+            seen.add(cur)
+            n = self.node(cur)
+            out.append(n)
+            if n.terminal:
+                break
+            cur = self.main_successor(cur)
+        return out
+
+    def __len__(self) -> int:
+        return self.g.number_of_nodes()
+
+    def copy(self) -> PlanGraph:
+        other = PlanGraph(self.task, self.root)
+        for n in self.nodes():
+            other.g.add_node(n.id, node=replace(n))
+        for e in self.edges():
+            other.g.add_edge(e.source, e.target, key=e.key, edge=e)
+        return other
+
+    # -- io ---------------------------------------------------------------------------------
+    def to_json(self) -> dict[str, Any]:
+        return {"format": GRAPH_FORMAT, "version": GRAPH_VERSION, "task": self.task,
+                "root": self.root, "nodes": [n.to_json() for n in self.nodes()],
+                "edges": [e.to_json() for e in self.edges()]}
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> PlanGraph:
+        if not isinstance(d, dict) or d.get("format") != GRAPH_FORMAT:
+            raise PlanError(f"not a plan graph (expected format {GRAPH_FORMAT!r})")
+        if int(d.get("version", 0)) > GRAPH_VERSION:
+            raise PlanError(f"plan graph version {d['version']} is newer than this hecg reads")
+        g = cls(d.get("task", ""), None)
+        for nd in d.get("nodes", []):
+            g.add_node(Node.from_json(nd))
+        for ed in d.get("edges", []):
+            e = Edge.from_json(ed)
+            g.g.add_edge(e.source, e.target, key=e.key, edge=e)
+        g.root = d.get("root", g.root)
+        return g
+
+    def dumps(self) -> str:
+        return json.dumps(self.to_json(), indent=1)
+
+    @classmethod
+    def loads(cls, text: str) -> PlanGraph:
+        try:
+            return cls.from_json(json.loads(text))
+        except json.JSONDecodeError as exc:
+            raise PlanError(f"plan graph is not valid JSON: {exc.msg} (line {exc.lineno})") from None
+
+
+def validate(graph: PlanGraph, vocabulary: dict[str, int] | None = None) -> list[str]:
+    """Every structural problem of a plan graph, all at once (empty list: valid).
+
+    Checks: a root exists; edges point at existing nodes (dangling edges); edge kinds are
+    known; every non-terminal action node has a main successor; no fallback edge loops to
+    its own source; action names are in ``vocabulary`` with the right number of arguments.
+
+    Examples
+    --------
+    >>> from hecg.envs.base import Action
+    >>> g = PlanGraph()
+    >>> _ = g.add_node(Node("a", Action("JUMP")))
+    >>> _ = g.add_edge("a", "a", FB)
+    >>> _ = g.add_edge("a", "zz", MAIN)
+    >>> for p in validate(g, {"WALK": 1}): print(p)
+    edge a>zz:main points at missing node 'zz'
+    fallback edge a>a:fb loops to its own source
+    node 'a': unknown action 'JUMP'
+    """
+    problems: list[str] = []
+    if graph.root is None or not graph.has_node(graph.root):
+        problems.append(f"root {graph.root!r} is not a node")
+    for u, v, k, d in graph.g.edges(keys=True, data=True):
+        e = d.get("edge")
+        for end in (u, v):
+            if not graph.has_node(end):
+                problems.append(f"edge {k} points at missing node {end!r}")
+        if e is not None and e.kind not in EDGE_KINDS:
+            problems.append(f"edge {k} has unknown kind {e.kind!r}")
+        if e is not None and e.kind == FB and u == v:
+            problems.append(f"fallback edge {k} loops to its own source")
+    for n in graph.nodes():
+        if n.kind not in NODE_KINDS:
+            problems.append(f"node {n.id!r}: unknown node kind {n.kind!r}")
+            continue
+        if n.kind != ACTION:
+            continue
+        if not n.terminal:
+            succ = graph.main_successor(n.id)
+            if succ is None:
+                problems.append(f"node {n.id!r} has no main successor and is not terminal")
+        if n.action is None:
+            problems.append(f"action node {n.id!r} has no action")
+        elif vocabulary is not None:
+            if n.action.name not in vocabulary:
+                problems.append(f"node {n.id!r}: unknown action {n.action.name!r}")
+            elif vocabulary[n.action.name] != len(n.action.args):
+                problems.append(f"node {n.id!r}: {n.action.name} takes {vocabulary[n.action.name]} "
+                                f"objects, got {len(n.action.args)}")
+    return problems
+
+
+def check(graph: PlanGraph, vocabulary: dict[str, int] | None = None) -> PlanGraph:
+    """Raise :class:`PlanValidationError` listing every problem, else return the graph."""
+    problems = validate(graph, vocabulary)
+    if problems:
+        raise PlanValidationError(problems)
+    return graph
+
+
+# -- export ---------------------------------------------------------------------------------
+_DOT_STYLE = {MAIN: "solid", OPT: "dashed", CORR: "dotted", FB: "bold"}
+_COLORS = {MAIN: "black", OPT: "blue", CORR: "darkorange", FB: "red"}
+
+
+def to_dot(graph: PlanGraph) -> str:
+    """Graphviz DOT text; edge kinds told apart by colour and line style."""
+    lines = [f'digraph "{graph.task or "plan"}" {{', "  rankdir=TB; node [shape=box];"]
+    for n in graph.nodes():
+        shape = "box" if n.kind == ACTION else "octagon"
+        peri = 2 if n.terminal else 1
+        label = n.label().replace('"', "'")
+        lines.append(f'  "{n.id}" [label="{n.id}\\n{label}", shape={shape}, peripheries={peri}];')
+    for e in graph.edges():
+        lab = e.kind + (f"/{e.handler}" if e.handler else "")
+        lines.append(f'  "{e.source}" -> "{e.target}" [label="{lab}", style={_DOT_STYLE[e.kind]},'
+                     f' color={_COLORS[e.kind]}];')
+    lines.append("}")
+    return "\n".join(lines) + "\n"
+
+
+_MERMAID_ARROW = {MAIN: "-->", OPT: "-.->", CORR: "-.->", FB: "==>"}
+
+
+def to_mermaid(graph: PlanGraph) -> str:
+    """Mermaid flowchart text."""
+    ids = {n.id: f"N{i}" for i, n in enumerate(graph.nodes())}
+    lines = ["flowchart TD"]
+    for n in graph.nodes():
+        label = n.label().replace('"', "'").replace("<", "").replace(">", "")
+        open_, close = ("[", "]") if n.kind == ACTION else ("{{", "}}")
+        lines.append(f'  {ids[n.id]}{open_}"{n.id}: {label}"{close}')
+    for e in graph.edges():
+        lab = e.kind + (f"/{e.handler}" if e.handler else "")
+        lines.append(f"  {ids[e.source]} {_MERMAID_ARROW[e.kind]}|{lab}| {ids[e.target]}")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,289 @@
+"""The transition policy of paper section 3.3 (MDTS).
+
+At a node with error ``e_i``, guards decide which outgoing edges are admissible:
+
+============  ===============================================================
+kind          admissible when
+============  ===============================================================
+``main``      ``e_i <= eps_i``
+``corr``      ``eps_i < e_i <= eps_max_i``
+``opt``       ``eps_i < e_i <= eps_max_i``
+``fb``        ``e_i > eps_i`` (and it is the only kind left once ``e_i > eps_max_i``)
+============  ===============================================================
+
+The fallback guard is wider than the paper's threshold equation (``fb`` only above
+``eps_max``): it lets probability mass move to fallback after repeated failure through the
+risk term, as in the paper's mug example, instead of through a hard switch. Above
+``eps_max`` the guards are exactly the paper's.
+
+Among admissible edges the policy is
+``softmax((alpha Q - beta C - gamma R + lambda Phi) / T)``; every term is kept per edge.
+``Q`` and ``R`` come from pluggable models (:class:`ValueModel`, :class:`RiskModel`) so that
+experience retrieval can inform them; ``Phi`` from an LLM scorer when one is configured.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any, Protocol
+
+from hecg.emc import ErrorReport
+from hecg.exceptions import ConfigError
+from hecg.graph import CORR, FB, MAIN, OPT, Edge, Node
+
+# Execution cost C of an edge by handler (main edges: one nominal step).
+HANDLER_COST = {
+    "": 0.1, "retry": 0.2, "wait_retry": 0.25, "reinit_sensors": 0.2, "recalibrate": 0.3,
+    "reposition": 0.4, "refind": 0.4, "reroute": 0.6, "alternative": 0.7, "repair_name": 0.2,
+    "replan": 1.5, "human": 3.0,
+}
+# Handlers that a retry edge carries out (local rules applied before re-executing).
+RETRY_FAMILY = frozenset({"retry", "wait_retry", "reinit_sensors", "recalibrate", "repair_name"})
+
+
+@dataclass
+class EdgeScore:
+    """One outgoing edge's terms in the policy."""
+
+    key: str
+    kind: str
+    target: str
+    handler: str
+    admissible: bool
+    guard: str
+    Q: float = 0.0
+    C: float = 0.0
+    R: float = 0.0
+    Phi: float = 0.0
+    logit: float = float("-inf")
+    p: float = 0.0
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> EdgeScore:
+        return cls(**d)
+
+
+@dataclass
+class Decision:
+    """What the policy saw and chose at one node."""
+
+    scores: list[EdgeScore]
+    chosen: str | None
+    reason: str = ""
+
+    def score(self, key: str) -> EdgeScore | None:
+        return next((s for s in self.scores if s.key == key), None)
+
+
+@dataclass
+class Context:
+    """The belief the policy scores against: progress and the episode's failure history."""
+
+    node: Node
+    e: float
+    report: ErrorReport
+    progress: float                 # fraction of the nominal path done
+    edge_failures: dict[str, int]   # edge key -> failures after taking it from this node
+    node_failures: int              # failures at this node so far (this one included)
+    eps_scale: float = 1.0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+class ValueModel(Protocol):
+    def q(self, edge: Edge, ctx: Context) -> float: ...
+
+
+class RiskModel(Protocol):
+    def r(self, edge: Edge, ctx: Context) -> float: ...
+
+
+class ProgressValue:
+    """Q from progress and from how well an edge's handler fits the EMC class.
+
+    A main edge moves progress forward (Q = 1). A correction or option edge is worth what it
+    is likely to recover: 1 when its handler is the one the error matrix names, 0.6 for a
+    plain retry of a local (L1) error, 0.3 otherwise. Fallbacks are worth more as the
+    correction level rises (replanning at L3, a human at L4).
+    """
+
+    def q(self, edge: Edge, ctx: Context) -> float:
+        rep = ctx.report
+        if edge.kind == MAIN:
+            return 1.0
+        wanted = rep.handler
+        if edge.kind == FB:
+            if edge.handler == "human":
+                return {"L4": 1.0, "L3": 0.3}.get(rep.level, 0.2)
+            return {"L3": 1.0, "L4": 0.0, "L2": 0.4}.get(rep.level, 0.3)
+        if edge.handler == wanted or (edge.handler == "retry" and wanted in RETRY_FAMILY):
+            return 1.0
+        if edge.handler == "retry" and rep.level == "L1":
+            return 0.6
+        return 0.3
+
+
+class FailureRisk:
+    """R from repeated failures at this node and edge, and from the observed severity.
+
+    ``R = rho * failures after taking this edge here + sigma * failures at the node
+    + severity penalty`` (local edges are risky under a critical error).
+    """
+
+    def __init__(self, rho: float = 0.8, sigma: float = 0.2):
+        self.rho, self.sigma = rho, sigma
+
+    def r(self, edge: Edge, ctx: Context) -> float:
+        if edge.kind == MAIN:
+            return 0.0
+        r = self.rho * ctx.edge_failures.get(edge.key, 0)
+        if edge.kind != FB:
+            r += self.sigma * max(ctx.node_failures - 1, 0)
+            if ctx.report.severity == "critical":
+                r += 3.0
+        return r
+
+
+@dataclass
+class Weights:
+    alpha: float = 2.0
+    beta: float = 1.0
+    gamma: float = 1.0
+    lam: float = 1.0
+    temperature: float = 1.0
+
+
+VARIANTS = ("flat", "no_transition", "no_value", "no_cost", "no_risk", "no_llm", "full")
+# Edge priority of the fixed-priority variant (w/o transition policy).
+FIXED_PRIORITY = {"main": 0, "corr": 1, "opt": 2, "fb": 3}
+
+
+def guard(kind: str, e: float, eps: float, eps_max: float) -> tuple[bool, str]:
+    """Whether an edge kind is admissible at error ``e`` (see the module table)."""
+    if kind == MAIN:
+        return e <= eps, f"e={_f(e)} {'<=' if e <= eps else '>'} eps={_f(eps)}"
+    if kind in (CORR, OPT):
+        ok = eps < e <= eps_max
+        return ok, f"eps<e<=eps_max {'holds' if ok else 'fails'} (e={_f(e)}, eps_max={_f(eps_max)})"
+    if kind == FB:
+        return e > eps, f"e={_f(e)} {'>' if e > eps else '<='} eps={_f(eps)}"
+    return False, f"unknown kind {kind}"
+
+
+def _f(x: float) -> str:
+    return "inf" if math.isinf(x) else f"{x:.2f}"
+
+
+def softmax(logits: list[float], temperature: float = 1.0) -> list[float]:
+    """Numerically stable softmax; ``-inf`` logits get probability 0.
+
+    >>> [round(p, 3) for p in softmax([0.0, 1.0, float('-inf')])]
+    [0.269, 0.731, 0.0]
+    """
+    finite = [x for x in logits if x != float("-inf")]
+    if not finite:
+        return [0.0] * len(logits)
+    m = max(finite)
+    t = max(temperature, 1e-9)
+    ex = [0.0 if x == float("-inf") else math.exp((x - m) / t) for x in logits]
+    s = sum(ex)
+    return [x / s for x in ex]
+
+
+PhiScorer = Callable[[Context, list[Edge]], dict[str, float]]
+
+
+class TransitionPolicy:
+    """Scores a node's outgoing edges and picks one.
+
+    Parameters
+    ----------
+    variant : one of :data:`VARIANTS`. ``no_value`` / ``no_cost`` / ``no_risk`` /
+        ``no_llm`` zero one weight; ``no_transition`` replaces the softmax with a fixed
+        edge priority (corr before opt before fb, the EMC's handler first) under the same
+        guards; ``flat`` admits main edges only.
+    threshold_scale : multiplies every node's ``eps`` and ``eps_max`` (sensitivity sweep).
+    phi : an LLM scorer returning ``{edge key: Phi}``; without one Phi = 0.
+    """
+
+    def __init__(self, variant: str = "full", weights: Weights | None = None,
+                 value: ValueModel | None = None, risk: RiskModel | None = None,
+                 phi: PhiScorer | None = None, threshold_scale: float = 1.0):
+        if variant not in VARIANTS:
+            raise ConfigError(f"unknown variant {variant!r}; choose from {', '.join(VARIANTS)}")
+        if threshold_scale <= 0:
+            raise ConfigError("threshold scale must be positive")
+        self.variant = variant
+        w = weights or Weights()
+        self.weights = Weights(
+            alpha=0.0 if variant == "no_value" else w.alpha,
+            beta=0.0 if variant == "no_cost" else w.beta,
+            gamma=0.0 if variant == "no_risk" else w.gamma,
+            lam=0.0 if variant == "no_llm" else w.lam,
+            temperature=w.temperature,
+        )
+        self.value = value or ProgressValue()
+        self.risk = risk or FailureRisk()
+        self.phi = None if variant in ("no_llm", "flat", "no_transition") else phi
+        self.threshold_scale = threshold_scale
+
+    def thresholds(self, node: Node) -> tuple[float, float]:
+        return node.eps * self.threshold_scale, node.eps_max * self.threshold_scale
+
+    def decide(self, ctx: Context, edges: list[Edge], force_fallback: bool = False) -> Decision:
+        """Score ``edges`` (the node's out-edges) and choose one (``None`` if none admissible).
+
+        ``force_fallback``: the node's attempt budget is spent; only fallback edges remain.
+        """
+        eps, eps_max = self.thresholds(ctx.node)
+        scores: list[EdgeScore] = []
+        for edge in edges:
+            ok, why = guard(edge.kind, ctx.e, eps, eps_max)
+            if self.variant == "flat" and edge.kind != MAIN:
+                ok, why = False, "flat execution takes main edges only"
+            if ok and force_fallback and edge.kind != FB:
+                ok, why = False, "attempt budget at this node is spent"
+            if ok and edge.kind == FB and ctx.e > eps and ctx.e <= eps_max and \
+                    self.variant == "no_transition" and ctx.report.level not in ("L3", "L4") \
+                    and not force_fallback:
+                ok, why = False, "fixed priority: fallback only at L3/L4"
+            scores.append(EdgeScore(edge.key, edge.kind, edge.target, edge.handler, ok, why))
+        admissible = [(s, e) for s, e in zip(scores, edges, strict=True) if s.admissible]
+        if not admissible:
+            return Decision(scores, None, "no admissible edge")
+        phi = self.phi(ctx, [e for _, e in admissible]) if self.phi else {}
+        w = self.weights
+        for s, e in admissible:
+            s.Q = self.value.q(e, ctx)
+            s.C = e.cost if e.cost is not None else HANDLER_COST.get(e.handler, 0.5)
+            s.R = self.risk.r(e, ctx)
+            s.Phi = float(phi.get(e.key, 0.0))
+            s.logit = w.alpha * s.Q - w.beta * s.C - w.gamma * s.R + w.lam * s.Phi
+        if self.variant == "no_transition":
+            return self._fixed_priority(ctx, scores, admissible)
+        probs = softmax([s.logit for s in scores], w.temperature)
+        for s, p in zip(scores, probs, strict=True):
+            s.p = p
+        best = max((s for s, _ in admissible), key=lambda s: (s.p, -FIXED_PRIORITY[s.kind]))
+        return Decision(scores, best.key, "argmax of the softmax policy")
+
+    def _fixed_priority(self, ctx: Context, scores, admissible) -> Decision:
+        wanted = ctx.report.handler
+
+        def rank(item):
+            s, e = item
+            fits = e.handler == wanted or (e.handler == "retry" and wanted in RETRY_FAMILY)
+            tried = ctx.edge_failures.get(e.key, 0)
+            exhausted = tried >= 2
+            return (exhausted, FIXED_PRIORITY[s.kind] if s.kind != FB else 3 +
+                    (0 if (e.handler == "human") == (ctx.report.level == "L4") else 1),
+                    not fits, s.key)
+
+        best, _ = min(admissible, key=rank)
+        for s, _ in admissible:
+            s.p = 1.0 if s is best else 0.0
+        return Decision(scores, best.key, "fixed edge priority")

@@ -1,0 +1,140 @@
+"""Replay a session from its log alone, check it, and fork it.
+
+Replay rebuilds the environment and the plan graph from the session header, and drives the
+executor with what the log recorded: replanned actions (so no planner or LLM is needed),
+human answers and overrides. After every step the world-state hash must match the log.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from hecg.envs.base import Action
+from hecg.events import HumanAnswer, StepEvent
+from hecg.exceptions import ReplayMismatchError, SessionCorruptError, SessionError
+from hecg.executor import Executor
+from hecg.graph import PlanGraph
+from hecg.runner import (
+    EpisodeConfig,
+    SessionRecorder,
+    make_env,
+    make_policy,
+)
+from hecg.session import Session, append_only_copy, new_session_path, read_session
+
+
+class RecordedPlanner:
+    """Serves the plans a session's replan steps recorded, in order."""
+
+    def __init__(self, steps: list[dict[str, Any]]):
+        self.plans = [s["event"].get("new_plan") or [] for s in steps
+                      if s["event"].get("kind") == "replan" and s["event"].get("new_nodes")]
+        self.i = 0
+
+    def replan(self, request):
+        if self.i >= len(self.plans):
+            raise SessionError("replay needs a replan the log does not hold")
+        plan = [Action.from_script(a) for a in self.plans[self.i]]
+        self.i += 1
+        return plan, []
+
+
+class RecordedHuman:
+    """Answers escalations with the answers a session recorded, in order."""
+
+    def __init__(self, steps: list[dict[str, Any]]):
+        self.answers = [HumanAnswer.from_json(s["event"]["answer"]) for s in steps
+                        if s["event"].get("kind") == "escalate" and s["event"].get("answer")]
+        self.i = 0
+
+    def __call__(self, esc):
+        if self.i >= len(self.answers):
+            raise SessionError("replay needs a human answer the log does not hold")
+        a = self.answers[self.i]
+        self.i += 1
+        return a
+
+
+@dataclass
+class Replayer:
+    """Re-executes a session step by step."""
+
+    session: Session
+    executor: Executor
+
+    @classmethod
+    def open(cls, path: str | Path, observers: list | None = None) -> Replayer:
+        s = read_session(path)
+        return cls.from_session(s, observers)
+
+    @classmethod
+    def from_session(cls, s: Session, observers: list | None = None) -> Replayer:
+        try:
+            cfg = EpisodeConfig.from_json(s.header["config"])
+            graph = PlanGraph.from_json(s.header["plan_graph"])
+        except (KeyError, TypeError) as exc:
+            raise SessionCorruptError(f"{s.path}: header lacks {exc}") from None
+        env = make_env(cfg)
+        ex = Executor(graph, env, make_policy(cfg), planner=RecordedPlanner(s.steps),
+                      human=RecordedHuman(s.steps), observers=observers, hash_states=True)
+        return cls(s, ex)
+
+    def events(self, check: bool = True, upto: int | None = None) -> Iterator[StepEvent]:
+        """Re-execute the logged steps (the first ``upto``), yielding each new event."""
+        steps = self.session.steps if upto is None else self.session.steps[:upto]
+        for rec in steps:
+            ev = self.replay_one(rec, check)
+            yield ev
+
+    def replay_one(self, rec: dict[str, Any], check: bool = True) -> StepEvent:
+        logged = rec["event"]
+        kind = logged.get("kind")
+        ex = self.executor
+        if kind == "human":
+            ev = ex.resume(HumanAnswer.from_json(logged["answer"]))
+        elif kind == "override":
+            ev = ex.override(logged["chosen"])
+        else:
+            ev = ex.step()
+        idx = rec.get("index", ev.index)
+        if check:
+            if ev.kind != kind or ev.node != logged.get("node"):
+                raise ReplayMismatchError(idx, f"{kind}@{logged.get('node')}",
+                                          f"{ev.kind}@{ev.node}")
+            if rec.get("state_hash") and ev.state_hash != rec["state_hash"]:
+                raise ReplayMismatchError(idx, rec["state_hash"], ev.state_hash or "")
+        return ev
+
+
+def check_session(path: str | Path) -> int:
+    """Replay a session verifying every state hash; return the number of steps checked."""
+    r = Replayer.open(path)
+    n = 0
+    for _ in r.events(check=True):
+        n += 1
+    return n
+
+
+def fork(path: str | Path, step: int, session_dir: str | Path | None = None) -> tuple[Executor, Any]:
+    """Replay a session to ``step`` and continue live as a new session linked to its parent.
+
+    Returns the executor (at step ``step``, recording into the new session) and the new
+    session's writer.
+    """
+    src = read_session(path)
+    r = Replayer.from_session(src)
+    for _ in r.events(check=True, upto=step):
+        pass
+    cfg = EpisodeConfig.from_json(src.header["config"])
+    dst = new_session_path(session_dir or Path(path).parent, cfg.task_id, cfg.variant, cfg.seed)
+    writer = append_only_copy(src, dst, step, {"parent": {"session_id": src.session_id,
+                                                          "path": str(path), "step": step}})
+    ex = r.executor
+    ex.observers.append(SessionRecorder(writer))
+    from hecg.executor import AutoHuman
+
+    ex.human = AutoHuman()
+    return ex, writer

@@ -1,0 +1,204 @@
+"""One episode, from a configuration to an :class:`~hecg.metrics.EpisodeResult`.
+
+``hecg run``, ``hecg bench``, replay and the workbench all set episodes up here, so an
+episode means the same thing everywhere.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from hecg.build import from_actions
+from hecg.envs.base import Action
+from hecg.events import StepEvent
+from hecg.exceptions import ConfigError
+from hecg.executor import AutoHuman, Executor
+from hecg.graph import PlanGraph, check
+from hecg.metrics import EpisodeResult
+from hecg.planners.oracle import OraclePlanner
+from hecg.policy import VARIANTS, TransitionPolicy, Weights
+from hecg.session import SessionWriter, new_session_path
+
+
+@dataclass
+class EpisodeConfig:
+    """Everything that decides an episode (with the seed, it decides it bit for bit)."""
+
+    task_id: str
+    variant: str = "full"
+    seed: int = 0
+    fault_rate: float = 0.0
+    faults: dict[str, float] = field(default_factory=dict)
+    hardware_rate: float = 0.0
+    plans: str = "gold"
+    threshold_scale: float = 1.0
+    temperature: float = 1.0
+
+    def __post_init__(self):
+        if self.variant not in VARIANTS:
+            raise ConfigError(f"unknown variant {self.variant!r}; choose from {', '.join(VARIANTS)}")
+        for name, rate in [("fault rate", self.fault_rate), ("hardware rate", self.hardware_rate),
+                           *self.faults.items()]:
+            if not 0.0 <= float(rate) <= 1.0:
+                raise ConfigError(f"{name} must be within 0..1, got {rate}")
+        if self.threshold_scale <= 0:
+            raise ConfigError("threshold scale must be positive")
+        if self.plans != "gold":
+            raise ConfigError(f"unknown plan source {self.plans!r}: only 'gold' is available")
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> EpisodeConfig:
+        return cls(**{k: v for k, v in d.items() if k in cls.__dataclass_fields__})
+
+
+def make_env(cfg: EpisodeConfig):
+    from hecg.envs.faults import FaultInjector
+    from hecg.envs.virtualhome import VirtualHomeEnv
+
+    base = VirtualHomeEnv(cfg.task_id)
+    return FaultInjector(base, rates=dict(cfg.faults) or None, fault_rate=cfg.fault_rate,
+                         hardware_rate=cfg.hardware_rate, seed=cfg.seed)
+
+
+def gold_actions(task_id: str) -> list[Action]:
+    from hecg.envs.virtualhome import gold_program
+
+    return gold_program(task_id)
+
+
+def make_policy(cfg: EpisodeConfig) -> TransitionPolicy:
+    return TransitionPolicy(cfg.variant, Weights(temperature=cfg.temperature),
+                            threshold_scale=cfg.threshold_scale)
+
+
+def build_plan(cfg: EpisodeConfig, env) -> tuple[PlanGraph, OraclePlanner]:
+    program = gold_actions(cfg.task_id)
+    planner = OraclePlanner(program)
+    graph = from_actions(planner.plan(), env, task=f"{cfg.task_id} {env.task_name}")
+    check(graph, env.action_vocabulary())
+    return graph, planner
+
+
+class SessionRecorder:
+    """An observer that writes every StepEvent to a session file as it happens."""
+
+    wants_hashes = True
+
+    def __init__(self, writer: SessionWriter):
+        self.writer = writer
+
+    def on_step(self, event: StepEvent, executor: Executor) -> None:
+        self.writer.write_step({"index": event.index, "event": event.to_json(),
+                                "state_hash": event.state_hash})
+
+
+def session_header(cfg: EpisodeConfig, graph: PlanGraph, env, **extra) -> dict[str, Any]:
+    return {"config": cfg.to_json(), "task_id": cfg.task_id, "task_name": env.task_name,
+            "seed": cfg.seed, "variant": cfg.variant, "plan_graph": graph.to_json(),
+            "initial_state_hash": env.state_hash(), **extra}
+
+
+@dataclass
+class Episode:
+    """A set-up episode: its executor, and the session writer if one records it."""
+
+    cfg: EpisodeConfig
+    executor: Executor
+    writer: SessionWriter | None
+    gold: list[Action]
+    t0: float
+
+    def result(self) -> EpisodeResult:
+        return episode_result(self.cfg, self.executor, self.gold, time.perf_counter() - self.t0,
+                              str(self.writer.path) if self.writer else None)
+
+    def close(self) -> EpisodeResult:
+        res = self.result()
+        if self.writer is not None and not self.writer.closed:
+            self.writer.close({"status": self.executor.state, "result": res.to_json()})
+        return res
+
+
+def start_episode(cfg: EpisodeConfig, session_dir: str | Path | None = None, record: bool = True,
+                  human=None, observers: list | None = None, auto_human: bool = True,
+                  session_path: str | Path | None = None) -> Episode:
+    """Set an episode up: environment with faults, plan graph, policy, executor, recorder."""
+    t0 = time.perf_counter()
+    env = make_env(cfg)
+    graph, planner = build_plan(cfg, env)
+    writer = None
+    obs = list(observers or [])
+    if record:
+        path = Path(session_path) if session_path else new_session_path(
+            session_dir, cfg.task_id, cfg.variant, cfg.seed)
+        writer = SessionWriter(path, session_header(cfg, graph, env))
+        obs.insert(0, SessionRecorder(writer))
+    if human is None and auto_human:
+        human = AutoHuman()
+    ex = Executor(graph, env, make_policy(cfg), planner=planner, observers=obs, human=human)
+    return Episode(cfg, ex, writer, planner.program, t0)
+
+
+def run_episode(cfg: EpisodeConfig, session_dir: str | Path | None = None,
+                record: bool = True, on_step=None) -> EpisodeResult:
+    """Run one episode to its end with the automatic L4 handler."""
+    ep = start_episode(cfg, session_dir, record)
+    try:
+        while not ep.executor.done:
+            ev = ep.executor.step()
+            if on_step is not None:
+                on_step(ev, ep.executor)
+    except BaseException:
+        if ep.writer is not None and not ep.writer.closed:
+            ep.writer.close({"status": "aborted"})
+        raise
+    return ep.close()
+
+
+def episode_result(cfg: EpisodeConfig, ex: Executor, gold: list[Action], wall_s: float,
+                   session: str | None) -> EpisodeResult:
+    from hecg.envs.faults import FAULT_TO_ERROR_TYPE
+
+    goal = ex.goal_report()
+    errors_by_type: dict[str, int] = {}
+    errors_by_cat: dict[str, int] = {}
+    corrections = {lvl: 0 for lvl in ("L1", "L2", "L3", "L4")}
+    emc_pairs = []
+    failures = recovery = 0
+    in_recovery = False
+    for ev in ex.events:
+        if ev.kind == "action":
+            if ev.injected:
+                truth = FAULT_TO_ERROR_TYPE[ev.injected]
+                emc_pairs.append((str(truth.value if hasattr(truth, "value") else truth),
+                                  ev.report.type))
+            if ev.failed:
+                failures += 1
+                errors_by_type[ev.report.type] = errors_by_type.get(ev.report.type, 0) + 1
+                cat = ev.report.eval_category
+                errors_by_cat[cat] = errors_by_cat.get(cat, 0) + 1
+                in_recovery = True
+            elif in_recovery:
+                in_recovery = False
+        if in_recovery:
+            recovery += 1
+        if ev.correction in corrections and (ev.kind != "action" or ev.failed):
+            if ev.kind in ("action", "override", "replan") or ev.kind == "escalate":
+                corrections[ev.correction] += 1
+    exec_success = ex.state == "DONE"
+    return EpisodeResult(
+        task_id=cfg.task_id, variant=cfg.variant, seed=cfg.seed, fault_rate=cfg.fault_rate,
+        goal=goal.to_json(), state=ex.state, steps=len(ex.events),
+        executed=[a.script() for a in ex.attempted], succeeded=[a.script() for a in ex.executed],
+        gold=[a.script() for a in gold], failures=failures, errors_by_type=errors_by_type,
+        errors_by_category=errors_by_cat, corrections=corrections, replans=ex.replans,
+        escalations=ex.escalations, recovery_steps=recovery,
+        llm_calls=sum(len(ev.llm_calls) for ev in ex.events), emc_pairs=emc_pairs,
+        wall_s=wall_s, unrecoverable=not goal.success and ex.state == "FAILED",
+        exec_success=exec_success, session=session)

@@ -1,0 +1,121 @@
+import pytest
+
+from hecg.events import AWAITING_HUMAN, DONE, FAILED, RUNNING, HumanAnswer
+from hecg.exceptions import ExecutorStateError
+from hecg.executor import Executor
+from hecg.runner import EpisodeConfig, build_plan, make_env, make_policy, run_episode, start_episode
+
+TASK = "27_2"
+
+
+def _executor(variant="full", seed=1, human=None, **faults):
+    cfg = EpisodeConfig(TASK, variant, seed, faults=faults)
+    env = make_env(cfg)
+    graph, planner = build_plan(cfg, env)
+    return Executor(graph, env, make_policy(cfg), planner=planner, human=human)
+
+
+def test_clean_run_walks_the_main_path_and_reaches_the_goal():
+    ex = _executor()
+    events = ex.run()
+    assert ex.state == DONE
+    assert [ev.node for ev in events] == [n.id for n in ex.graph.main_path()]
+    assert all(not ev.failed for ev in events)
+    assert ex.goal_report().success
+
+
+def test_step_api_one_decision_at_a_time():
+    ex = _executor()
+    ev = ex.step()
+    assert ev.index == 0 and ev.kind == "action" and ex.state == RUNNING
+    assert ev.scores and sum(s.p for s in ev.scores) == pytest.approx(1.0)
+    assert ev.chosen == "n0>n1:main" and ex.current == "n1"
+
+
+def test_flat_stops_at_first_failure_full_recovers():
+    flat = _executor("flat", timeout=0.5)
+    flat.run()
+    assert flat.state == FAILED
+    assert flat.events[-1].failed and flat.events[-1].chosen is None
+    full = _executor("full", timeout=0.5)
+    full.run()
+    assert full.state == DONE and full.goal_report().success
+    assert any(ev.failed and ev.correction == "L1" for ev in full.events)
+
+
+def test_hardware_fault_escalates_and_waits_for_a_human():
+    ex = _executor(hardware_fault=0.3)
+    while ex.state == RUNNING:
+        ex.step()
+    assert ex.state == AWAITING_HUMAN
+    esc = ex.pending_escalation()
+    assert esc.report.type == "HardwareFault" and "retry" in esc.options
+    with pytest.raises(ExecutorStateError):
+        ex.step()
+    ev = ex.resume(HumanAnswer("retry"))
+    assert ev.kind == "human" and ex.state == RUNNING and ex.current == esc.node
+
+
+@pytest.mark.parametrize("answer", ["skip", "abort", "replan"])
+def test_every_answer_is_applied(answer):
+    ex = _executor(hardware_fault=0.3)
+    while ex.state == RUNNING:
+        ex.step()
+    esc = ex.pending_escalation()
+    ex.resume(HumanAnswer(answer, hint="try again" if answer == "replan" else None))
+    if answer == "abort":
+        assert ex.state == FAILED
+    elif answer == "skip":
+        assert ex.current == ex.graph.main_successor(esc.node)
+    else:
+        assert ex.current == "fb.replan"
+
+
+def test_repeated_failures_replan_and_the_new_plan_is_spliced():
+    ex = _executor(timeout=0.75, seed=3)
+    ex.run()
+    replans = [ev for ev in ex.events if ev.kind == "replan" and ev.new_nodes]
+    assert replans, "expected at least one L3 replan under heavy timeouts"
+    assert all(ex.graph.node(n).origin == "replan" for n in replans[0].new_nodes)
+    assert not set(replans[0].new_plan) & ex.rejected
+
+
+def test_override_takes_another_edge_and_is_recorded():
+    ex = _executor()
+    ex.step()
+    ev = ex.override("n0>n0:corr/retry")
+    assert ev.kind == "override" and ev.chosen_by == "human" and ex.current == "n0"
+    with pytest.raises(ExecutorStateError):
+        ex.override("n0>nowhere:main")
+
+
+def test_same_seed_same_episode_bit_for_bit():
+    a = run_episode(EpisodeConfig(TASK, "full", 7, 0.3), record=False)
+    b = run_episode(EpisodeConfig(TASK, "full", 7, 0.3), record=False)
+    c = run_episode(EpisodeConfig(TASK, "full", 8, 0.3), record=False)
+    strip = lambda r: {k: v for k, v in r.to_json().items() if k != "wall_s"}  # noqa: E731
+    assert strip(a) == strip(b)
+    assert strip(a) != strip(c)
+
+
+def test_snapshot_restore_continues_identically():
+    ex = _executor(timeout=0.3)
+    for _ in range(4):
+        ex.step()
+    snap = ex.snapshot()
+    first = [(ev.node, ev.e, ev.chosen) for ev in ex.run()]
+    ex.restore(snap)
+    second = [(ev.node, ev.e, ev.chosen) for ev in ex.run()]
+    assert first == second
+
+
+def test_session_records_every_step(tmp_path):
+    from hecg.session import read_session
+
+    ep = start_episode(EpisodeConfig(TASK, "full", 2, 0.3), session_dir=tmp_path)
+    ep.executor.run()
+    res = ep.close()
+    s = read_session(res.session)
+    assert len(s.steps) == len(ep.executor.events) and s.complete
+    assert all(rec["state_hash"] for rec in s.steps)
+    assert s.header["plan_graph"]["format"] == "hecg-plan-graph"

@@ -4,10 +4,10 @@ Kept apart from :mod:`hecg.emc` so that fault injection and metrics can name a t
 pulling in the classifier.
 """
 
-from enum import Enum
+from enum import StrEnum
 
 
-class ErrorType(str, Enum):
+class ErrorType(StrEnum):
     """The ten error types of Algorithm 1 (plus ``NONE``)."""
 
     NONE = "None"
@@ -22,11 +22,8 @@ class ErrorType(str, Enum):
     PERCEPTION_MISMATCH = "PerceptionMismatch"
     POSITIONING = "PositioningError"
 
-    def __str__(self) -> str:
-        return self.value
 
-
-class EvalCategory(str, Enum):
+class EvalCategory(StrEnum):
     """The paper's evaluation categories of errors (section 4, Error Rate)."""
 
     GROUNDING = "grounding"
@@ -35,7 +32,7 @@ class EvalCategory(str, Enum):
     EXECUTION = "execution"
 
 
-class RuntimeClass(str, Enum):
+class RuntimeClass(StrEnum):
     """EAI's runtime error classes of the evolving-graph simulator."""
 
     WRONG_TEMPORAL_ORDER = "wrong_temporal_order"

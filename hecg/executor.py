@@ -201,6 +201,7 @@ class Executor:
         self.edge_failures: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
         self._via: dict[str, str] = {}          # node -> recovery edge last taken from it
         self._pending_rule: dict[str, str] = {}
+        self._unobserved: dict[str, bool] = {}
         self._fallback_from: str | None = None
         self._hint: str | None = None
         self._escalation: Escalation | None = None
@@ -296,8 +297,9 @@ class Executor:
         rule = self._pending_rule.pop(node.id, None)
         if rule in LOCAL_RULE_ACTIONS:
             self.env.reinit_sensors()
-        retrying = self.node_failures[node.id] > 0
-        if retrying and node.o_hat and all(self.env.holds(c) for c in node.o_hat):
+        unobserved = self._unobserved.pop(node.id, False)
+        if unobserved and node.o_hat and all(self.env.holds(c) for c in node.o_hat):
+            # the action ran but the sensors could not tell: verify instead of repeating it
             obs = Observation(action, message="expected outcome already holds; not re-executed")
         else:
             obs = self.env.execute(action)
@@ -308,6 +310,8 @@ class Executor:
         eps, eps_max = self.policy.thresholds(node)
         failed = e > eps
         report = self.emc.classify(obs, e, unmet, self.node_failures[node.id], sensors_ok)
+        if failed and not sensors_ok and obs.status == OK:
+            self._unobserved[node.id] = True
         if failed:
             self._last_report = report
             self.node_failures[node.id] += 1

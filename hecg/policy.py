@@ -122,9 +122,16 @@ class ProgressValue:
             return {"L3": 1.0, "L4": 0.0, "L2": 0.4}.get(rep.level, 0.3)
         if edge.handler == wanted or (edge.handler == "retry" and wanted in RETRY_FAMILY):
             return 1.0
+        if edge.handler == "retry" and wanted == "reposition" and _repositions(ctx.node):
+            return 1.0  # the node's own action brings the agent close: retrying repositions
         if edge.handler == "retry" and rep.level == "L1":
             return 0.6
         return 0.3
+
+
+def _repositions(node: Node) -> bool:
+    ids = set(node.action.object_ids) if node.action else set()
+    return any(c.relation in ("CLOSE", "INSIDE") and c.to_id in ids for c in node.o_hat)
 
 
 class FailureRisk:

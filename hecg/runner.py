@@ -173,24 +173,21 @@ def episode_result(cfg: EpisodeConfig, ex: Executor, gold: list[Action], wall_s:
     failures = recovery = 0
     in_recovery = False
     for ev in ex.events:
-        if ev.kind == "action":
-            if ev.injected:
-                truth = FAULT_TO_ERROR_TYPE[ev.injected]
-                emc_pairs.append((str(truth.value if hasattr(truth, "value") else truth),
-                                  ev.report.type))
-            if ev.failed:
-                failures += 1
-                errors_by_type[ev.report.type] = errors_by_type.get(ev.report.type, 0) + 1
-                cat = ev.report.eval_category
-                errors_by_cat[cat] = errors_by_cat.get(cat, 0) + 1
-                in_recovery = True
-            elif in_recovery:
-                in_recovery = False
+        if ev.kind == "action" and ev.injected:
+            emc_pairs.append((FAULT_TO_ERROR_TYPE[ev.injected].value, ev.report.type))
+        if ev.kind == "action" and ev.failed:
+            failures += 1
+            errors_by_type[ev.report.type] = errors_by_type.get(ev.report.type, 0) + 1
+            cat = ev.report.eval_category
+            errors_by_cat[cat] = errors_by_cat.get(cat, 0) + 1
+            if ev.correction in corrections:
+                corrections[ev.correction] += 1
+            in_recovery = True
+        elif ev.kind == "action" and in_recovery and \
+                ex.graph.has_node(ev.node) and ex.graph.node(ev.node).origin != "correction":
+            in_recovery = False   # back on a nominal node, which succeeded
         if in_recovery:
             recovery += 1
-        if ev.correction in corrections and (ev.kind != "action" or ev.failed):
-            if ev.kind in ("action", "override", "replan") or ev.kind == "escalate":
-                corrections[ev.correction] += 1
     exec_success = ex.state == "DONE"
     return EpisodeResult(
         task_id=cfg.task_id, variant=cfg.variant, seed=cfg.seed, fault_rate=cfg.fault_rate,

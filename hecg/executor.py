@@ -55,6 +55,7 @@ from hecg.events import (
 )
 from hecg.exceptions import ExecutorStateError
 from hecg.graph import CORR, FB, HUMAN, HUMAN_NODE, MAIN, OPT, REPLAN, REPLAN_NODE, PlanGraph
+from hecg.grounding import repair_action
 from hecg.policy import Context, TransitionPolicy
 
 LEVEL_OF_KIND = {CORR: "L1", OPT: "L2"}
@@ -297,6 +298,12 @@ class Executor:
         rule = self._pending_rule.pop(node.id, None)
         if rule in LOCAL_RULE_ACTIONS:
             self.env.reinit_sensors()
+        elif rule == "repair_name":
+            repaired = repair_action(action, self.env)
+            if repaired is not None and repaired != action:
+                node = replace(node, action=repaired, o_hat=self.env.expected_outcome(repaired))
+                self.graph.replace_node(node)
+                action = repaired
         unobserved = self._unobserved.pop(node.id, False)
         if unobserved and node.o_hat and all(self.env.holds(c) for c in node.o_hat):
             # the action ran but the sensors could not tell: verify instead of repeating it

@@ -119,3 +119,23 @@ def test_session_records_every_step(tmp_path):
     assert len(s.steps) == len(ep.executor.events) and s.complete
     assert all(rec["state_hash"] for rec in s.steps)
     assert s.header["plan_graph"]["format"] == "hecg-plan-graph"
+
+
+def test_action_name_mismatch_is_repaired_at_l1():
+    from hecg.build import from_actions
+    from hecg.envs.base import Action
+
+    cfg = EpisodeConfig(TASK, "full", 0)
+    env = make_env(cfg)
+    gold = [a for a in build_plan(cfg, env)[1].program]
+    bad = [Action("WLAK", gold[0].args), Action("FIND", (("washing_machine", 999999),))]
+    graph = from_actions(bad + gold[1:], env, task=TASK)
+    ex = Executor(graph, env, make_policy(cfg))
+    first = ex.step()
+    assert first.report.type == "ActionNameMismatch" and first.chosen == "n0>n0:corr/retry"
+    second = ex.step()
+    assert second.action == gold[0].script() and not second.failed
+    third = ex.step()   # an id not in the scene: grounded by class name
+    assert third.report.type == "ActionNameMismatch"
+    fourth = ex.step()
+    assert fourth.action == "[FIND] <washing_machine> (1001)" and not fourth.failed

@@ -3,7 +3,7 @@ import math
 import pytest
 
 from hecg.emc import ErrorMatrix
-from hecg.envs.base import BLOCKED, FAULT, OK, REFUSED, TIMEOUT, Action, Condition, Observation
+from hecg.envs.base import BLOCKED, FAULT, REFUSED, TIMEOUT, Action, Condition, Observation
 from hecg.exceptions import ConfigError
 from hecg.graph import CORR, FB, MAIN, OPT, Edge, Node
 from hecg.policy import Context, TransitionPolicy, guard, softmax

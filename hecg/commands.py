@@ -163,7 +163,14 @@ def cmd_replay(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from hecg.bench import bench, check_tasks, default_session_dir, fmt, parse_variants, read_task_file
+    from hecg.bench import (
+        bench,
+        check_tasks,
+        default_session_dir,
+        fmt,
+        parse_variants,
+        read_task_file,
+    )
     from hecg.envs.virtualhome import task_ids
 
     if args.workers < 1:

@@ -1,10 +1,21 @@
 """The error-driven traversal of paper section 3.4, one decision at a time.
 
->>> ex = Executor(graph, env, policy)            # doctest: +SKIP
->>> ev = ex.step()                               # -> StepEvent
->>> ex.state                                     # RUNNING | AWAITING_HUMAN | DONE | FAILED
->>> ex.resume(HumanAnswer("retry"))              # answers an L4 escalation
->>> ex.override(edge_key)                        # a human takes another edge of the last node
+Examples
+--------
+>>> from hecg.runner import EpisodeConfig, build_plan, make_env, make_policy
+>>> cfg = EpisodeConfig("27_2", "full", seed=1, faults={"timeout": 0.3})
+>>> env = make_env(cfg)
+>>> graph, planner = build_plan(cfg, env)
+>>> ex = Executor(graph, env, make_policy(cfg), planner=planner, human=AutoHuman())
+>>> ev = ex.step()                         # one decision -> StepEvent
+>>> ev.node, ev.chosen
+('n0', 'n0>n1:main')
+>>> _ = ex.run()                           # step until DONE / FAILED / AWAITING_HUMAN
+>>> ex.state, ex.goal_report().success
+('DONE', True)
+
+A human answers an escalation with ``ex.resume(HumanAnswer("retry"))`` and takes another
+outgoing edge of the last decided node with ``ex.override(edge_key)``.
 
 Each :meth:`Executor.step` executes the current node's action, measures the error
 ``e_i = delta(o_t, o_hat_i)``, classifies it with the error matrix, scores the outgoing

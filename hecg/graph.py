@@ -300,8 +300,8 @@ def validate(graph: PlanGraph, vocabulary: dict[str, int] | None = None) -> list
     >>> _ = g.add_edge("a", "a", FB)
     >>> _ = g.add_edge("a", "zz", MAIN)
     >>> for p in validate(g, {"WALK": 1}): print(p)
-    edge a>zz:main points at missing node 'zz'
     fallback edge a>a:fb loops to its own source
+    edge a>zz:main points at missing node 'zz'
     node 'a': unknown action 'JUMP'
     """
     problems: list[str] = []

@@ -242,16 +242,16 @@ def cmd_graph(args) -> int:
 
 
 def cmd_validate(args) -> int:
+    from hecg.envs.virtualhome import action_vocabulary
     from hecg.graph import PlanGraph, validate
 
     try:
         text = Path(args.graph).read_text()
     except OSError as exc:
         raise ConfigError(f"cannot read {args.graph}: {exc.strerror}") from None
-    problems = validate(PlanGraph.loads(text))
+    problems = validate(PlanGraph.loads(text), action_vocabulary())
     if problems:
-        for p in problems:
-            err.print(f"{args.graph}: {p}")
+        sys.stderr.write(f"hecg: error: {args.graph}: invalid plan graph: {'; '.join(problems)}\n")
         return 1
     out.print(f"{args.graph}: valid")
     return 0

@@ -115,6 +115,8 @@ def cmd_run(args) -> int:
             text = args.graph.read_text()
         except OSError as exc:
             raise ConfigError(f"cannot read plan graph {args.graph}: {exc.strerror}") from None
+        except UnicodeDecodeError:
+            raise ConfigError(f"plan graph {args.graph} is not UTF-8 text") from None
         env = make_env(cfg)
         graph = check(PlanGraph.loads(text), env.action_vocabulary())
         observers = []
@@ -249,6 +251,8 @@ def cmd_validate(args) -> int:
         text = Path(args.graph).read_text()
     except OSError as exc:
         raise ConfigError(f"cannot read {args.graph}: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"plan graph {args.graph} is not UTF-8 text") from None
     problems = validate(PlanGraph.loads(text), action_vocabulary())
     if problems:
         sys.stderr.write(f"hecg: error: {args.graph}: invalid plan graph: {'; '.join(problems)}\n")

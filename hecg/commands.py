@@ -11,7 +11,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from hecg.events import StepEvent
-from hecg.exceptions import ConfigError, HECGError
+from hecg.exceptions import ConfigError, HECGError, SessionCorruptError
 
 out = Console(highlight=False)
 err = Console(stderr=True, highlight=False)
@@ -149,8 +149,13 @@ def cmd_replay(args) -> int:
 
     s = read_session(args.session)
     if not args.check:
-        for rec in s.steps:
-            print_step(StepEvent.from_json(rec["event"]))
+        for n, rec in enumerate(s.steps):
+            try:
+                ev = StepEvent.from_json(rec["event"])
+            except (KeyError, TypeError, ValueError, AttributeError, HECGError) as exc:
+                raise SessionCorruptError(f"{args.session}: step {n}: unreadable step record "
+                                          f"({type(exc).__name__}: {exc})") from None
+            print_step(ev)
         status = s.footer.get("status") if s.footer else "no footer (interrupted)"
         out.print(f"{len(s.steps)} steps; {status}" + ("; torn last line dropped" if s.torn else ""))
         return 0

@@ -14,7 +14,7 @@ from typing import Any
 
 from hecg.envs.base import Action
 from hecg.events import HumanAnswer, StepEvent
-from hecg.exceptions import ReplayMismatchError, SessionCorruptError, SessionError
+from hecg.exceptions import HECGError, ReplayMismatchError, SessionCorruptError, SessionError
 from hecg.executor import Executor
 from hecg.graph import PlanGraph
 from hecg.runner import (
@@ -75,11 +75,19 @@ class Replayer:
         try:
             cfg = EpisodeConfig.from_json(s.header["config"])
             graph = PlanGraph.from_json(s.header["plan_graph"])
-        except (KeyError, TypeError) as exc:
+        except (KeyError, TypeError, AttributeError) as exc:
             raise SessionCorruptError(f"{s.path}: header lacks {exc}") from None
+        for n, rec in enumerate(s.steps):
+            ev = rec.get("event")
+            if not isinstance(ev, dict) or not isinstance(ev.get("kind"), str):
+                raise SessionCorruptError(f"{s.path}: step {n}: no event with a kind")
+        try:
+            human = RecordedHuman(s.steps)
+        except (KeyError, TypeError, HECGError) as exc:
+            raise SessionCorruptError(f"{s.path}: unreadable escalation answer ({exc})") from None
         env = make_env(cfg)
         ex = Executor(graph, env, make_policy(cfg), planner=RecordedPlanner(s.steps),
-                      human=RecordedHuman(s.steps), observers=observers, hash_states=True)
+                      human=human, observers=observers, hash_states=True)
         return cls(s, ex)
 
     def events(self, check: bool = True, upto: int | None = None) -> Iterator[StepEvent]:
@@ -93,10 +101,17 @@ class Replayer:
         logged = rec["event"]
         kind = logged.get("kind")
         ex = self.executor
+        if kind in ("human", "override"):
+            try:
+                answer = HumanAnswer.from_json(logged["answer"]) if kind == "human" else None
+                chosen = str(logged["chosen"]) if kind == "override" else None
+            except (KeyError, TypeError, HECGError) as exc:
+                raise SessionCorruptError(f"{self.session.path}: step {rec.get('index')}: "
+                                          f"unreadable {kind} record ({exc})") from None
         if kind == "human":
-            ev = ex.resume(HumanAnswer.from_json(logged["answer"]))
+            ev = ex.resume(answer)
         elif kind == "override":
-            ev = ex.override(logged["chosen"])
+            ev = ex.override(chosen)
         else:
             ev = ex.step()
         idx = rec.get("index", ev.index)

@@ -165,7 +165,8 @@ def cmd_replay(args) -> int:
         n += 1
         if not args.quiet:
             print_step(ev)
-    out.print(f"[green]replay check passed[/]: {n} steps, every state hash matches")
+    out.print(f"[green]replay check passed[/]: {n} steps, every state hash matches"
+              + ("; torn last line dropped" if s.torn else ""))
     return 0
 
 

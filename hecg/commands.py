@@ -183,6 +183,8 @@ def cmd_bench(args) -> int:
 
     if args.workers < 1:
         raise ConfigError("--workers must be at least 1")
+    if args.limit is not None and args.limit < 1:
+        raise ConfigError("--limit must be at least 1")
     tasks = read_task_file(args.tasks) if args.tasks else task_ids()
     tasks = check_tasks(tasks)[: args.limit] if args.limit else check_tasks(tasks)
     variants = parse_variants(args.variants)

@@ -193,6 +193,8 @@ def cmd_bench(args) -> int:
     n = len(tasks) * len(variants) * len(args.seeds) * len(rates) * len(args.threshold_scale)
     if args.json is not None and args.json.parent and not args.json.parent.exists():
         raise ConfigError(f"folder of --json does not exist: {args.json.parent}")
+    if args.json is not None and args.json.is_dir():
+        raise ConfigError(f"--json {args.json} is a folder; give a file name")
     with Progress(TextColumn("bench"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
                   console=err, transient=False) as prog:
         bar = prog.add_task("episodes", total=n)
@@ -210,7 +212,10 @@ def cmd_bench(args) -> int:
             t.add_row(v, *[fmt(summ.get(c)) for c in cols])
         out.print(t)
     if args.json is not None:
-        args.json.write_text(json.dumps(result, indent=1, default=str))
+        try:
+            args.json.write_text(json.dumps(result, indent=1, default=str))
+        except OSError as exc:
+            raise ConfigError(f"cannot write {args.json}: {exc.strerror}") from None
         out.print(f"results: {args.json}")
     if session_dir:
         out.print(f"sessions: {session_dir}")

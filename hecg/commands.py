@@ -250,7 +250,10 @@ def cmd_graph(args) -> int:
     text = {"json": graph.dumps, "dot": lambda: to_dot(graph),
             "mermaid": lambda: to_mermaid(graph)}[args.format]()
     if args.out:
-        args.out.write_text(text)
+        try:
+            args.out.write_text(text)
+        except OSError as exc:
+            raise ConfigError(f"cannot write {args.out}: {exc.strerror}") from None
     else:
         sys.stdout.write(text if text.endswith("\n") else text + "\n")
     return 0

@@ -1,10 +1,18 @@
 """Overhead of HECG over the bare simulator (no faults).
 
-For every task: the bare simulator loads the scene and runs the gold program
-(``benchmarks/bare_sim.py``); HECG full sets the same episode up (scene, plan graph with
-derived edges, policy) and runs it through the executor. Both are timed in the same process,
-interleaved, ``--repeats`` times; the figure is the median over tasks of the per-task median
-ratio. Run: ``python benchmarks/overhead.py [--limit N] [--repeats 3] [--sessions]``.
+For every task: the bare simulator loads the scene with EAI's loader and runs the gold
+program (``benchmarks/bare_sim.py``); HECG full sets the same episode up (environment, plan
+graph with derived edges, policy, executor) and runs it. Both are timed in the same process,
+interleaved, ``--repeats`` times; a figure is the median over tasks of the per-task median
+ratio. Two ratios are printed:
+
+- *whole episode*: HECG full (its scene comes from the per-process cache) against the bare
+  simulator's load + steps;
+- *same loaded scene*: HECG full against the bare simulator's steps alone, i.e. everything
+  HECG adds (plan graph, measuring, classification, policy, bookkeeping) is counted while
+  the scene load is counted on neither side. This is the stricter figure.
+
+Run: ``python benchmarks/overhead.py [--limit N] [--repeats 3] [--sessions]``.
 """
 
 from __future__ import annotations
@@ -44,29 +52,40 @@ def main() -> None:
     for t in tasks[:5]:  # warm the caches of both paths
         bare_episode(t)
         hecg_episode(t, None)
-    ratios, ratios_rec, bare_med, hecg_med = [], [], [], []
+    ratios, strict, ratios_rec, bare_med, steps_med, hecg_med = [], [], [], [], [], []
     for t in tasks:
-        b, h, r = [], [], []
+        b, bs, h, r = [], [], [], []
         for _ in range(args.repeats):
             t0 = time.perf_counter()
-            bare_episode(t)
+            _, step_times = bare_episode(t)
             b.append(time.perf_counter() - t0)
+            bs.append(sum(step_times))
             h.append(hecg_episode(t, None))
             if tmp:
                 r.append(hecg_episode(t, tmp))
-        bm, hm = statistics.median(b), statistics.median(h)
+        bm, bsm, hm = statistics.median(b), statistics.median(bs), statistics.median(h)
         bare_med.append(bm)
+        steps_med.append(bsm)
         hecg_med.append(hm)
         ratios.append(hm / bm)
+        strict.append(hm / bsm)
         if tmp:
-            ratios_rec.append(statistics.median(r) / bm)
+            ratios_rec.append(statistics.median(r) / bsm)
     print(f"tasks: {len(tasks)}, repeats: {args.repeats}")
-    print(f"bare simulator episode: median {statistics.median(bare_med) * 1000:.1f} ms")
-    print(f"HECG full episode:      median {statistics.median(hecg_med) * 1000:.1f} ms")
-    print(f"overhead ratio HECG/bare: median {statistics.median(ratios):.3f}, "
-          f"p90 {sorted(ratios)[int(0.9 * (len(ratios) - 1))]:.3f}")
+    def p90(xs):
+        return sorted(xs)[int(0.9 * (len(xs) - 1))]
+
+    print(f"bare simulator episode (EAI load + steps): median "
+          f"{statistics.median(bare_med) * 1000:.2f} ms; steps alone "
+          f"{statistics.median(steps_med) * 1000:.2f} ms")
+    print(f"HECG full episode:                         median "
+          f"{statistics.median(hecg_med) * 1000:.2f} ms")
+    print(f"ratio HECG / bare whole episode:     median {statistics.median(ratios):.3f}, "
+          f"p90 {p90(ratios):.3f}")
+    print(f"ratio HECG / bare same loaded scene: median {statistics.median(strict):.3f}, "
+          f"p90 {p90(strict):.3f}")
     if tmp:
-        print(f"with session recording (fsync per step): median ratio "
+        print(f"same loaded scene, with session recording (fsync per step): median "
               f"{statistics.median(ratios_rec):.3f}")
 
 

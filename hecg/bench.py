@@ -56,9 +56,10 @@ def parse_variants(text: str) -> list[str]:
 
 def episode_configs(tasks, variants, seeds, fault_rates, threshold_scales=(1.0,), faults=None,
                     hardware_rate=0.0) -> list[EpisodeConfig]:
+    # a task's episodes stay together: its scene is loaded once per worker
     return [EpisodeConfig(t, v, s, fr, dict(faults or {}), hardware_rate, "gold", ts)
-            for fr in fault_rates for ts in threshold_scales for v in variants
-            for t in tasks for s in seeds]
+            for t in tasks for fr in fault_rates for ts in threshold_scales for v in variants
+            for s in seeds]
 
 
 def _run_one(job: tuple[dict, str | None]) -> dict:

@@ -26,6 +26,7 @@ Examples
 from __future__ import annotations
 
 import csv
+from functools import lru_cache
 from dataclasses import asdict, dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -106,13 +107,18 @@ class ErrorMatrix:
 
     @classmethod
     def default(cls) -> ErrorMatrix:
+        """The tables shipped in ``hecg/data`` (read once per process)."""
+        return _default_matrix()
+
+    @classmethod
+    def _read_default(cls) -> ErrorMatrix:
         data = resources.files("hecg") / "data"
         return cls(_read_tsv((data / "error_signatures.tsv").read_text(), SIGNATURE_COLUMNS),
                    _read_tsv((data / "error_matrix.tsv").read_text(), MATRIX_COLUMNS))
 
     @classmethod
     def from_files(cls, signatures: Path | None = None, matrix: Path | None = None) -> ErrorMatrix:
-        base = cls.default()
+        base = _default_matrix()
         return cls(_read_tsv(signatures, SIGNATURE_COLUMNS) if signatures else base.signatures,
                    _read_tsv(matrix, MATRIX_COLUMNS) if matrix else base.matrix)
 
@@ -197,3 +203,8 @@ class ErrorMatrix:
                 out.append("  ".join(r[c].ljust(w) for c, w in zip(cols, widths, strict=True)))
             out.append("")
         return "\n".join(out)
+
+
+@lru_cache(maxsize=1)
+def _default_matrix() -> ErrorMatrix:
+    return ErrorMatrix._read_default()

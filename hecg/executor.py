@@ -167,7 +167,8 @@ class Executor:
 
     Parameters
     ----------
-    graph : the plan graph (copied; the executor splices replans into its copy).
+    graph : the plan graph; the executor splices replans and object substitutions into it
+        (pass ``graph.copy()`` to keep the original).
     env : the environment.
     policy : the transition policy (its variant decides flat / fixed priority / softmax).
     emc : the error matrix (default table if omitted).
@@ -186,7 +187,7 @@ class Executor:
                  human: Callable[[Escalation], HumanAnswer] | None = None,
                  max_node_attempts: int = 8, max_replans: int = 3, max_steps: int | None = None,
                  hash_states: bool = False, track_goals: bool = False, retrieve_k: int = 3):
-        self.graph = graph.copy()
+        self.graph = graph
         self.env = env
         self.policy = policy
         self.emc = emc or ErrorMatrix.default()

@@ -86,7 +86,12 @@ class Condition:
         return ("not " if self.negate else "") + f"{self.relation}({inner})"
 
     def to_json(self) -> dict[str, Any]:
-        return {k: v for k, v in asdict(self).items() if v is not None and v is not False}
+        d: dict[str, Any] = {"relation": self.relation, "from_id": self.from_id}
+        if self.to_id is not None:
+            d["to_id"] = self.to_id
+        if self.negate:
+            d["negate"] = True
+        return d
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> Condition:
@@ -136,10 +141,13 @@ class Observation:
         return self.status == OK
 
     def to_json(self) -> dict[str, Any]:
-        d = asdict(self)
-        d["action"] = self.action.to_json()
-        d["perceived"] = list(self.perceived) if self.perceived is not None else None
-        return d
+        return {
+            "action": self.action.to_json(), "status": self.status, "message": self.message,
+            "sim_error": self.sim_error, "missing_preconditions": list(self.missing_preconditions),
+            "diff": None if self.diff is None else {k: list(v) for k, v in self.diff.items()},
+            "perceived": list(self.perceived) if self.perceived is not None else None,
+            "elapsed_s": self.elapsed_s, "injected": self.injected,
+        }
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> Observation:

@@ -13,7 +13,8 @@ from rich.table import Table
 from hecg.events import StepEvent
 from hecg.exceptions import ConfigError, HECGError, SessionCorruptError
 
-out = Console(highlight=False)
+# wide enough for the tables when the output is not a terminal (a file, a pipe)
+out = Console(highlight=False, width=None if sys.stdout.isatty() else 160)
 err = Console(stderr=True, highlight=False)
 
 
@@ -190,6 +191,8 @@ def cmd_bench(args) -> int:
     variants = parse_variants(args.variants)
     rates = args.fault_rates or [args.fault_rate if args.fault_rate is not None else 0.0]
     session_dir = None if args.no_sessions else (args.sessions or default_session_dir())
+    if session_dir is not None and session_dir.exists() and not session_dir.is_dir():
+        raise ConfigError(f"--sessions {session_dir} is a file, not a folder")
     n = len(tasks) * len(variants) * len(args.seeds) * len(rates) * len(args.threshold_scale)
     if args.json is not None and args.json.parent and not args.json.parent.exists():
         raise ConfigError(f"folder of --json does not exist: {args.json.parent}")

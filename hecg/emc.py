@@ -26,8 +26,8 @@ Examples
 from __future__ import annotations
 
 import csv
-from functools import lru_cache
 from dataclasses import asdict, dataclass, field
+from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 from typing import Any

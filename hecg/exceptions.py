@@ -43,9 +43,9 @@ class SessionCorruptError(SessionError):
 class ReplayMismatchError(SessionError):
     """Replay re-executed a step and reached another world state than the log records."""
 
-    def __init__(self, step, expected, got):
+    def __init__(self, step, expected, got, what="state hash"):
         self.step, self.expected, self.got = step, expected, got
-        super().__init__(f"state hash mismatch at step {step}: log {expected[:12]}, replay {got[:12]}")
+        super().__init__(f"{what} mismatch at step {step}: log {expected}, replay {got}")
 
 
 class ExecutorStateError(HECGError):

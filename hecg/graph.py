@@ -263,8 +263,15 @@ class PlanGraph:
     def from_json(cls, d: dict[str, Any]) -> PlanGraph:
         if not isinstance(d, dict) or d.get("format") != GRAPH_FORMAT:
             raise PlanError(f"not a plan graph (expected format {GRAPH_FORMAT!r})")
-        if int(d.get("version", 0)) > GRAPH_VERSION:
-            raise PlanError(f"plan graph version {d['version']} is newer than this hecg reads")
+        version = d.get("version", 0)
+        if not isinstance(version, int) or isinstance(version, bool):
+            raise PlanError(f"plan graph version must be an integer, got {version!r}")
+        if version > GRAPH_VERSION:
+            raise PlanError(f"plan graph version {version} is newer than this hecg reads")
+        for key in ("nodes", "edges"):
+            if not isinstance(d.get(key, []), list) or not all(
+                    isinstance(x, dict) for x in d.get(key, [])):
+                raise PlanError(f"plan graph {key!r} must be a list of objects")
         g = cls(d.get("task", ""), None)
         for nd in d.get("nodes", []):
             g.add_node(Node.from_json(nd))

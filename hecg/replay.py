@@ -118,7 +118,7 @@ class Replayer:
         if check:
             if ev.kind != kind or ev.node != logged.get("node"):
                 raise ReplayMismatchError(idx, f"{kind}@{logged.get('node')}",
-                                          f"{ev.kind}@{ev.node}")
+                                          f"{ev.kind}@{ev.node}", what="step")
             if rec.get("state_hash") and ev.state_hash != rec["state_hash"]:
                 raise ReplayMismatchError(idx, rec["state_hash"], ev.state_hash or "")
         return ev

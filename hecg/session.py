@@ -199,7 +199,11 @@ class SessionWriter:
                      hecg_version=hecg.__version__, session_id=self._session_id,
                      created=_iso(_now()))
         line = _dumps(first)  # fail on a bad value before the file exists
-        self._path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            self._path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise SessionError(f"{self._path.parent}: cannot create the session folder "
+                               f"({e.strerror or 'a file is in the way'})") from None
         try:
             self._file = open(self._path, "x", encoding="utf-8", newline="\n")
         except FileExistsError:

@@ -175,8 +175,6 @@ def test_invalid_graph_lists_problems(work, plan_graph, name, which):
         assert ";" in line  # every problem, on the one line
 
 
-@pytest.mark.xfail(reason="PlanGraph.from_json iterates 'nodes'/'edges' and int()s 'version' "
-                          "unchecked: a non-list or a non-number ends in a traceback")
 @pytest.mark.parametrize("text", [
     '{"format": "hecg-plan-graph", "nodes": 5}',
     '{"format": "hecg-plan-graph", "version": "one"}',
@@ -291,9 +289,6 @@ def test_bad_option_with_default_sessions_folder(work):
     assert sorted(p.name for p in work.iterdir()) == ["sessions"]
 
 
-@pytest.mark.xfail(reason="SessionWriter creates the parent folder outside its error handling: "
-                          "--sessions naming an existing file ends in a FileExistsError "
-                          "traceback")
 @pytest.mark.parametrize("cmd", ["run", "bench"])
 def test_sessions_option_is_a_file(work, cmd):
     (work / "afile").write_text("keep me\n")

@@ -70,6 +70,7 @@ from hecg.grounding import repair_action
 from hecg.policy import Context, TransitionPolicy
 
 LEVEL_OF_KIND = {CORR: "L1", OPT: "L2"}
+PARSE_ERROR_STATUS = "parse_error"
 LOCAL_RULE_ACTIONS = {"reinit_sensors", "recalibrate"}
 
 
@@ -128,6 +129,8 @@ def measure(obs: Observation, o_hat: list[Condition],
     perception mismatch (the action reached another instance) adds 0.5.
     """
     if obs.status == FAULT:
+        return math.inf, None, True
+    if obs.status == "parse_error":
         return math.inf, None, True
     if obs.status in (TIMEOUT, BLOCKED, UNKNOWN_ACTION) or obs.status not in (OK, REFUSED):
         return 1.0, None, True
@@ -221,6 +224,7 @@ class Executor:
         self._last_decided: str | None = None
         self.replans = 0
         self.escalations = 0
+        self.reached_terminal = False           # DONE by executing the terminal node
 
     # -- public API -------------------------------------------------------------------------
     @property
@@ -317,7 +321,10 @@ class Executor:
                 self.graph.replace_node(node)
                 action = repaired
         unobserved = self._unobserved.pop(node.id, False)
-        if unobserved and node.o_hat and all(self.env.holds(c) for c in node.o_hat):
+        if node.parse_error is not None:
+            obs = Observation(action, status=PARSE_ERROR_STATUS, message=node.parse_error,
+                              diff=None)
+        elif unobserved and node.o_hat and all(self.env.holds(c) for c in node.o_hat):
             # the action ran but the sensors could not tell: verify instead of repeating it
             obs = Observation(action, message="expected outcome already holds; not re-executed")
         else:
@@ -346,6 +353,7 @@ class Executor:
         ev = StepEvent(len(self.events), "action", node.id, action.script(), obs.to_json(), e,
                        eps, eps_max, report, injected=obs.injected)
         if node.terminal and not failed:
+            self.reached_terminal = True
             self.state = DONE
             ev.note = "terminal node reached"
             self._last_decided = node.id

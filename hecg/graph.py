@@ -38,6 +38,7 @@ EDGE_KINDS = (MAIN, OPT, CORR, FB)
 ACTION, REPLAN, HUMAN = "action", "replan", "human"
 NODE_KINDS = (ACTION, REPLAN, HUMAN)
 REPLAN_NODE, HUMAN_NODE = "fb.replan", "fb.human"
+PARSE_ERROR = "PARSE_ERROR"  # the action of a node standing for a plan that could not be read
 
 DEFAULT_EPS = 0.1
 DEFAULT_EPS_MAX = 1.0
@@ -76,6 +77,7 @@ class Node:
     origin: str = "plan"
     corrects: str | None = None
     index: int | None = None
+    parse_error: str | None = None
 
     @property
     def objects(self) -> tuple[tuple[str, int], ...]:
@@ -99,6 +101,8 @@ class Node:
             d["corrects"] = self.corrects
         if self.index is not None:
             d["index"] = self.index
+        if self.parse_error is not None:
+            d["parse_error"] = self.parse_error
         return d
 
     @classmethod
@@ -117,6 +121,7 @@ class Node:
                 origin=d.get("origin", "plan"),
                 corrects=d.get("corrects"),
                 index=d.get("index"),
+                parse_error=d.get("parse_error"),
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise PlanError(f"bad node {d!r}: {exc}") from None
@@ -335,7 +340,7 @@ def validate(graph: PlanGraph, vocabulary: dict[str, int] | None = None) -> list
                 problems.append(f"node {n.id!r} has no main successor and is not terminal")
         if n.action is None:
             problems.append(f"action node {n.id!r} has no action")
-        elif vocabulary is not None:
+        elif vocabulary is not None and n.parse_error is None:
             if n.action.name not in vocabulary:
                 problems.append(f"node {n.id!r}: unknown action {n.action.name!r}")
             elif vocabulary[n.action.name] != len(n.action.args):

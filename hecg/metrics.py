@@ -55,6 +55,8 @@ class EpisodeResult:
     unrecoverable : the episode ended with an unrecoverable failure.
     exec_success : the plan ran to its terminal node.
     session : path of the episode's session file, if one was written.
+    transitions : chosen edge kinds (``main, opt, corr, fb``) over the episode's decisions.
+    plan_source : ``gold`` or the recorded plans' model name.
     """
 
     task_id: str
@@ -80,6 +82,8 @@ class EpisodeResult:
     unrecoverable: bool = False
     exec_success: bool = False
     session: str | None = None
+    transitions: dict[str, int] = field(default_factory=dict)
+    plan_source: str = "gold"
 
     # -- derived ------------------------------------------------------------------------------
     @property

@@ -16,7 +16,7 @@ from hecg.envs.base import Action
 from hecg.events import StepEvent
 from hecg.exceptions import ConfigError
 from hecg.executor import AutoHuman, Executor
-from hecg.graph import PlanGraph, check
+from hecg.graph import FB, HUMAN_NODE, PARSE_ERROR, REPLAN_NODE, Node, PlanGraph, check
 from hecg.metrics import EpisodeResult
 from hecg.planners.oracle import OraclePlanner
 from hecg.policy import VARIANTS, TransitionPolicy, Weights
@@ -36,6 +36,9 @@ class EpisodeConfig:
     plans: str = "gold"
     threshold_scale: float = 1.0
     temperature: float = 1.0
+    prompts: str | None = None
+    retrieval: str = "none"
+    experience: str | None = None
 
     def __post_init__(self):
         if self.variant not in VARIANTS:
@@ -46,8 +49,21 @@ class EpisodeConfig:
                 raise ConfigError(f"{name} must be within 0..1, got {rate}")
         if self.threshold_scale <= 0:
             raise ConfigError("threshold scale must be positive")
-        if self.plans != "gold":
-            raise ConfigError(f"unknown plan source {self.plans!r}: only 'gold' is available")
+        if self.plans != "gold" and not Path(self.plans).is_file():
+            raise ConfigError(f"--plans must be 'gold' or a recorded outputs file; "
+                              f"{self.plans!r} is not a file")
+        if self.prompts is not None and not Path(self.prompts).is_file():
+            raise ConfigError(f"--prompts {self.prompts!r} is not a file")
+        if self.retrieval not in RETRIEVALS:
+            raise ConfigError(f"unknown retrieval {self.retrieval!r}; choose from "
+                              f"{', '.join(RETRIEVALS)}")
+
+    @property
+    def plan_source(self) -> str:
+        """``gold``, or the model name of a recorded outputs file."""
+        if self.plans == "gold":
+            return "gold"
+        return Path(self.plans).name.removesuffix(".json").removesuffix("_outputs")
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)
@@ -77,11 +93,38 @@ def make_policy(cfg: EpisodeConfig) -> TransitionPolicy:
                             threshold_scale=cfg.threshold_scale)
 
 
-def build_plan(cfg: EpisodeConfig, env) -> tuple[PlanGraph, OraclePlanner]:
-    program = gold_actions(cfg.task_id)
-    planner = OraclePlanner(program)
-    graph = from_actions(planner.plan(), env, task=f"{cfg.task_id} {env.task_name}")
-    check(graph, env.action_vocabulary())
+RETRIEVALS = ("none", "ccgr", "flat")
+
+
+def build_plan(cfg: EpisodeConfig, env) -> tuple[PlanGraph, Any]:
+    """The plan graph of an episode and the planner that replans it.
+
+    Gold plans come from the dataset's program (the oracle replans over it). Recorded plans
+    come from an LLM's recorded answer (:mod:`hecg.planners.recorded`): the flat variant
+    reads them as strictly as the answer stands, the others repair what they can (L1); an
+    answer that cannot be read at all becomes a single node that reports a
+    ScriptParsingError when executed.
+    """
+    task = f"{cfg.task_id} {env.task_name}"
+    if cfg.plans == "gold":
+        planner = OraclePlanner(gold_actions(cfg.task_id))
+        graph = from_actions(planner.plan(), env, task=task)
+        check(graph, env.action_vocabulary())
+        return graph, planner
+    from hecg.planners.recorded import RecordedPlanner, load_recorded_plan
+
+    plan = load_recorded_plan(cfg.plans, cfg.prompts, cfg.task_id, env,
+                              strict=cfg.variant == "flat")
+    planner = RecordedPlanner(plan)
+    if plan.parse_error is not None or not plan.actions:
+        graph = PlanGraph(task)
+        graph.add_node(Node("n0", Action(PARSE_ERROR), subtask="read the plan", terminal=True,
+                            parse_error=plan.parse_error or "the answer holds no action"))
+        from_actions([], env, graph=graph)
+        graph.add_edge("n0", REPLAN_NODE, FB, "replan")
+        graph.add_edge("n0", HUMAN_NODE, FB, "human")
+        return graph, planner
+    graph = from_actions(plan.actions, env, task=task)
     return graph, planner
 
 
@@ -172,7 +215,11 @@ def episode_result(cfg: EpisodeConfig, ex: Executor, gold: list[Action], wall_s:
     emc_pairs = []
     failures = recovery = 0
     in_recovery = False
+    transitions: dict[str, int] = {}
     for ev in ex.events:
+        if ev.chosen and ev.kind in ("action", "override"):
+            kind = ev.chosen.rsplit(":", 1)[-1].split("/", 1)[0]
+            transitions[kind] = transitions.get(kind, 0) + 1
         if ev.kind == "action" and ev.injected:
             emc_pairs.append((FAULT_TO_ERROR_TYPE[ev.injected].value, ev.report.type))
         if ev.kind == "action" and ev.failed:
@@ -188,7 +235,7 @@ def episode_result(cfg: EpisodeConfig, ex: Executor, gold: list[Action], wall_s:
             in_recovery = False   # back on a nominal node, which succeeded
         if in_recovery:
             recovery += 1
-    exec_success = ex.state == "DONE"
+    exec_success = ex.state == "DONE" and ex.reached_terminal
     return EpisodeResult(
         task_id=cfg.task_id, variant=cfg.variant, seed=cfg.seed, fault_rate=cfg.fault_rate,
         goal=goal.to_json(), state=ex.state, steps=len(ex.events),
@@ -198,4 +245,5 @@ def episode_result(cfg: EpisodeConfig, ex: Executor, gold: list[Action], wall_s:
         escalations=ex.escalations, recovery_steps=recovery,
         llm_calls=sum(len(ev.llm_calls) for ev in ex.events), emc_pairs=emc_pairs,
         wall_s=wall_s, unrecoverable=not goal.success and ex.state == "FAILED",
-        exec_success=exec_success, session=session)
+        exec_success=exec_success, session=session, transitions=transitions,
+        plan_source=cfg.plan_source)

@@ -40,7 +40,7 @@ from collections.abc import Callable
 from dataclasses import replace
 from typing import Any, Protocol
 
-from hecg.build import from_actions
+from hecg.build import from_actions, make_node
 from hecg.emc import ErrorMatrix, ErrorReport
 from hecg.envs.base import (
     BLOCKED,
@@ -68,6 +68,7 @@ from hecg.exceptions import ExecutorStateError
 from hecg.graph import CORR, FB, HUMAN, HUMAN_NODE, MAIN, OPT, REPLAN, REPLAN_NODE, PlanGraph
 from hecg.grounding import repair_action
 from hecg.policy import Context, TransitionPolicy
+from hecg.repair import repair_actions
 
 LEVEL_OF_KIND = {CORR: "L1", OPT: "L2"}
 PARSE_ERROR_STATUS = "parse_error"
@@ -218,6 +219,8 @@ class Executor:
         self._via: dict[str, str] = {}          # node -> recovery edge last taken from it
         self._pending_rule: dict[str, str] = {}
         self._unobserved: dict[str, bool] = {}
+        self._repairs: dict[str, set] = {}
+        self._class_of: dict[int, str] | None = None
         self._fallback_from: str | None = None
         self._hint: str | None = None
         self._escalation: Escalation | None = None
@@ -352,6 +355,9 @@ class Executor:
                 self.rejected.add(action.script())
         ev = StepEvent(len(self.events), "action", node.id, action.script(), obs.to_json(), e,
                        eps, eps_max, report, injected=obs.injected)
+        if failed and report.handler == "repair_precondition" and obs.missing_preconditions:
+            added = self._add_repair(node, obs.missing_preconditions)
+            ev.new_nodes = added
         if node.terminal and not failed:
             self.reached_terminal = True
             self.state = DONE
@@ -486,6 +492,29 @@ class Executor:
             self._via[src] = edge.key
             self._fallback_from = src
         self.current = edge.target
+
+    def _add_repair(self, node, missing: list[str]) -> list[str]:
+        """Insert the steps that establish ``missing`` preconditions in front of ``node``."""
+        if self._class_of is None:
+            self._class_of = {o.id: o.class_name for o in self.env.objects()}
+        actions = repair_actions(missing, self._class_of.get)
+        key = tuple(a.script() for a in actions)
+        done = self._repairs.setdefault(node.id, set())
+        if not actions or key in done:
+            return []
+        done.add(key)
+        prefix = f"{node.id}.repair{len(done)}."
+        ids = [f"{prefix}{j}" for j in range(len(actions))]
+        for j, act in enumerate(actions):
+            c = make_node(ids[j], act, self.env, origin="correction", eps=node.eps,
+                          eps_max=node.eps_max, corrects=node.id)
+            self.graph.add_node(c)
+            self.graph.add_edge(ids[j], ids[j + 1] if j + 1 < len(ids) else node.id, MAIN)
+            self.graph.add_edge(ids[j], ids[j], CORR, "retry")
+            self.graph.add_edge(ids[j], REPLAN_NODE, FB, "replan")
+            self.graph.add_edge(ids[j], HUMAN_NODE, FB, "human")
+        self.graph.add_edge(node.id, ids[0], CORR, "repair_precondition")
+        return ids
 
     def _substitute(self, start: str, mapping: dict[int, int]) -> None:
         """After switching to another object instance, the rest of the plan uses it."""

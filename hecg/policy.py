@@ -36,7 +36,7 @@ from hecg.graph import CORR, FB, MAIN, OPT, Edge, Node
 # Execution cost C of an edge by handler (main edges: one nominal step).
 HANDLER_COST = {
     "": 0.1, "retry": 0.2, "wait_retry": 0.25, "reinit_sensors": 0.2, "recalibrate": 0.3,
-    "reposition": 0.4, "refind": 0.4, "reroute": 0.6, "alternative": 0.7, "repair_name": 0.2,
+    "reposition": 0.4, "refind": 0.4, "repair_precondition": 0.4, "reroute": 0.6, "alternative": 0.7, "repair_name": 0.2,
     "replan": 1.5, "human": 3.0,
 }
 # Handlers that a retry edge carries out (local rules applied before re-executing).

@@ -25,7 +25,7 @@ EMC = ErrorMatrix.default()
     (Observation(GRAB, status=REFUSED, sim_error="affordance"), None, True,
      ("ActionExecutionError.unrecoverable", "L3", "replan")),
     (Observation(GRAB, status=REFUSED, sim_error="missing_step"), None, True,
-     ("ActionExecutionError.recoverable", "L1", "reposition")),
+     ("ActionExecutionError.recoverable", "L1", "repair_precondition")),
     (Observation(GRAB), [], True, ("None", "-", "-")),
 ])
 def test_signatures_classify_from_observations(obs, unmet, sensors, expected):

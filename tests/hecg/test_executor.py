@@ -139,3 +139,32 @@ def test_action_name_mismatch_is_repaired_at_l1():
     assert third.report.type == "ActionNameMismatch"
     fourth = ex.step()
     assert fourth.action == "[FIND] <washing_machine> (1001)" and not fourth.failed
+
+
+def test_missing_step_is_repaired_from_the_refused_preconditions():
+    from hecg.build import from_actions
+    from hecg.envs.base import Action
+
+    cfg = EpisodeConfig(TASK, "full", 0)
+    env = make_env(cfg)
+    gold = build_plan(cfg, env)[1].program
+    # leave out the walk / find before the first grab: the simulator refuses it
+    plan = [a for a in gold if a.name not in ("WALK", "FIND")]
+    ex = Executor(from_actions(plan, env, task=TASK), env, make_policy(cfg))
+    ex.run()
+    repairs = [ev for ev in ex.events if ev.new_nodes and ev.kind == "action"]
+    assert repairs, "expected a missing-step repair"
+    first = repairs[0]
+    assert first.report.handler == "repair_precondition"
+    assert first.chosen.endswith("corr/repair_precondition")
+    assert ex.graph.node(first.new_nodes[0]).action.name in ("WALK", "OPEN", "STANDUP")
+    assert ex.goal_report().success
+
+
+def test_repair_actions_from_condition_text():
+    from hecg.repair import repair_actions
+
+    names = {1001: "washing_machine", 1002: "soap"}.get
+    acts = repair_actions(["OPEN(1001)", "CLOSE(65, 1001)", "HOLDS_RH(65, 1002)"], names)
+    assert [a.name for a in acts] == ["WALK", "OPEN", "GRAB"]
+    assert repair_actions(["CLOSE(65, 424242)"], names) == []

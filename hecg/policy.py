@@ -170,14 +170,24 @@ FIXED_PRIORITY = {"main": 0, "corr": 1, "opt": 2, "fb": 3}
 
 
 def guard(kind: str, e: float, eps: float, eps_max: float) -> tuple[bool, str]:
-    """Whether an edge kind is admissible at error ``e`` (see the module table)."""
+    """Whether an edge kind is admissible at error ``e``, and the guard that decided it.
+
+    The reason is a short formula over ``e``, ``eps`` and ``eps_max`` (their values are in the
+    step's event).
+
+    >>> guard("corr", 0.5, 0.1, 1.0)
+    (True, 'eps < e <= eps_max')
+    >>> guard("main", 0.5, 0.1, 1.0)
+    (False, 'e > eps')
+    """
     if kind == MAIN:
-        return e <= eps, f"e={_f(e)} {'<=' if e <= eps else '>'} eps={_f(eps)}"
+        return (True, "e <= eps") if e <= eps else (False, "e > eps")
     if kind in (CORR, OPT):
-        ok = eps < e <= eps_max
-        return ok, f"eps<e<=eps_max {'holds' if ok else 'fails'} (e={_f(e)}, eps_max={_f(eps_max)})"
+        if e <= eps:
+            return False, "e <= eps"
+        return (True, "eps < e <= eps_max") if e <= eps_max else (False, "e > eps_max")
     if kind == FB:
-        return e > eps, f"e={_f(e)} {'>' if e > eps else '<='} eps={_f(eps)}"
+        return (True, "e > eps") if e > eps else (False, "e <= eps")
     return False, f"unknown kind {kind}"
 
 

@@ -55,9 +55,11 @@ def parse_variants(text: str) -> list[str]:
 
 
 def episode_configs(tasks, variants, seeds, fault_rates, threshold_scales=(1.0,), faults=None,
-                    hardware_rate=0.0) -> list[EpisodeConfig]:
+                    hardware_rate=0.0, plans="gold", prompts=None, retrieval="none",
+                    experience=None) -> list[EpisodeConfig]:
     # a task's episodes stay together: its scene is loaded once per worker
-    return [EpisodeConfig(t, v, s, fr, dict(faults or {}), hardware_rate, "gold", ts)
+    return [EpisodeConfig(t, v, s, fr, dict(faults or {}), hardware_rate, plans, ts,
+                          prompts=prompts, retrieval=retrieval, experience=experience)
             for t in tasks for fr in fault_rates for ts in threshold_scales for v in variants
             for s in seeds]
 
@@ -126,14 +128,17 @@ def aggregate(rows: list[dict]) -> dict[str, Any]:
 def bench(tasks: list[str], variants: list[str], seeds: list[int], fault_rates: list[float],
           threshold_scales: list[float] = (1.0,), faults: dict | None = None,
           hardware_rate: float = 0.0, workers: int = 1, session_dir: Path | None = None,
-          on_result: Callable[[dict], None] | None = None) -> dict[str, Any]:
+          on_result: Callable[[dict], None] | None = None, plans: str = "gold",
+          prompts: str | None = None, retrieval: str = "none",
+          experience: str | None = None) -> dict[str, Any]:
     configs = episode_configs(tasks, variants, seeds, fault_rates, threshold_scales, faults,
-                              hardware_rate)
+                              hardware_rate, plans, prompts, retrieval, experience)
     rows = run_jobs(configs, session_dir, workers, on_result)
     out = aggregate(rows)
     out["config"] = {"tasks": len(tasks), "variants": variants, "seeds": seeds,
                      "fault_rates": fault_rates, "threshold_scales": list(threshold_scales),
                      "faults": faults or {}, "hardware_rate": hardware_rate,
+                     "plans": plans, "prompts": prompts, "retrieval": retrieval,
                      "episodes": len(rows), "sessions": str(session_dir) if session_dir else None}
     out["episodes"] = rows
     return out

@@ -74,7 +74,12 @@ def _faults(text: str) -> dict[str, float]:
 
 
 def _episode_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--plans", default="gold", help="plan source: gold (the dataset's programs)")
+    p.add_argument("--plans", default="gold", metavar="gold|PATH",
+                   help="plan source: gold (the dataset's programs) or a file of recorded LLM "
+                        "answers in EAI's format (<model>_outputs.json)")
+    p.add_argument("--prompts", default=None, metavar="PATH",
+                   help="the prompts of the recorded answers (helm_prompts.json; default: "
+                        "beside the answers' folder)")
     p.add_argument("--fault-rate", type=_rate, default=0.0, metavar="R",
                    help="fault probability per step, spread over the recoverable kinds")
     p.add_argument("--faults", type=_faults, default={}, metavar="KIND=RATE,...",
@@ -124,6 +129,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="session folder (default sessions/bench-<timestamp>/)")
     b.add_argument("--no-sessions", action="store_true", help="record no sessions")
     b.add_argument("--json", type=Path, default=None, help="write the results here")
+    b.add_argument("--plots", type=Path, default=None, metavar="DIR",
+                   help="write the figures (PNG) into this folder; needs matplotlib")
+    b.add_argument("--tables", action=argparse.BooleanOptionalAction, default=True,
+                   help="print the paper-shaped tables after the summary (default: on)")
 
     t = sub.add_parser("tasks", help="list task ids and names")
     t.add_argument("search", nargs="?", default="", help="filter by id or name")

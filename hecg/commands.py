@@ -106,7 +106,8 @@ def cmd_run(args) -> int:
     from hecg.session import SessionWriter, new_session_path
 
     cfg = EpisodeConfig(args.task, args.variant, args.seed, args.fault_rate, args.faults,
-                        args.hardware_rate, args.plans, args.threshold_scale)
+                        args.hardware_rate, args.plans, args.threshold_scale,
+                        prompts=args.prompts)
     _check_task(args.task)
     human = terminal_human if sys.stdin.isatty() else AutoHuman()
     ep = start_episode(cfg, args.sessions, record=args.graph is None and not args.no_session,
@@ -198,6 +199,17 @@ def cmd_bench(args) -> int:
         raise ConfigError(f"folder of --json does not exist: {args.json.parent}")
     if args.json is not None and args.json.is_dir():
         raise ConfigError(f"--json {args.json} is a folder; give a file name")
+    plots = getattr(args, "plots", None)
+    if plots is not None:
+        if plots.exists() and not plots.is_dir():
+            raise ConfigError(f"--plots {plots} is a file, not a folder")
+        above = next((p for p in plots.absolute().parents if p.exists()), None)
+        if above is not None and not above.is_dir():
+            raise ConfigError(f"--plots {plots}: {above} is a file, not a folder")
+        import importlib.util
+
+        if importlib.util.find_spec("matplotlib") is None:
+            raise ConfigError("--plots needs matplotlib (pip install 'hecg-workbench[notebook]')")
     with Progress(TextColumn("bench"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
                   console=err, transient=False) as prog:
         bar = prog.add_task("episodes", total=n)
@@ -214,12 +226,28 @@ def cmd_bench(args) -> int:
         for v, summ in per_variant.items():
             t.add_row(v, *[fmt(summ.get(c)) for c in cols])
         out.print(t)
+    if getattr(args, "tables", True):
+        from hecg.report import paper_tables, print_reports
+
+        print_reports(paper_tables(result["episodes"]), out)
     if args.json is not None:
         try:
             args.json.write_text(json.dumps(result, indent=1, default=str))
         except OSError as exc:
             raise ConfigError(f"cannot write {args.json}: {exc.strerror}") from None
         out.print(f"results: {args.json}")
+    if plots is not None:
+        from hecg.plots import write_plots
+
+        skipped: list[str] = []
+        try:
+            written = write_plots(result, plots, on_skip=skipped.append)
+        except OSError as exc:
+            raise ConfigError(f"cannot write the plots into {plots}: {exc.strerror}") from None
+        for path in written:
+            out.print(f"plot: {path}")
+        for note in skipped:
+            out.print(f"plot skipped: {note}")
     if session_dir:
         out.print(f"sessions: {session_dir}")
     return 0

@@ -25,6 +25,7 @@ experience retrieval can inform them; ``Phi`` from an LLM scorer when one is con
 from __future__ import annotations
 
 import math
+import random
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any, Protocol
@@ -224,12 +225,15 @@ class TransitionPolicy:
         edge priority (corr before opt before fb, the EMC's handler first) under the same
         guards; ``flat`` admits main edges only.
     threshold_scale : multiplies every node's ``eps`` and ``eps_max`` (sensitivity sweep).
+    sample : draw the edge from the softmax (seeded ``rng``) instead of taking its argmax;
+        for exploration when experience is being collected.
     phi : an LLM scorer returning ``{edge key: Phi}``; without one Phi = 0.
     """
 
     def __init__(self, variant: str = "full", weights: Weights | None = None,
                  value: ValueModel | None = None, risk: RiskModel | None = None,
-                 phi: PhiScorer | None = None, threshold_scale: float = 1.0):
+                 phi: PhiScorer | None = None, threshold_scale: float = 1.0,
+                 sample: bool = False, rng: random.Random | None = None):
         if variant not in VARIANTS:
             raise ConfigError(f"unknown variant {variant!r}; choose from {', '.join(VARIANTS)}")
         if threshold_scale <= 0:
@@ -247,6 +251,8 @@ class TransitionPolicy:
         self.risk = risk or FailureRisk()
         self.phi = None if variant in ("no_llm", "flat", "no_transition") else phi
         self.threshold_scale = threshold_scale
+        self.sample = sample
+        self.rng = rng or random.Random(0)
 
     def thresholds(self, node: Node) -> tuple[float, float]:
         return node.eps * self.threshold_scale, node.eps_max * self.threshold_scale
@@ -285,6 +291,10 @@ class TransitionPolicy:
         probs = softmax([s.logit for s in scores], w.temperature)
         for s, p in zip(scores, probs, strict=True):
             s.p = p
+        if self.sample:
+            cands = [s for s, _ in admissible]
+            pick = self.rng.choices(cands, weights=[s.p for s in cands])[0]
+            return Decision(scores, pick.key, "sampled from the softmax policy")
         best = max((s for s, _ in admissible), key=lambda s: (s.p, -FIXED_PRIORITY[s.kind]))
         return Decision(scores, best.key, "argmax of the softmax policy")
 

@@ -39,6 +39,7 @@ class EpisodeConfig:
     prompts: str | None = None
     retrieval: str = "none"
     experience: str | None = None
+    sample_policy: bool = False
 
     def __post_init__(self):
         if self.variant not in VARIANTS:
@@ -89,8 +90,11 @@ def gold_actions(task_id: str) -> list[Action]:
 
 
 def make_policy(cfg: EpisodeConfig) -> TransitionPolicy:
+    import random
+
     return TransitionPolicy(cfg.variant, Weights(temperature=cfg.temperature),
-                            threshold_scale=cfg.threshold_scale)
+                            threshold_scale=cfg.threshold_scale, sample=cfg.sample_policy,
+                            rng=random.Random(f"policy:{cfg.seed}:{cfg.task_id}"))
 
 
 RETRIEVALS = ("none", "ccgr", "flat")

@@ -141,3 +141,18 @@ def test_phi_enters_the_logit():
     d = pol.decide(_ctx(rep), _edges())
     assert d.chosen == "n>n.alt:opt/alternative" and d.score(d.chosen).Phi == 5.0
     assert TransitionPolicy("no_llm", phi=pol.phi).decide(_ctx(rep), _edges()).chosen != d.chosen
+
+
+def test_sampling_follows_the_softmax_and_is_seeded():
+    import random
+
+    rep = EMC.classify(Observation(GRAB, status=TIMEOUT), 1.0)
+    picks = [TransitionPolicy("full", sample=True, rng=random.Random(s)).decide(
+        _ctx(rep), _edges()).chosen for s in range(300)]
+    top = TransitionPolicy("full").decide(_ctx(rep), _edges())
+    share = picks.count(top.chosen) / len(picks)
+    assert abs(share - top.score(top.chosen).p) < 0.08
+    assert len(set(picks)) > 1
+    again = [TransitionPolicy("full", sample=True, rng=random.Random(s)).decide(
+        _ctx(rep), _edges()).chosen for s in range(300)]
+    assert picks == again

@@ -143,7 +143,6 @@ def test_action_name_mismatch_is_repaired_at_l1():
 
 def test_missing_step_is_repaired_from_the_refused_preconditions():
     from hecg.build import from_actions
-    from hecg.envs.base import Action
 
     cfg = EpisodeConfig(TASK, "full", 0)
     env = make_env(cfg)

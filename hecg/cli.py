@@ -86,6 +86,11 @@ def _episode_options(p: argparse.ArgumentParser) -> None:
                    help="fault rates kind by kind (overrides --fault-rate)")
     p.add_argument("--hardware-rate", type=_rate, default=0.0, metavar="R",
                    help="hardware fault probability per step (needs a human; default 0)")
+    p.add_argument("--retrieval", choices=("none", "ccgr", "flat"), default="none",
+                   help="experience retrieval at decision points (CCGR, or the flat baseline)")
+    p.add_argument("--experience", default=None, metavar="PATH",
+                   help="experience graph file read by retrieval (and added to by `hecg run "
+                        "--learn`)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -106,6 +111,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--sessions", type=Path, default=None, help="session folder (default sessions/)")
     r.add_argument("--no-session", action="store_true", help="do not record a session")
     r.add_argument("--quiet", "-q", action="store_true", help="print only the summary")
+    r.add_argument("--learn", action="store_true",
+                   help="add this episode to the --experience graph file afterwards")
 
     rp = sub.add_parser("replay", help="replay a recorded session headless")
     rp.add_argument("session", type=Path)
@@ -134,6 +141,12 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--tables", action=argparse.BooleanOptionalAction, default=True,
                    help="print the paper-shaped tables after the summary (default: on)")
 
+    bc = sub.add_parser("bench-ccgr", help="retrieval latency of CCGR against a brute-force "
+                                           "scan on a large experience graph")
+    bc.add_argument("--nodes", type=int, default=100000)
+    bc.add_argument("--queries", type=int, default=200)
+    bc.add_argument("--json", type=Path, default=None)
+
     t = sub.add_parser("tasks", help="list task ids and names")
     t.add_argument("search", nargs="?", default="", help="filter by id or name")
 
@@ -155,7 +168,7 @@ def main(argv: list[str] | None = None) -> int:
     from hecg import commands
 
     try:
-        return getattr(commands, f"cmd_{args.command}")(args)
+        return getattr(commands, f"cmd_{args.command.replace('-', '_')}")(args)
     except HECGError as exc:
         sys.stderr.write(f"hecg: error: {exc}\n")
         return exc.exit_code

@@ -107,7 +107,10 @@ def cmd_run(args) -> int:
 
     cfg = EpisodeConfig(args.task, args.variant, args.seed, args.fault_rate, args.faults,
                         args.hardware_rate, args.plans, args.threshold_scale,
-                        prompts=args.prompts)
+                        prompts=args.prompts, retrieval=args.retrieval,
+                        experience=args.experience)
+    if args.learn and not args.experience:
+        raise ConfigError("--learn needs --experience PATH (the file to add the episode to)")
     _check_task(args.task)
     human = terminal_human if sys.stdin.isatty() else AutoHuman()
     ep = start_episode(cfg, args.sessions, record=args.graph is None and not args.no_session,
@@ -142,6 +145,14 @@ def cmd_run(args) -> int:
         raise
     res = ep.close()
     print_result(res)
+    if args.learn:
+        from hecg.ccgr import ExperienceGraph
+
+        path = Path(args.experience)
+        xg = ExperienceGraph.load(path) if path.exists() else ExperienceGraph()
+        xg.add_executor(ex)
+        xg.save(path)
+        out.print(f"  experience: {path} ({len(xg.cases)} failure cases)")
     return 0 if res.goal["success"] else 1
 
 
@@ -251,6 +262,15 @@ def cmd_bench(args) -> int:
     if session_dir:
         out.print(f"sessions: {session_dir}")
     return 0
+
+
+def cmd_bench_ccgr(args) -> int:
+    from hecg.ccgr_bench import main as bench_main
+
+    argv = ["--nodes", str(args.nodes), "--queries", str(args.queries)]
+    if args.json is not None:
+        argv += ["--json", str(args.json)]
+    return bench_main(argv)
 
 
 def cmd_tasks(args) -> int:

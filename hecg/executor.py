@@ -541,9 +541,12 @@ class Executor:
         return (node.index or 0) / n
 
     def _retrieval_context(self, node, report: ErrorReport) -> dict[str, Any]:
+        prev = next((ev for ev in reversed(self.events) if ev.kind == "action"), None)
         return {"task": self.graph.task, "node": node.id, "action": node.action.script(),
                 "objects": [c for c, _ in node.objects], "error": report.type,
-                "history": self.failure_history[-5:]}
+                "history": self.failure_history[-5:], "step": len(self.events),
+                "prev_action": prev.action if prev else None,
+                "prev_error": (prev.report.type if prev.failed else "None") if prev else None}
 
     def _escalation_reason(self, report: ErrorReport, failed: str | None) -> str:
         if report.type == "HardwareFault":

@@ -42,6 +42,30 @@ class RecordedPlanner:
         return plan, []
 
 
+class RecordedRetriever:
+    """Serves the subgraphs a session's failure steps retrieved, in order (no experience file
+    needed, and a later change to it cannot change the replay)."""
+
+    def __init__(self, steps: list[dict[str, Any]]):
+        self.results = [s["event"].get("retrieved") or [] for s in steps
+                        if s["event"].get("kind") == "action" and _failed(s["event"])]
+        self.i = 0
+
+    def retrieve(self, context, k):
+        if self.i >= len(self.results):
+            raise SessionError("replay needs a retrieval the log does not hold")
+        r = self.results[self.i]
+        self.i += 1
+        return r
+
+
+def _failed(ev: dict[str, Any]) -> bool:
+    e, eps = ev.get("e", 0.0), ev.get("eps", 0.0)
+    e = float(e) if isinstance(e, str) else e
+    eps = float(eps) if isinstance(eps, str) else eps
+    return e > eps
+
+
 class RecordedHuman:
     """Answers escalations with the answers a session recorded, in order."""
 
@@ -86,8 +110,9 @@ class Replayer:
         except (KeyError, TypeError, HECGError) as exc:
             raise SessionCorruptError(f"{s.path}: unreadable escalation answer ({exc})") from None
         env = make_env(cfg)
+        retriever = RecordedRetriever(s.steps) if cfg.retrieval != "none" else None
         ex = Executor(graph, env, make_policy(cfg), planner=RecordedPlanner(s.steps),
-                      human=human, observers=observers, hash_states=True)
+                      human=human, observers=observers, hash_states=True, retriever=retriever)
         return cls(s, ex)
 
     def events(self, check: bool = True, upto: int | None = None) -> Iterator[StepEvent]:

@@ -90,11 +90,25 @@ def gold_actions(task_id: str) -> list[Action]:
 
 
 def make_policy(cfg: EpisodeConfig) -> TransitionPolicy:
+    """The variant's policy; with retrieval, Q and R also use the retrieved experience."""
     import random
 
-    return TransitionPolicy(cfg.variant, Weights(temperature=cfg.temperature),
-                            threshold_scale=cfg.threshold_scale, sample=cfg.sample_policy,
+    value = risk = None
+    if cfg.retrieval != "none":
+        from hecg.ccgr import ExperienceRisk, ExperienceValue
+
+        value, risk = ExperienceValue(), ExperienceRisk()
+    return TransitionPolicy(cfg.variant, Weights(temperature=cfg.temperature), value=value,
+                            risk=risk, threshold_scale=cfg.threshold_scale,
+                            sample=cfg.sample_policy,
                             rng=random.Random(f"policy:{cfg.seed}:{cfg.task_id}"))
+
+
+def make_retriever(cfg: EpisodeConfig):
+    """``(retriever, experience graph)`` for ``cfg.retrieval`` (``(None, None)`` for none)."""
+    from hecg.ccgr import make_retriever as _make
+
+    return _make(cfg.retrieval, cfg.experience)
 
 
 RETRIEVALS = ("none", "ccgr", "flat")
@@ -158,10 +172,12 @@ class Episode:
     cfg: EpisodeConfig
     executor: Executor
     writer: SessionWriter | None
-    gold: list[Action]
+    gold: list[Action] | None
     t0: float
 
     def result(self) -> EpisodeResult:
+        if self.gold is None:
+            self.gold = gold_actions(self.cfg.task_id)
         return episode_result(self.cfg, self.executor, self.gold, time.perf_counter() - self.t0,
                               str(self.writer.path) if self.writer else None)
 
@@ -188,8 +204,13 @@ def start_episode(cfg: EpisodeConfig, session_dir: str | Path | None = None, rec
         obs.insert(0, SessionRecorder(writer))
     if human is None and auto_human:
         human = AutoHuman()
-    ex = Executor(graph, env, make_policy(cfg), planner=planner, observers=obs, human=human)
-    return Episode(cfg, ex, writer, planner.program, t0)
+    retriever, _ = make_retriever(cfg) if cfg.retrieval != "none" else (None, None)
+    ex = Executor(graph, env, make_policy(cfg), planner=planner, observers=obs, human=human,
+                  retriever=retriever)
+    # the reference program for the metrics (AA, efficiency); recorded plans are scored
+    # against it afterwards and never see it
+    gold = planner.program if cfg.plans == "gold" else None
+    return Episode(cfg, ex, writer, gold, t0)
 
 
 def run_episode(cfg: EpisodeConfig, session_dir: str | Path | None = None,

@@ -392,3 +392,25 @@ def test_fork_out_of_range(tmp_path, recorded, step):
         fork(path, k, tmp_path / "forks")
     assert not (tmp_path / "forks").exists() or not any((tmp_path / "forks").iterdir())
     assert path.read_bytes() == data
+
+
+def test_replay_serves_the_logged_retrievals(tmp_path):
+    """A session recorded with CCGR replays from its log alone, whatever the experience file
+    holds afterwards."""
+    from hecg.ccgr import ExperienceGraph
+    from hecg.replay import check_session
+    from hecg.runner import EpisodeConfig, run_episode, start_episode
+
+    xp = tmp_path / "xp.json"
+    xg = ExperienceGraph()
+    for seed in (2, 3):
+        ep = start_episode(EpisodeConfig("27_2", "full", seed, faults={"timeout": 0.4}),
+                           record=False)
+        ep.executor.run()
+        xg.add_executor(ep.executor)
+    xg.save(xp)
+    cfg = EpisodeConfig("27_2", "full", 4, faults={"timeout": 0.4}, retrieval="ccgr",
+                        experience=str(xp))
+    res = run_episode(cfg, session_dir=tmp_path / "s")
+    xp.unlink()  # the experience is gone: replay must not need it
+    assert check_session(res.session) == res.steps

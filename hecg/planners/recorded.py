@@ -1,0 +1,698 @@
+"""Plans from recorded LLM answers (EAI's action-sequencing outputs), and a replanner over them.
+
+An EAI answer names objects, not ids (``{"WALK": ["washing_machine"], ...}``). The prompt the
+model answered listed the task's relevant objects with their ids; :func:`load_recorded_plan`
+grounds every name through that list first, then through the scene.
+
+Two readings, chosen by the runner:
+
+- ``strict=True`` (the flat variant, what EAI scores): the answer must be valid JSON; a name
+  must be one of the prompt's objects, spelled exactly; an unknown name is kept with id
+  ``-1``, an action name outside the vocabulary and a wrong argument count are kept as they
+  are, so the environment refuses them (``unknown_action``), as EAI counts a hallucination.
+- ``strict=False`` (HECG): broken JSON is repaired where that is sound, action names are
+  corrected, argument counts fixed where the intent is clear, and object names grounded
+  loosely (spelling, plural, the simulator's name equivalences, the scene); each repair is
+  noted. What still cannot be grounded stays for the executor's L1 ``repair_name``.
+
+Several instances of a class (two lights, two pairs of trousers) are told apart by simple
+rules: instances the prompt lists come first; a step that changes an object (``GRAB``,
+``SWITCHON``, ``PUTIN``, ...) goes to an instance that step has not been applied to yet, the
+one in focus if possible, else the nearest (same room as the previous object); a walk, find
+or look goes to the instance the next such step will use.
+
+:class:`RecordedPlanner` replans (L3) without a language model and without the gold program:
+the rest of the recorded plan from the failed node, less the rejected actions and the
+actions that cannot run, with the preconditions the failure history shows missing put first.
+
+Examples
+--------
+>>> from hecg.envs.virtualhome import VirtualHomeEnv
+>>> env = VirtualHomeEnv("27_2")
+>>> plan = plan_from_answer('{"WALK": ["washing_machine"], "SWITCHON": ["washing_machine"]}',
+...                         env, strict=True)
+>>> [a.script() for a in plan.actions]
+['[WALK] <washing_machine> (1001)', '[SWITCHON] <washing_machine> (1001)']
+"""
+
+from __future__ import annotations
+
+import difflib
+import re
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+from hecg.build import MOTION, PERCEPTION, _near_object
+from hecg.envs.base import Action, Condition, Environment, SceneObject
+from hecg.events import LLMExchange
+from hecg.grounding import correct_action_name
+from hecg.planners.eai_format import (
+    PromptInfo,
+    load_outputs,
+    load_prompts,
+    model_name,
+    parse_answer,
+)
+
+UNKNOWN_ID = -1
+"""The id of an object name that could not be grounded (the environment refuses it)."""
+
+CHARACTER_ID = 65
+
+# Relation and state names that models write as action keys -> the action that makes them hold.
+RELATION_ACTIONS = {
+    "NEAR": "WALK", "CLOSE_TO": "WALK", "GOTO": "WALK", "FACING": "TURNTO", "FACE": "TURNTO",
+    "HOLD": "GRAB", "HOLDS": "GRAB", "HOLDS_RH": "GRAB", "HOLDS_LH": "GRAB", "GET": "GRAB",
+    "PLUG": "PLUGIN", "PLUG_IN": "PLUGIN", "PLUGON": "PLUGIN", "PLUGGED_IN": "PLUGIN",
+    "UNPLUG": "PLUGOUT", "PLUG_OUT": "PLUGOUT", "PLUGGED_OUT": "PLUGOUT",
+    "SITTING": "SIT", "LYING": "LIE", "TURN_ON": "SWITCHON", "TURN_OFF": "SWITCHOFF",
+}
+
+# Object properties each argument of an action needs (EAI's action definitions, any of).
+ARG_PROPERTIES: dict[str, tuple[tuple[str, ...], ...]] = {
+    "CLOSE": (("CAN_OPEN",),), "OPEN": (("CAN_OPEN",),), "DRINK": (("DRINKABLE", "RECIPIENT"),),
+    "GRAB": (("GRABBABLE",),), "PUTBACK": (("GRABBABLE",), ()),
+    "PUTIN": (("GRABBABLE",), ("CAN_OPEN", "CONTAINERS", "RECIPIENT")),
+    "SIT": (("SITTABLE",),), "SWITCHOFF": (("HAS_SWITCH",),), "SWITCHON": (("HAS_SWITCH",),),
+    "PUTON": (("CLOTHES",),), "PUTOFF": (("CLOTHES",),), "GREET": (("PERSON",),),
+    "READ": (("READABLE",),), "LIE": (("LIEABLE",),),
+    "POUR": (("POURABLE", "DRINKABLE"), ("RECIPIENT",)), "PUSH": (("MOVABLE",),),
+    "PULL": (("MOVABLE",),), "MOVE": (("MOVABLE",),), "SQUEEZE": (("CLOTHES",),),
+    "PLUGIN": (("HAS_PLUG",),), "PLUGOUT": (("HAS_PLUG",),), "CUT": (("EATABLE", "CUTABLE"),),
+    "EAT": (("EATABLE",),), "TYPE": (("HAS_SWITCH",),),
+}
+
+# Steps that change the object they act on: a repeated one goes to another instance.
+CHANGING = frozenset({"GRAB", "PUTBACK", "PUTIN", "PUTOBJBACK", "POUR", "OPEN", "CLOSE",
+                      "SWITCHON", "SWITCHOFF", "PLUGIN", "PLUGOUT", "PUTON", "PUTOFF", "WASH",
+                      "RINSE", "SCRUB", "WIPE", "CUT", "EAT", "DRINK"})
+LOOKING = MOTION | PERCEPTION
+PUTS = frozenset({"PUTBACK", "PUTIN", "POUR"})
+
+
+@dataclass
+class RecordedPlan:
+    """A recorded answer read and grounded for one task.
+
+    Attributes
+    ----------
+    actions : the plan, grounded (ids ``-1`` where a name could not be grounded).
+    parse_error : why the answer could not be read (``None`` when it could).
+    notes : what was repaired or grounded beyond an exact prompt name, for the log.
+    raw : the answer as recorded.
+    model : the model that gave it (from the outputs file name).
+    """
+
+    actions: list[Action] = field(default_factory=list)
+    parse_error: str | None = None
+    notes: list[str] = field(default_factory=list)
+    raw: str = ""
+    model: str = ""
+
+
+# Files, read once per process
+###############################################################################
+
+
+@lru_cache(maxsize=32)
+def _outputs(path: str) -> dict[str, str]:
+    return load_outputs(path)
+
+
+@lru_cache(maxsize=8)
+def _prompts(path: str) -> dict[str, PromptInfo]:
+    return load_prompts(path)
+
+
+def default_prompts_path(outputs_path: str | Path) -> Path | None:
+    """``helm_prompts.json`` beside the outputs folder (the dataset's layout), if there is one.
+
+    Examples
+    --------
+    >>> default_prompts_path("/nowhere/outputs/m_outputs.json") is None
+    True
+    """
+    p = Path(outputs_path).resolve().parent.parent / "helm_prompts.json"
+    return p if p.is_file() else None
+
+
+def load_recorded_plan(outputs_path: str | Path, prompts_path: str | Path | None, task_id: str,
+                       env: Environment, strict: bool) -> RecordedPlan:
+    """Read and ground a model's recorded answer for one task.
+
+    Parameters
+    ----------
+    outputs_path : a ``<model>_outputs.json`` file.
+    prompts_path : the prompts file (object names -> ids); ``None``: ``helm_prompts.json``
+        beside the outputs folder if it is there, else ground on the scene alone.
+    task_id : the task.
+    env : the task's environment (for the scene, rooms and the action vocabulary).
+    strict : read and ground as EAI scores (see the module notes).
+
+    Returns
+    -------
+    RecordedPlan
+        With ``parse_error`` set when the answer is missing or unreadable.
+
+    Raises
+    ------
+    ConfigError, PlanError
+        A missing or malformed outputs or prompts file.
+    """
+    out_path = str(Path(outputs_path).resolve())
+    answers = _outputs(out_path)
+    model = model_name(outputs_path)
+    raw = answers.get(str(task_id))
+    if raw is None:
+        return RecordedPlan([], f"no recorded answer for task {task_id} in {outputs_path}",
+                            [], "", model)
+    if prompts_path is None:
+        prompts_path = default_prompts_path(outputs_path)
+    prompt = None
+    if prompts_path is not None:
+        prompt = _prompts(str(Path(prompts_path).resolve())).get(str(task_id))
+    plan = plan_from_answer(raw, env, strict=strict, prompt=prompt)
+    plan.model = model
+    return plan
+
+
+def plan_from_answer(raw: str, env: Environment, strict: bool,
+                     prompt: PromptInfo | None = None) -> RecordedPlan:
+    """Read and ground one answer (see :func:`load_recorded_plan`).
+
+    Examples
+    --------
+    >>> from hecg.envs.virtualhome import VirtualHomeEnv
+    >>> env = VirtualHomeEnv("11_1")
+    >>> p = plan_from_answer("{'WALK': ['floor lamp'], 'SWITCHON': []}", env, strict=False)
+    >>> [a.script() for a in p.actions]
+    ['[WALK] <floor_lamp> (1000)', '[SWITCHON] <floor_lamp> (1000)']
+    >>> plan_from_answer("{'WALK': ['floor lamp']}", env, strict=True).parse_error[:14]
+    'not valid JSON'
+    """
+    parsed = parse_answer(raw, strict)
+    notes = [f"answer read with: {r}" for r in parsed.repairs]
+    if parsed.error is not None:
+        return RecordedPlan([], parsed.error, notes, raw)
+    grounder = Grounder(env, prompt, strict)
+    actions = grounder.ground(parsed.steps)
+    return RecordedPlan(actions, None, notes + grounder.notes, raw)
+
+
+# Grounding
+###############################################################################
+
+
+def _norm_name(name: str) -> str:
+    s = name.strip().strip("<>").strip().lower()
+    s = re.sub(r"[\s\-]+", "_", s)
+    return s
+
+
+_ID_HINT = re.compile(r"^(.*?)[\s_]*[(\[#]?\s*(\d+)\s*[)\]]?$")
+
+
+@lru_cache(maxsize=1)
+def _equivalents() -> dict[str, tuple[str, ...]]:
+    """Simulator name equivalences, both ways: name -> names of the same thing."""
+    from virtualhome_eval.simulation.evolving_graph import utils as vh_utils
+
+    out: dict[str, set[str]] = {}
+    for a, bs in vh_utils.load_name_equivalence().items():
+        for b in bs:
+            out.setdefault(a, set()).add(b)
+            out.setdefault(b, set()).add(a)
+    return {k: tuple(sorted(v)) for k, v in out.items()}
+
+
+class Grounder:
+    """Grounds ``(action, object names)`` steps into :class:`Action` s for one task.
+
+    Parameters
+    ----------
+    env : the task's environment.
+    prompt : the prompt the answer was given to (its objects come first); ``None``: the
+        scene's objects only.
+    strict : exact names only, no repair (see the module notes).
+
+    Examples
+    --------
+    >>> from hecg.envs.virtualhome import VirtualHomeEnv
+    >>> g = Grounder(VirtualHomeEnv("11_1"), None, strict=False)
+    >>> [a.script() for a in g.ground([("TURN_ON", ["floor_lamps"])])]
+    ['[SWITCHON] <floor_lamp> (1000)']
+    >>> g.notes
+    ['action TURN_ON -> SWITCHON', "'floor_lamps' -> floor_lamp (plural, from the scene)"]
+    """
+
+    def __init__(self, env: Environment, prompt: PromptInfo | None, strict: bool):
+        self.env = env
+        self.strict = strict
+        self.vocab = env.action_vocabulary()
+        self.notes: list[str] = []
+        self.prompt_ids: dict[str, list[int]] = {}
+        self.props: dict[int, tuple[str, ...]] = {}
+        if prompt is not None:
+            for name, oid, props in prompt.objects:
+                self.prompt_ids.setdefault(name, []).append(oid)
+                self.props[oid] = tuple(props)
+        self._scene: dict[str, list[SceneObject]] | None = None
+        self._rooms: dict[int, int | None] = {}
+
+    # the scene ---------------------------------------------------------------
+
+    def scene(self) -> dict[str, list[SceneObject]]:
+        if self._scene is None:
+            by_class: dict[str, list[SceneObject]] = {}
+            for o in self.env.objects():
+                by_class.setdefault(o.class_name, []).append(o)
+                self.props.setdefault(o.id, tuple(o.properties))
+            for objs in by_class.values():
+                objs.sort(key=lambda o: o.id)
+            self._scene = by_class
+        return self._scene
+
+    def room(self, oid: int) -> int | None:
+        if oid not in self._rooms:
+            r = self.env.room_of(oid) if oid >= 0 else None
+            self._rooms[oid] = None if r is None else r.id
+        return self._rooms[oid]
+
+    def properties(self, oid: int) -> tuple[str, ...]:
+        if oid not in self.props:
+            self.scene()
+        return self.props.get(oid, ())
+
+    # names -> candidate ids ----------------------------------------------------
+
+    def candidates(self, name: str) -> tuple[str, list[int]] | None:
+        """The class name and candidate ids a name stands for (``None``: nothing)."""
+        if name in self.prompt_ids:
+            return name, list(self.prompt_ids[name])
+        if self.strict:
+            if not self.prompt_ids:
+                objs = self.scene().get(name)
+                if objs:
+                    return name, [o.id for o in objs]
+            return None
+        return self._loose(name)
+
+    def _loose(self, name: str) -> tuple[str, list[int]] | None:
+        key = _norm_name(name)
+        hinted = None
+        m = _ID_HINT.match(key)
+        if m and m.group(1):
+            key, hinted = _norm_name(m.group(1)), int(m.group(2))
+        tried = [(key, "spelling")]
+        for suffix in ("es", "s"):
+            if key.endswith(suffix) and len(key) > len(suffix) + 2:
+                tried.append((key[: -len(suffix)], "plural"))
+        for alt in _equivalents().get(key, ()):
+            tried.append((alt, "equivalent name"))
+        scene = self.scene()
+        for source, pool in (("prompt", self.prompt_ids), ("scene", None)):
+            names = list(self.prompt_ids) if pool is not None else list(scene)
+            for k, why in tried:
+                if k in names:
+                    return self._found(name, k, why, source, hinted)
+            close = difflib.get_close_matches(key, names, n=1, cutoff=0.8)
+            if close:
+                return self._found(name, close[0], "spelling", source, hinted)
+            for k, _ in tried:
+                for alt in _equivalents().get(k, ()):
+                    if alt in names:
+                        return self._found(name, alt, "equivalent name", source, hinted)
+        return None
+
+    def _found(self, name: str, cls: str, why: str, source: str, hinted: int | None):
+        ids = list(self.prompt_ids.get(cls, ())) if source == "prompt" else \
+            [o.id for o in self.scene().get(cls, ())]
+        if hinted is not None and hinted in ids:
+            ids = [hinted]
+        if cls != name:
+            where = "" if source == "prompt" else ", from the scene"
+            self.notes.append(f"{name!r} -> {cls} ({why}{where})")
+        elif source == "scene":
+            self.notes.append(f"{name!r} -> {cls} (from the scene, not in the prompt)")
+        return cls, ids
+
+    # steps -----------------------------------------------------------------------
+
+    def _action_name(self, name: str) -> str:
+        if self.strict or name in self.vocab:
+            return name
+        key = re.sub(r"[\s\-]+", "_", name.strip().upper())
+        fixed = RELATION_ACTIONS.get(key)
+        if fixed is None or fixed not in self.vocab:
+            fixed = correct_action_name(name, self.vocab)
+        if fixed is None:
+            return name
+        if fixed != name:
+            self.notes.append(f"action {name} -> {fixed}")
+        return fixed
+
+    def _fits(self, action: str, pos: int, name: str) -> bool:
+        """Whether a named object has the properties argument ``pos`` of ``action`` needs."""
+        needs = ARG_PROPERTIES.get(action, ())
+        want = needs[pos] if pos < len(needs) else ()
+        if not want:
+            return True
+        found = self.candidates(name)
+        if found is None:
+            return False
+        return any(set(want) & set(self.properties(i)) for i in found[1])
+
+    def _arity(self, steps: list[tuple[str, list[str]]]) -> list[tuple[str, list[str]]]:
+        """Argument counts fixed where the intent is clear (lenient reading only)."""
+        out: list[tuple[str, list[str]]] = []
+        recent: list[str] = []
+        for action, args in steps:
+            n = self.vocab.get(action)
+            if n is None or len(args) == n:
+                out.append((action, args))
+                recent += args
+                continue
+            if action == "PUTON" and len(args) == 2 and "PUTBACK" in self.vocab:
+                self.notes.append(f"PUTON {args} -> PUTBACK (two objects: put one on the other)")
+                out.append(("PUTBACK", args))
+                recent += args
+                continue
+            if n == 0:
+                self.notes.append(f"{action}: arguments {args} dropped (it takes none)")
+                out.append((action, []))
+                continue
+            if not args:
+                fill = next((x for x in reversed(recent) if self._fits(action, 0, x)), None)
+                if fill is None and n == 1:
+                    fill = next((name for name in self.prompt_ids
+                                 if ARG_PROPERTIES.get(action) and self._fits(action, 0, name)),
+                                None)
+                if fill is not None and n == 1:
+                    self.notes.append(f"{action}: no object given; {fill} (the last fitting one)")
+                    out.append((action, [fill]))
+                    recent.append(fill)
+                else:
+                    out.append((action, args))
+                continue
+            if n == 1:
+                fitting = [x for x in args if self._fits(action, 0, x)]
+                if ARG_PROPERTIES.get(action) and len(fitting) > 1:
+                    self.notes.append(f"{action} {args}: one step per object")
+                    out += [(action, [x]) for x in fitting]
+                else:
+                    keep = fitting[0] if fitting else args[0]
+                    self.notes.append(f"{action} {args}: kept {keep}")
+                    out.append((action, [keep]))
+                recent += args
+                continue
+            if n == 2 and len(args) > 2 and len(args) % 2 == 0:
+                self.notes.append(f"{action} {args}: one step per pair")
+                out += [(action, args[k:k + 2]) for k in range(0, len(args), 2)]
+            elif n == 2 and len(args) > 2:
+                self.notes.append(f"{action} {args}: each object into {args[-1]}")
+                out += [(action, [x, args[-1]]) for x in args[:-1]]
+            else:
+                out.append((action, args))
+            recent += args
+        return out
+
+    def ground(self, steps: list[tuple[str, list[str]]]) -> list[Action]:
+        """The grounded actions of ``steps`` (in order, one per step)."""
+        if not self.strict:
+            steps = [(self._action_name(a), list(args)) for a, args in steps]
+            steps = self._arity(steps)
+        resolved: list[list[tuple[str, list[int]] | None]] = []
+        for _, args in steps:
+            row = []
+            for name in args:
+                found = self.candidates(name)
+                if found is None and not self.strict:
+                    self.notes.append(f"{name!r}: not grounded (left to the executor)")
+                row.append(found)
+            resolved.append(row)
+        return self._instances(steps, resolved)
+
+    # instances ---------------------------------------------------------------------
+
+    def _order(self, ids: list[int], prev: int) -> list[int]:
+        room = self.room(prev)
+        return sorted(ids, key=lambda i: 0 if room is not None and self.room(i) == room else 1)
+
+    def _pick(self, action: str, pos: int, cls: str, ids: list[int], state) -> int:
+        focus, used, prev = state
+        if len(ids) == 1:
+            return ids[0]
+        cur = focus.get(cls)
+        ordered = self._order(ids, prev)
+        if action in CHANGING and not (action in PUTS and pos == 1):
+            if cur in ids and (action, cur) not in used:
+                return cur
+            fresh = [i for i in ordered if (action, i) not in used]
+            if fresh:
+                return fresh[0]
+        if cur in ids:
+            return cur
+        return ordered[0]
+
+    def _instances(self, steps, resolved) -> list[Action]:
+        focus: dict[str, int] = {}
+        used: set[tuple[str, int]] = set()
+        prev = CHARACTER_ID
+        out: list[Action] = []
+        for k, (action, names) in enumerate(steps):
+            args = []
+            for pos, (name, found) in enumerate(zip(names, resolved[k], strict=True)):
+                if found is None:
+                    args.append((name, UNKNOWN_ID))
+                    continue
+                cls, ids = found
+                if action in LOOKING and len(ids) > 1:
+                    oid = self._look_ahead(steps, resolved, k, cls, ids, (focus, used, prev))
+                else:
+                    oid = self._pick(action, pos, cls, ids, (focus, used, prev))
+                if len(ids) > 1:
+                    self.notes.append(f"{action} {cls}: instance {oid} of {sorted(ids)}")
+                if action in CHANGING:
+                    used.add((action, oid))
+                focus[cls] = oid
+                prev = oid
+                args.append((cls, oid))
+            out.append(Action(action, tuple(args)))
+        return out
+
+    def _look_ahead(self, steps, resolved, k, cls, ids, state) -> int:
+        for j in range(k + 1, len(steps)):
+            action, _ = steps[j]
+            if action in LOOKING:
+                continue
+            for pos, found in enumerate(resolved[j]):
+                if found is not None and found[0] == cls:
+                    return self._pick(action, pos, cls, ids, state)
+        return self._pick(steps[k][0], 0, cls, ids, state)
+
+
+# The replanner
+###############################################################################
+
+_NODE = r"<([^>]+)>\s*\((\d+)\)"
+_NOT_CLOSE = re.compile(_NODE + r" is not close to " + _NODE)
+_NOT_HOLDING = re.compile(_NODE + r" is not holding " + _NODE)
+_NOT_OPEN = re.compile(_NODE + r" is not open or is not openable")
+_NOT_FACING = re.compile(_NODE + r" does not face " + _NODE)
+_SITTING = re.compile(_NODE + r" is (sitting|lying)\b")
+_OTHER_ROOM = re.compile(r"char room " + _NODE + r" is not node room " + _NODE)
+_INSIDE_CLOSED = re.compile(_NODE + r" is inside other closed thing")
+_UNPLUGGED = re.compile(_NODE + r" is unplugged")
+
+
+class RecordedPlanner:
+    """Serves a recorded plan and replans over it at L3 (no LLM, no gold program).
+
+    Parameters
+    ----------
+    plan : the grounded recorded plan.
+
+    Examples
+    --------
+    >>> p = RecordedPlanner(RecordedPlan([Action("WALK", (("sink", 9),))], model="m"))
+    >>> p.name, [a.script() for a in p.plan()]
+    ('m', ['[WALK] <sink> (9)'])
+    """
+
+    def __init__(self, plan: RecordedPlan):
+        self.recorded = plan
+        self.name = plan.model or "recorded"
+        self.program = list(plan.actions)
+        self._scene_ids: set[int] | None = None
+        self._class_of: dict[int, str] = {}
+        self._props_of: dict[int, tuple[str, ...]] = {}
+
+    def plan(self) -> list[Action]:
+        return list(self.program)
+
+    # what can run ------------------------------------------------------------------
+
+    def _ids(self, env) -> set[int]:
+        if self._scene_ids is None:
+            objs = env.objects()
+            self._scene_ids = {o.id for o in objs}
+            self._class_of = {o.id: o.class_name for o in objs}
+            self._props_of = {o.id: tuple(o.properties) for o in objs}
+        return self._scene_ids
+
+    def runnable(self, action: Action, env) -> bool:
+        """Whether the environment can be asked to run ``action`` at all."""
+        vocab = env.action_vocabulary()
+        if vocab.get(action.name) != len(action.args):
+            return False
+        ids = self._ids(env)
+        return all(i in ids for i in action.object_ids)
+
+    # L3 ------------------------------------------------------------------------------
+
+    def replan(self, request) -> tuple[list[Action], list[LLMExchange]]:
+        """The rest of the recorded plan from the failed node, made runnable.
+
+        Leaves out the actions in ``request.rejected`` and those the environment cannot run
+        (unknown names, wrong argument counts, ungrounded objects). In front of the first
+        remaining action go the steps its failures show missing (a walk to the object it
+        was not close to, a grab of what it was not holding, opening the closed container
+        it or its object is in, plugging in, standing up, turning to the object); when none
+        is found and the action failed
+        before, it is left out, so the new plan does not repeat a failing step. Returns
+        ``[]`` when nothing is left.
+        """
+        env = request.env
+        rejected = set(request.rejected)
+        rest = [a for a in request.remaining()
+                if a.script() not in rejected and self.runnable(a, env)]
+        if not rest:
+            return [], []
+        first = rest[0]
+        failures = [h for h in request.history if h.get("action") == first.script()]
+        prefix = self._missing(first, failures, env)
+        if not prefix and any(_planning(h) for h in failures):
+            # nothing shows what it lacks: a step that fails for the plan's own reasons is
+            # left out rather than repeated
+            rest = rest[1:]
+            if not rest:
+                return [], []
+            prefix = self._missing(rest[0], [], env)
+        elif not prefix and failures:
+            prefix = self._approach(first, env)
+        plan = [a for a in prefix if a.script() not in rejected] + rest
+        return plan, []
+
+    def _obj(self, name: str, oid: str, env) -> tuple[str, int] | None:
+        i = int(oid)
+        if i not in self._ids(env) or i == CHARACTER_ID:
+            return None
+        return self._class_of.get(i, name), i
+
+    def _missing(self, action: Action, failures: list[dict], env) -> list[Action]:
+        """Steps that establish what ``action`` lacks, from its failures and the sensors."""
+        stand = False
+        room: tuple[str, int] | None = None
+        held: tuple[str, int] | None = None
+        opened: tuple[str, int] | None = None
+        face: tuple[str, int] | None = None
+        plug: tuple[str, int] | None = None
+        for h in failures:
+            msg = h.get("message") or ""
+            if _SITTING.search(msg) and action.name not in ("SIT", "LIE", "STANDUP"):
+                stand = True
+            if (m := _OTHER_ROOM.search(msg)) is not None:
+                room = self._obj(m.group(3), m.group(4), env) or room
+            if (m := _NOT_HOLDING.search(msg)) is not None:
+                held = self._obj(m.group(3), m.group(4), env) or held
+            if (m := _NOT_OPEN.search(msg)) is not None:
+                obj = self._obj(m.group(1), m.group(2), env)
+                if obj is not None and "CAN_OPEN" in self._props(obj[1]):
+                    opened = obj
+            if (m := _NOT_FACING.search(msg)) is not None:
+                face = self._obj(m.group(3), m.group(4), env) or face
+            if (m := _INSIDE_CLOSED.search(msg)) is not None:
+                obj = self._obj(m.group(1), m.group(2), env)
+                opened = (self._closed_container(obj[1], env) if obj else None) or opened
+            if (m := _UNPLUGGED.search(msg)) is not None:
+                plug = self._obj(m.group(1), m.group(2), env) or plug
+        if opened is not None and held is None and action.name in PUTS and \
+                len(action.args) == 2 and \
+                env.holds(Condition("HOLDS", CHARACTER_ID, action.args[0][1])) is False:
+            held = action.args[0]
+        steps: list[Action] = []
+        at: tuple[str, int] | None = None      # where the last added walk leads
+
+        def walk(obj: tuple[str, int]) -> None:
+            nonlocal at
+            close = (at == obj) if at is not None else \
+                env.holds(Condition("CLOSE", CHARACTER_ID, obj[1])) is True
+            if not close:
+                steps.append(Action("WALK", (obj,)))
+                at = obj
+
+        if stand:
+            steps.append(Action("STANDUP"))
+        if room is not None:
+            steps.append(Action("WALK", (room,)))
+            at = room
+        if held is not None:
+            walk(held)
+            steps.append(Action("GRAB", (held,)))
+        if opened is not None:
+            walk(opened)
+            steps.append(Action("OPEN", (opened,)))
+        if plug is not None:
+            walk(plug)
+            steps.append(Action("PLUGIN", (plug,)))
+        if face is not None:
+            steps.append(Action("TURNTO", (face,)))
+        near = _near_object(action)
+        if near is not None and action.name not in MOTION and not _is_room(env, near[1]):
+            before = len(steps)
+            walk(near)
+            if len(steps) > before and at == near and before == 0:
+                target = env.room_of(near[1])
+                here = env.room_of(CHARACTER_ID)
+                if target is not None and (here is None or here.id != target.id):
+                    steps.insert(before, Action("WALK", ((target.class_name, target.id),)))
+        return [a for a in steps if a != action]
+
+    def _approach(self, action: Action, env) -> list[Action]:
+        """Re-approach the object of ``action`` (via its room), as after a control error."""
+        near = _near_object(action)
+        if near is None or action.name in MOTION or _is_room(env, near[1]):
+            return []
+        out = []
+        room = env.room_of(near[1])
+        if room is not None and room.id != near[1]:
+            out.append(Action("WALK", ((room.class_name, room.id),)))
+        return out + [Action("WALK", (near,))]
+
+    def _closed_container(self, oid: int, env) -> tuple[str, int] | None:
+        """A closed container that object ``oid`` is inside, as the sensors see it."""
+        for cid, props in self._props_of.items():
+            if cid != oid and "CAN_OPEN" in props and \
+                    env.holds(Condition("INSIDE", oid, cid)) is True and \
+                    env.holds(Condition("CLOSED", cid)) is True:
+                return self._class_of[cid], cid
+        return None
+
+    def _props(self, oid: int) -> tuple[str, ...]:
+        return self._props_of.get(oid, ())
+
+
+PLANNING_SOURCES = frozenset({"missing_precondition", "wrong_order", "constraint_violation",
+                              "affordance", "unseen_object", "vocabulary", "llm_output"})
+
+
+def _planning(failure: dict) -> bool:
+    """Whether a failure-history entry is the plan's fault (not a fault of the world)."""
+    return failure.get("source") in PLANNING_SOURCES or failure.get("type") in (
+        "ActionNameMismatch", "ActionExecutionError.unrecoverable", "ScriptParsingError")
+
+
+def _is_room(env, oid: int) -> bool:
+    room = env.room_of(oid)
+    return room is not None and room.id == oid

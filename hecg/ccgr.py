@@ -92,6 +92,7 @@ _TIE = 1 << 32                # rank key = score * _TIE + case id (newer cases f
 POOL = 100                    # best cases kept per recovery handler
 BAND = 0.8                    # cases counted in a handler's statistics: score >= BAND * best
 EVIDENCE_PRIOR = 5.0          # cases at which retrieved evidence gets half the weight
+STEP_DISCOUNT = 0.8           # a recovery's value shrinks by this per extra step it takes
 
 _STOP = frozenset({"a", "an", "the", "to", "of", "in", "on", "and", "with", "for", "at",
                    "into", "from", "up", "off", "some", "my", "your", "it"})
@@ -1060,11 +1061,27 @@ def handler_evidence(edge: Edge, ctx: Context,
     return acc / n, rel * n / (n + prior)
 
 
-class ExperienceValue:
-    """``Q`` = the base value blended with the retrieved success rate of the edge's handler.
+def handler_steps(edge: Edge, ctx: Context) -> float:
+    """Mean steps the retrieved recoveries of ``edge``'s handler took (1 when unknown)."""
+    n = acc = 0.0
+    for r in (ctx.extra.get("retrieved") or []) if ctx.extra else []:
+        rec = r.get("recovery") if isinstance(r, dict) else None
+        if not rec or rec.get("handler") != edge.handler or rec.get("kind") != edge.kind:
+            continue
+        m = float(rec.get("n") or 0)
+        if m > 0 and rec.get("mean_steps") is not None:
+            n += m
+            acc += m * float(rec["mean_steps"])
+    return acc / n if n else 1.0
 
-    ``Q = (1 - w) Q_base + w * success_rate`` with ``w`` from :func:`handler_evidence`;
-    with nothing retrieved for the edge, ``Q = Q_base`` exactly.
+
+class ExperienceValue:
+    """``Q`` = the base value blended with the retrieved value of the edge's handler.
+
+    ``Q = (1 - w) Q_base + w * success_rate * d ** (mean_steps - 1)`` with ``w`` from
+    :func:`handler_evidence` and ``d`` = :data:`STEP_DISCOUNT`: a recovery that works as often
+    but takes more steps is worth less, as in a discounted action value. With nothing
+    retrieved for the edge, ``Q = Q_base`` exactly.
 
     >>> from hecg.emc import ErrorReport
     >>> from hecg.graph import CORR, Node
@@ -1074,9 +1091,11 @@ class ExperienceValue:
     True
     """
 
-    def __init__(self, base=None, prior: float = EVIDENCE_PRIOR):
+    def __init__(self, base=None, prior: float = EVIDENCE_PRIOR,
+                 discount: float = STEP_DISCOUNT):
         self.base = base if base is not None else ProgressValue()
         self.prior = prior
+        self.discount = discount
 
     def q(self, edge: Edge, ctx: Context) -> float:
         base = self.base.q(edge, ctx)
@@ -1084,7 +1103,8 @@ class ExperienceValue:
         if ev is None:
             return base
         rate, w = ev
-        return (1.0 - w) * base + w * rate
+        steps = handler_steps(edge, ctx)
+        return (1.0 - w) * base + w * rate * self.discount ** max(steps - 1.0, 0.0)
 
 
 class ExperienceRisk:

@@ -1,0 +1,90 @@
+"""Does retrieved experience help? CCGR against the flat baseline and no retrieval.
+
+Pass 1 collects experience: the dev tasks under faults, the full policy sampling from its
+softmax (so that more than one recovery gets tried), every episode added to an experience
+graph. Pass 2 runs the same tasks on other fault seeds three times, read-only on that graph:
+without retrieval, with the flat (bag-of-words over episodes) baseline, and with CCGR.
+Run: ``python benchmarks/ccgr_passes.py [--tasks benchmarks/dev_tasks.txt] [--fault-rate 0.2]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from hecg.bench import bench, read_task_file
+from hecg.ccgr import ExperienceGraph
+from hecg.envs.virtualhome import task_ids, task_name
+from hecg.runner import EpisodeConfig, start_episode
+
+
+def dev_tasks() -> list[str]:
+    """The first two ids of every task name, in `hecg tasks` order."""
+    seen: dict[str, int] = {}
+    out = []
+    for t in task_ids():
+        n = task_name(t)
+        if seen.get(n, 0) < 2:
+            seen[n] = seen.get(n, 0) + 1
+            out.append(t)
+    return out
+
+
+def collect(tasks, seeds, fault_rate, faults=None) -> ExperienceGraph:
+    xg = ExperienceGraph()
+    for t in tasks:
+        for s in seeds:
+            ep = start_episode(EpisodeConfig(t, "full", s, fault_rate, dict(faults or {}),
+                                             sample_policy=True), record=False)
+            ep.executor.run()
+            xg.add_executor(ep.executor)
+    return xg
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--tasks", type=Path, default=None)
+    ap.add_argument("--fault-rate", type=float, default=0.2)
+    ap.add_argument("--train-seeds", default="1-3")
+    ap.add_argument("--test-seeds", default="11-15")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--faults", default=None, help="KIND=RATE,... instead of --fault-rate")
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args()
+    from hecg.envs.faults import parse_faults
+
+    faults = parse_faults(args.faults) if args.faults else None
+    tasks = read_task_file(args.tasks) if args.tasks else dev_tasks()
+    rng = lambda txt: list(range(int(txt.split("-")[0]), int(txt.split("-")[1]) + 1))  # noqa: E731
+    t0 = time.time()
+    xg = collect(tasks, rng(args.train_seeds), args.fault_rate, faults)
+    xp = Path(tempfile.mkdtemp()) / "experience.json"
+    xg.save(xp)
+    print(f"pass 1: {len(tasks)} tasks x {len(rng(args.train_seeds))} seeds, faults "
+          f"{args.faults or args.fault_rate}: {xg.g.number_of_nodes()} nodes, "
+          f"{len(xg.cases)} failure cases "
+          f"({time.time() - t0:.0f} s)", file=sys.stderr)
+    rows = {}
+    for retrieval in ("none", "flat", "ccgr"):
+        out = bench(tasks, ["full"], rng(args.test_seeds), [args.fault_rate], faults=faults,
+                    workers=args.workers, retrieval=retrieval, experience=str(xp))
+        s = out["variants"]["full"]
+        rows[retrieval] = {k: s[k] for k in ("n_episodes", "tsr", "goal_sr", "recovery_steps",
+                                             "steps", "efficiency", "replans", "escalations")}
+    cols = ["n_episodes", "tsr", "goal_sr", "recovery_steps", "steps", "efficiency", "replans",
+            "escalations"]
+    print("| retrieval | " + " | ".join(cols) + " |")
+    print("|---" * (len(cols) + 1) + "|")
+    for r, s in rows.items():
+        print(f"| {r} | " + " | ".join(f"{s[c]:.3f}" if isinstance(s[c], float) else str(s[c])
+                                        for c in cols) + " |")
+    if args.json:
+        args.json.write_text(json.dumps({"tasks": tasks, "rows": rows}, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import asdict, dataclass, field
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -105,10 +106,23 @@ def make_policy(cfg: EpisodeConfig) -> TransitionPolicy:
 
 
 def make_retriever(cfg: EpisodeConfig):
-    """``(retriever, experience graph)`` for ``cfg.retrieval`` (``(None, None)`` for none)."""
+    """``(retriever, experience graph)`` for ``cfg.retrieval`` (``(None, None)`` for none).
+
+    The experience file is read once per process and kind while it is unchanged (a bench
+    runs thousands of episodes over one read-only snapshot).
+    """
+    if cfg.retrieval == "none":
+        return None, None
+    path = Path(cfg.experience) if cfg.experience else None
+    stamp = path.stat().st_mtime_ns if path is not None and path.exists() else None
+    return _cached_retriever(cfg.retrieval, str(path) if path else None, stamp)
+
+
+@lru_cache(maxsize=4)
+def _cached_retriever(kind: str, path: str | None, stamp: int | None):
     from hecg.ccgr import make_retriever as _make
 
-    return _make(cfg.retrieval, cfg.experience)
+    return _make(kind, path)
 
 
 RETRIEVALS = ("none", "ccgr", "flat")

@@ -18,7 +18,8 @@ of their last failed step.
 
 Writes ``benchmarks/recorded_plans.md`` (markdown) and ``results/recorded_plans.json``.
 
-Run: ``python benchmarks/recorded_plans.py [--models a,b] [--limit N] [--workers 2] [--eai]``.
+Run: ``python benchmarks/recorded_plans.py [--models a,b] [--limit N] [--workers 2] [--eai]``
+(``--from-json results/recorded_plans.json`` renders an earlier run again).
 """
 
 from __future__ import annotations
@@ -163,6 +164,42 @@ def _eai_job(job):
 ###############################################################################
 
 
+def _empty_argument_keys(raw: str) -> bool:
+    """Whether an answer holds a ``"KEY": []`` pair (EAI's reader drops those steps)."""
+    import re
+
+    return re.search(r"[\"']\w+[\"']\s*:\s*\[\s*\]", raw) is not None
+
+
+def disagreements(rows: list[dict], eai_rows: list[dict], outputs: dict[str, Path]) -> dict:
+    """Per model: tasks where EAI's scorer and our flat run disagree on exec success, why."""
+    flat = {(r["model"], r["task"]): r for r in rows if r["variant"] == "flat"}
+    out: dict[str, dict[str, int]] = {}
+    for e in eai_rows:
+        r = flat.get((e["model"], e["task"]))
+        if r is None or e["exec"] == r["exec"]:
+            continue
+        raw = load_outputs(outputs[e["model"]]).get(e["task"], "")
+        last = r.get("last_failure") or {}
+        if e["exec"]:
+            if _empty_argument_keys(raw):
+                why = "EAI executable, ours not: EAI's reader dropped a \"KEY\": [] step"
+            elif last.get("sim_error") == "additional_step":
+                why = "EAI executable, ours not: refused as an additional step (EAI goes on)"
+            else:
+                why = "EAI executable, ours not: other (" + failure_kind(r) + ")"
+        else:
+            if e["verdict"] == "hallucination" and any(
+                    n in ("PLUGIN", "PLUGOUT") for n, _ in parse_answer(raw, True).steps):
+                why = "ours executable, EAI not: PLUGIN/PLUGOUT outside EAI's action list"
+            elif _empty_argument_keys(raw):
+                why = "ours executable, EAI not: EAI's reader dropped a zero-argument step"
+            else:
+                why = f"ours executable, EAI not: EAI verdict {e['verdict']}"
+        out.setdefault(e["model"], Counter())[why] += 1
+    return {m: dict(c.most_common()) for m, c in out.items()}
+
+
 def pct(n: int, d: int) -> float:
     return 100.0 * n / d if d else 0.0
 
@@ -197,10 +234,16 @@ def summarize(rows: list[dict], scored: set[str], eai_rows: list[dict]) -> list[
 
 
 def failure_kind(r: dict) -> str:
-    """What a failed episode ended on: the EMC type (and simulator class) of its last failure."""
+    """What an episode that missed a goal ended on.
+
+    A plan that ran to its end missed for its content; otherwise the EMC type (and the
+    simulator's runtime class) of its last failed step.
+    """
+    if r["exec"]:
+        return "plan ran to its end, goals unmet"
     last = r.get("last_failure")
     if not last:
-        return "no failed step (the plan ran, goals unmet)"
+        return "stopped without a failed step"
     kind = last["type"]
     if last.get("sim_error"):
         kind += f" / {last['sim_error']}"
@@ -250,7 +293,8 @@ def f1(x: float) -> str:
     return f"{x:.1f}"
 
 
-def markdown(summary: list[dict], stats: dict, fails: dict, errors: dict, meta: dict) -> str:
+def markdown(summary: list[dict], stats: dict, fails: dict, errors: dict, meta: dict,
+             disagree: dict | None = None) -> str:
     lines = ["# Recorded LLM plans: flat execution against HECG", "",
              f"Dataset: EAI VirtualHome action sequencing, {meta['tasks']} tasks per model, "
              f"seed 0, no faults, no LLM calls. `flat`: strict reading, stop at the first "
@@ -287,6 +331,14 @@ def markdown(summary: list[dict], stats: dict, fails: dict, errors: dict, meta: 
             if "eai_verdicts" in r:
                 lines.append(f"- {r['model']}: " + ", ".join(
                     f"{k} {v}" for k, v in sorted(r["eai_verdicts"].items())))
+    if disagree:
+        lines += ["", "## Flat against EAI's scorer: tasks judged differently (EAI tasks)", "",
+                  "EAI's reader keeps only `\"KEY\": [non-empty list]` pairs: a zero-argument "
+                  "step (`\"STANDUP\": []`) and an action whose object is missing "
+                  "(`\"TYPE\": []`) both vanish from the plan it scores. Our flat run keeps "
+                  "both: the first runs, the second is refused for its argument count.", ""]
+        for m, c in disagree.items():
+            lines.append(f"- {m}: " + "; ".join(f"{k}: {v}" for k, v in c.items()))
     for variant, title in (("full", "HECG"), ("flat", "flat")):
         lines += ["", f"## Episodes that missed a goal ({title}), by their last failed step", ""]
         for m, c in fails[variant].items():
@@ -328,6 +380,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--eai", action="store_true", help="also run EAI's own scorer (slow)")
     ap.add_argument("--md", type=Path, default=ROOT / "benchmarks" / "recorded_plans.md")
     ap.add_argument("--json", type=Path, default=ROOT / "results" / "recorded_plans.json")
+    ap.add_argument("--from-json", type=Path, default=None,
+                    help="render the tables of an earlier run's JSON instead of running")
     args = ap.parse_args(argv)
     logging.disable(logging.CRITICAL)   # EAI's scorer logs every step
     if args.limit is not None and args.limit < 1:
@@ -343,6 +397,9 @@ def main(argv: list[str] | None = None) -> int:
         if bad:
             ap.error(f"unknown model(s) {', '.join(bad)}; choose from {', '.join(known)}")
         outputs = [known[m] for m in wanted]
+    by_model = {model_name(p): p for p in outputs}
+    if args.from_json is not None:
+        return render(json.loads(args.from_json.read_text()), by_model, args.md)
     tasks = task_ids()[: args.limit]
     t0 = time.perf_counter()
     jobs = [(str(o), str(prompts), t, v) for o in outputs for t in tasks for v in VARIANTS]
@@ -363,24 +420,34 @@ def main(argv: list[str] | None = None) -> int:
         if eai_jobs:
             eai_rows = pool.map(_eai_job, eai_jobs, chunksize=8)
     wall = time.perf_counter() - t0
+    meta = {"tasks": len(tasks), "eai_tasks": len(scored), "workers": args.workers,
+            "wall_s": wall, "data": str(args.data), "scored_tasks": sorted(scored),
+            "answers": answer_stats(outputs, tasks)}
+    data = {"meta": meta, "episodes": rows, "eai": eai_rows}
+    render(data, by_model, args.md)
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(data, indent=1))
+    print(f"wrote {args.json} ({wall:.0f} s)")
+    return 0
+
+
+def render(data: dict, outputs: dict[str, Path], md: Path) -> int:
+    """Print the tables of a run and write them as markdown."""
+    meta, rows, eai_rows = data["meta"], data["episodes"], data.get("eai") or []
+    scored = set(meta["scored_tasks"])
     summary = summarize(rows, scored, eai_rows)
-    stats = answer_stats(outputs, tasks)
     fails = {v: breakdown(rows, v) for v in VARIANTS}
     errors = {v: error_totals(rows, v) for v in VARIANTS}
-    meta = {"tasks": len(tasks), "eai_tasks": len(scored), "workers": args.workers,
-            "wall_s": wall, "data": str(args.data)}
+    disagree = disagreements(rows, eai_rows, outputs) if eai_rows else None
+    data.update(summary=summary, failures=fails, errors=errors, disagreements=disagree)
     print_table(summary)
     print()
     for m, c in fails["full"].items():
         print(f"{m}: HECG missed {sum(c.values())}: " +
               ", ".join(f"{k} {v}" for k, v in list(c.items())[:6]))
-    args.md.parent.mkdir(parents=True, exist_ok=True)
-    args.md.write_text(markdown(summary, stats, fails, errors, meta))
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps({"meta": meta, "summary": summary, "answers": stats,
-                                     "failures": fails, "errors": errors, "episodes": rows,
-                                     "eai": eai_rows}, indent=1))
-    print(f"\nwrote {args.md} and {args.json} ({wall:.0f} s)")
+    md.parent.mkdir(parents=True, exist_ok=True)
+    md.write_text(markdown(summary, meta["answers"], fails, errors, meta, disagree))
+    print(f"\nwrote {md}")
     return 0
 
 

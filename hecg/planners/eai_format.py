@@ -54,6 +54,11 @@ class ParsedAnswer:
     steps : the steps in order, repeated keys kept.
     error : why the answer could not be read (``None`` when it could).
     repairs : what was set aside or repaired to read it, in the order first met.
+
+    Examples
+    --------
+    >>> ParsedAnswer([("STANDUP", [])]).ok, ParsedAnswer(error="empty answer").ok
+    (True, False)
     """
 
     steps: list[Step] = field(default_factory=list)
@@ -570,6 +575,15 @@ def load_prompts(path: str | Path) -> dict[str, PromptInfo]:
     Raises :class:`~hecg.exceptions.ConfigError` for a missing file and
     :class:`~hecg.exceptions.PlanError` for one that is not a list of
     ``{identifier, llm_prompt}``.
+
+    Examples
+    --------
+    >>> import json, pathlib, tempfile
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "helm_prompts.json"
+    >>> text = "Objects in the scene:\\nsink, id: 9, properties: []\\n-----"
+    >>> _ = path.write_text(json.dumps([{"identifier": "1_1", "llm_prompt": text}]))
+    >>> load_prompts(path)["1_1"].objects
+    (('sink', 9, ()),)
     """
     data = _records(_read_json(path, "prompts"), path, "prompts", "llm_prompt")
     out: dict[str, PromptInfo] = {}
@@ -586,6 +600,18 @@ def load_outputs(path: str | Path) -> dict[str, str]:
 
     The first answer of a task id wins. An answer that is not text is kept as its JSON
     text (``null`` as the empty string), for :func:`parse_answer` to judge.
+
+    Examples
+    --------
+    >>> import json, pathlib, tempfile
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "m_outputs.json"
+    >>> _ = path.write_text(json.dumps([{"identifier": "1_1", "llm_output": '{"WALK": []}'}]))
+    >>> load_outputs(path)
+    {'1_1': '{"WALK": []}'}
+    >>> load_outputs(path.with_name("missing.json"))
+    Traceback (most recent call last):
+    ...
+    hecg.exceptions.ConfigError: outputs file ... not found
     """
     data = _records(_read_json(path, "outputs"), path, "outputs", "llm_output")
     out: dict[str, str] = {}

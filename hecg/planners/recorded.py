@@ -102,6 +102,11 @@ class RecordedPlan:
     notes : what was repaired or grounded beyond an exact prompt name, for the log.
     raw : the answer as recorded.
     model : the model that gave it (from the outputs file name).
+
+    Examples
+    --------
+    >>> RecordedPlan(parse_error="empty answer").actions
+    []
     """
 
     actions: list[Action] = field(default_factory=list)
@@ -159,6 +164,19 @@ def load_recorded_plan(outputs_path: str | Path, prompts_path: str | Path | None
     ------
     ConfigError, PlanError
         A missing or malformed outputs or prompts file.
+
+    Examples
+    --------
+    >>> import json, pathlib, tempfile
+    >>> from hecg.envs.virtualhome import VirtualHomeEnv
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "some-model_outputs.json"
+    >>> answer = '{"WALK": ["floor_lamp"], "SWITCHON": ["floor_lamp"]}'
+    >>> _ = path.write_text(json.dumps([{"identifier": "11_1", "llm_output": answer}]))
+    >>> plan = load_recorded_plan(path, None, "11_1", VirtualHomeEnv("11_1"), strict=True)
+    >>> plan.model, [a.script() for a in plan.actions]
+    ('some-model', ['[WALK] <floor_lamp> (1000)', '[SWITCHON] <floor_lamp> (1000)'])
+    >>> load_recorded_plan(path, None, "27_2", VirtualHomeEnv("27_2"), True).parse_error[:30]
+    'no recorded answer for task 27'
     """
     out_path = str(Path(outputs_path).resolve())
     answers = _outputs(out_path)
@@ -259,6 +277,7 @@ class Grounder:
                 self.props[oid] = tuple(props)
         self._scene: dict[str, list[SceneObject]] | None = None
         self._rooms: dict[int, int | None] = {}
+        self._resolved: dict[str, tuple[str, list[int]] | None] = {}
 
     # the scene ---------------------------------------------------------------
 
@@ -288,6 +307,12 @@ class Grounder:
 
     def candidates(self, name: str) -> tuple[str, list[int]] | None:
         """The class name and candidate ids a name stands for (``None``: nothing)."""
+        if name not in self._resolved:
+            self._resolved[name] = self._candidates(name)
+        found = self._resolved[name]
+        return None if found is None else (found[0], list(found[1]))
+
+    def _candidates(self, name: str) -> tuple[str, list[int]] | None:
         if name in self.prompt_ids:
             return name, list(self.prompt_ids[name])
         if self.strict:
@@ -366,17 +391,19 @@ class Grounder:
     def _arity(self, steps: list[tuple[str, list[str]]]) -> list[tuple[str, list[str]]]:
         """Argument counts fixed where the intent is clear (lenient reading only)."""
         out: list[tuple[str, list[str]]] = []
+        # object names, the latest last; a step's object comes after its destination, as
+        # the object is what is in focus
         recent: list[str] = []
         for action, args in steps:
             n = self.vocab.get(action)
             if n is None or len(args) == n:
                 out.append((action, args))
-                recent += args
+                recent += args[::-1]
                 continue
             if action == "PUTON" and len(args) == 2 and "PUTBACK" in self.vocab:
                 self.notes.append(f"PUTON {args} -> PUTBACK (two objects: put one on the other)")
                 out.append(("PUTBACK", args))
-                recent += args
+                recent += args[::-1]
                 continue
             if n == 0:
                 self.notes.append(f"{action}: arguments {args} dropped (it takes none)")
@@ -404,7 +431,7 @@ class Grounder:
                     keep = fitting[0] if fitting else args[0]
                     self.notes.append(f"{action} {args}: kept {keep}")
                     out.append((action, [keep]))
-                recent += args
+                recent += args[::-1]
                 continue
             if n == 2 and len(args) > 2 and len(args) % 2 == 0:
                 self.notes.append(f"{action} {args}: one step per pair")
@@ -414,7 +441,7 @@ class Grounder:
                 out += [(action, [x, args[-1]]) for x in args[:-1]]
             else:
                 out.append((action, args))
-            recent += args
+            recent += args[::-1]
         return out
 
     def ground(self, steps: list[tuple[str, list[str]]]) -> list[Action]:
@@ -423,11 +450,13 @@ class Grounder:
             steps = [(self._action_name(a), list(args)) for a, args in steps]
             steps = self._arity(steps)
         resolved: list[list[tuple[str, list[int]] | None]] = []
+        missing: set[str] = set()
         for _, args in steps:
             row = []
             for name in args:
                 found = self.candidates(name)
-                if found is None and not self.strict:
+                if found is None and not self.strict and name not in missing:
+                    missing.add(name)
                     self.notes.append(f"{name!r}: not grounded (left to the executor)")
                 row.append(found)
             resolved.append(row)
@@ -558,10 +587,20 @@ class RecordedPlanner:
         (unknown names, wrong argument counts, ungrounded objects). In front of the first
         remaining action go the steps its failures show missing (a walk to the object it
         was not close to, a grab of what it was not holding, opening the closed container
-        it or its object is in, plugging in, standing up, turning to the object); when none
-        is found and the action failed
-        before, it is left out, so the new plan does not repeat a failing step. Returns
-        ``[]`` when nothing is left.
+        it or its object is in, plugging in, standing up, turning to the object). When none
+        is found, an action that failed for the plan's own reasons (a planning error of the
+        error matrix) is left out, so the new plan does not repeat a failing step; after a
+        failure of the world (a timeout, a collision) the agent re-approaches its object.
+
+        Parameters
+        ----------
+        request : a :class:`hecg.executor.ReplanRequest` (the failed node, the failure
+            history, the rejected actions, the environment).
+
+        Returns
+        -------
+        tuple
+            The new plan (``[]`` when nothing is left) and the LLM exchanges (always none).
         """
         env = request.env
         rejected = set(request.rejected)

@@ -319,3 +319,50 @@ def test_replanner_never_reads_gold_programs_nor_returns_rejected_actions(monkey
     assert plans, "no episode replanned"
     for actions, rejected in plans:
         assert not {a.script() for a in actions} & rejected
+
+
+def test_replanner_opens_the_closed_container_an_object_is_in():
+    env = VirtualHomeEnv("171_2")
+    cup = ("cup", 1000)
+    plan = [Action("WALK", (cup,)), Action("GRAB", (cup,)), Action("DRINK", (cup,))]
+    env.execute(plan[0])
+    obs = env.execute(plan[1])
+    assert "is inside other closed thing" in obs.message
+    history = [{"node": "n1", "action": plan[1].script(), "message": obs.message,
+                "type": "ActionExecutionError.recoverable", "source": "missing_precondition"}]
+    rejected = {"[OPEN] <cup> (1000)"}        # the simulator's own hint: open the cup itself
+    new, _ = RecordedPlanner(RecordedPlan(plan)).replan(
+        _Request(env, plan, "n1", history, rejected))
+    assert [a.script() for a in new] == [     # the agent stands at the cupboard already
+        "[OPEN] <cupboard> (229)", "[GRAB] <cup> (1000)", "[DRINK] <cup> (1000)"]
+    for a in new:
+        assert env.execute(a).status == "ok", a.script()
+
+
+def test_lenient_argument_count_repairs():
+    from hecg.planners.recorded import plan_from_answer
+
+    prompt = load_prompts(PROMPTS)["171_2"]
+    raw = '{"WALK": ["cup"], "PUTON": ["cup", "sink"], "DRINK": [], "STANDUP": ["cup"]}'
+    plan = plan_from_answer(raw, VirtualHomeEnv("171_2"), strict=False, prompt=prompt)
+    assert [a.script() for a in plan.actions] == [
+        "[WALK] <cup> (1000)", "[PUTBACK] <cup> (1000) <sink> (231)", "[DRINK] <cup> (1000)",
+        "[STANDUP]"]
+    strict = plan_from_answer(raw, VirtualHomeEnv("171_2"), strict=True, prompt=prompt)
+    assert [len(a.args) for a in strict.actions] == [1, 2, 0, 1]
+
+
+def test_benchmark_runs_on_a_few_tasks(tmp_path):
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[2]
+    md, out = tmp_path / "t.md", tmp_path / "t.json"
+    proc = subprocess.run([sys.executable, str(root / "benchmarks" / "recorded_plans.py"),
+                           "--models", GPT35, "--limit", "3", "--workers", "1", "--md", str(md),
+                           "--json", str(out), "--data", str(DATA)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(out.read_text())
+    assert len(data["episodes"]) == 6 and data["summary"][0]["model"] == GPT35
+    assert "| gpt-3.5-turbo-0125 |" in md.read_text()

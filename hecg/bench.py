@@ -1,8 +1,10 @@
 """Batch benchmark: variants x tasks x seeds x fault rates x threshold scales.
 
->>> out = bench(["27_2"], ["flat", "full"], seeds=[0], fault_rates=[0.1],
-...             session_dir=None)                                  # doctest: +SKIP
->>> out["variants"]["full"]["tsr"]                                  # doctest: +SKIP
+>>> out = bench(["27_2"], ["flat", "full"], seeds=[1], fault_rates=[0.3])
+>>> sorted(out["variants"]), out["config"]["episodes"]
+(['flat', 'full'], 2)
+>>> out["variants"]["full"]["tsr"] >= out["variants"]["flat"]["tsr"]
+True
 """
 
 from __future__ import annotations

@@ -11,9 +11,11 @@ fault rate, the transition distribution and the EMC confusion read the episodes 
 
 Examples
 --------
+>>> import tempfile
+>>> from hecg.bench import bench
 >>> out = bench(["27_2"], ["flat", "full"], seeds=[1], fault_rates=[0.1, 0.3],
-...             threshold_scales=[0.5, 1.0])                        # doctest: +SKIP
->>> [p.name for p in write_plots(out, "docs/img")]                  # doctest: +SKIP
+...             threshold_scales=[0.5, 1.0])
+>>> [p.name for p in write_plots(out, tempfile.mkdtemp())]
 ['threshold_sensitivity.png', 'transition_distribution.png', 'emc_confusion.png']
 """
 

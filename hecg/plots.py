@@ -1,6 +1,6 @@
 """PNG figures of a bench run: threshold sensitivity, transition distribution, EMC confusion.
 
-The figures need matplotlib (the ``notebook`` extra). It is imported only when a figure is
+The figures need matplotlib (a core dependency). It is imported only when a figure is
 drawn, and every figure is a :class:`matplotlib.figure.Figure` drawn on the Agg canvas of
 this module: pyplot is never imported, so no GUI backend is ever started and the
 process-wide backend is left as it is.

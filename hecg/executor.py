@@ -101,6 +101,10 @@ class ReplanRequest:
         self.executed = [a.script() for a in executor.executed]
         self.hint = hint
         self.task = executor.graph.task
+        # what experience retrieval returned at the last failure (candidate actions, known
+        # failure modes, recovery patterns), for planners that use it
+        last = next((ev for ev in reversed(executor.events) if ev.retrieved), None)
+        self.retrieved = list(last.retrieved) if last else []
 
     def remaining(self) -> list[Action]:
         """The nominal actions from the failed node to the end of the plan."""

@@ -31,8 +31,14 @@ from bare_sim import bare_episode  # noqa: E402
 from hecg.envs.virtualhome import task_ids  # noqa: E402
 from hecg.runner import EpisodeConfig, start_episode  # noqa: E402
 
+COLD = False
+
 
 def hecg_episode(task_id: str, session_dir: str | None) -> float:
+    if COLD:  # load the scene from disk, as the bare simulator does
+        from hecg.envs.virtualhome import load_task
+
+        load_task.cache_clear()
     t0 = time.perf_counter()
     ep = start_episode(EpisodeConfig(task_id, "full"), session_dir=session_dir,
                        record=session_dir is not None)
@@ -46,7 +52,11 @@ def main() -> None:
     ap.add_argument("--limit", type=int, default=None)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--sessions", action="store_true", help="also time with session recording")
+    ap.add_argument("--cold", action="store_true",
+                    help="HECG loads its scene from disk every episode (no per-process cache)")
     args = ap.parse_args()
+    global COLD
+    COLD = args.cold
     tasks = task_ids()[: args.limit]
     tmp = tempfile.mkdtemp() if args.sessions else None
     for t in tasks[:5]:  # warm the caches of both paths
@@ -71,7 +81,8 @@ def main() -> None:
         strict.append(hm / bsm)
         if tmp:
             ratios_rec.append(statistics.median(r) / bsm)
-    print(f"tasks: {len(tasks)}, repeats: {args.repeats}")
+    print(f"tasks: {len(tasks)}, repeats: {args.repeats}"
+          + (", HECG scene loaded from disk every episode" if args.cold else ""))
     def p90(xs):
         return sorted(xs)[int(0.9 * (len(xs) - 1))]
 

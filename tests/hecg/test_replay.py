@@ -414,3 +414,12 @@ def test_replay_serves_the_logged_retrievals(tmp_path):
     res = run_episode(cfg, session_dir=tmp_path / "s")
     xp.unlink()  # the experience is gone: replay must not need it
     assert check_session(res.session) == res.steps
+
+
+def test_example_session_replays():
+    from pathlib import Path
+
+    from hecg.replay import check_session
+
+    path = Path(__file__).resolve().parents[2] / "sessions/examples/27_2-full-s3-faults0.3.jsonl"
+    assert check_session(path) == 18

@@ -44,6 +44,7 @@ from virtualhome_eval.simulation.evolving_graph import utils as vh_utils
 from virtualhome_eval.simulation.evolving_graph.environment import (
     EnvironmentGraph,
     EnvironmentState,
+    Property,
     Relation,
     State,
 )
@@ -446,9 +447,11 @@ class VirtualHomeEnv:
             new, crash = None, str(e) or type(e).__name__
         if new is None:
             message = info.get_error_string() or crash or f"the simulator refused {action.script()}"
+            sim_error = SIM_ERROR_CLASSES.get(info.get_error_type())
+            missing = [_precondition_text(n, p) for n, p in info.missing_preconds]
+            sim_error, missing = self._refine_refusal(action, message, sim_error, missing)
             return Observation(
-                action, REFUSED, message, sim_error=SIM_ERROR_CLASSES.get(info.get_error_type()),
-                missing_preconditions=[_precondition_text(n, p) for n, p in info.missing_preconds],
+                action, REFUSED, message, sim_error=sim_error, missing_preconditions=missing,
                 diff=_copy_diff(_EMPTY_DIFF), perceived=ids,
                 elapsed_s=time.perf_counter() - start)
         self._state = new
@@ -456,6 +459,42 @@ class VirtualHomeEnv:
         diff = _delta_diff(old, new, self._graph, {CHARACTER_ID, *ids})
         return Observation(action, OK, diff=diff, perceived=ids,
                            elapsed_s=time.perf_counter() - start)
+
+    def _closed_containers(self, obj_id: int) -> list[int]:
+        """Closed, openable non-room objects that ``obj_id`` is inside."""
+        state = self._state
+        out = []
+        for cid in sorted(state.get_node_ids_from(obj_id, Relation.INSIDE)):
+            node = state.get_node(cid)
+            if node is not None and node.category != "Rooms" and \
+                    State.CLOSED in node.states and Property.CAN_OPEN in node.properties:
+                out.append(cid)
+        return out
+
+    def _refine_refusal(self, action: Action, message: str, sim_error: str | None,
+                        missing: list[str]) -> tuple[str | None, list[str]]:
+        """Say what a refusal is missing where the simulator's own report misleads.
+
+        - putting something into a closed container that can open is a missing ``OPEN`` of
+          the container, not an affordance error (the simulator calls it "not open or is not
+          openable" for both);
+        - grabbing an object "inside other closed thing" is missing the ``OPEN`` of that
+          container (the simulator names the object itself).
+        """
+        if action.name == "PUTIN" and len(action.args) == 2 and sim_error == "affordance":
+            dest = self._state.get_node(action.args[1][1])
+            if dest is not None and State.CLOSED in dest.states and \
+                    Property.CAN_OPEN in dest.properties:
+                return "missing_step", [f"CLOSE({CHARACTER_ID}, {dest.id})", f"OPEN({dest.id})"]
+        if "inside other closed thing" in message and action.args:
+            obj = action.args[0][1]
+            boxes = self._closed_containers(obj)
+            if boxes:
+                fixed = [m for m in missing if m != f"OPEN({obj})"]
+                for b in boxes:
+                    fixed += [f"CLOSE({CHARACTER_ID}, {b})", f"OPEN({b})"]
+                return sim_error, fixed
+        return sim_error, missing
 
     def perturb(self, remove=(), add=()) -> dict[str, list]:
         """Change the world outside any action (what a fault does); returns the diff.

@@ -402,3 +402,22 @@ def test_docstring_examples():
 
     result = doctest.testmod(module)
     assert result.attempted > 0 and result.failed == 0
+
+
+def test_refusals_name_the_container_to_open():
+    """PUTIN into a closed container and GRAB from one are missing an OPEN of the
+    container, not an affordance error of the object."""
+    from hecg.envs.base import Condition
+    from hecg.repair import repair_actions
+
+    env = VirtualHomeEnv("27_2")
+    for a in gold_program("27_2")[:7]:          # ... up to GRAB soap
+        assert env.execute(a).status == "ok"
+    assert env.holds(Condition("CLOSED", 1001))
+    env.execute(Action("WALK", (("washing_machine", 1001),)))
+    obs = env.execute(Action("PUTIN", (("soap", 1002), ("washing_machine", 1001))))
+    assert obs.status == "refused" and obs.sim_error == "missing_step"
+    assert "OPEN(1001)" in obs.missing_preconditions
+    names = {o.id: o.class_name for o in env.objects()}.get
+    fix = repair_actions(obs.missing_preconditions, names)
+    assert [a.name for a in fix] == ["WALK", "OPEN"]

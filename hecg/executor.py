@@ -232,6 +232,7 @@ class Executor:
         self.replans = 0
         self.escalations = 0
         self.reached_terminal = False           # DONE by executing the terminal node
+        self._replan_seq = 0
 
     # -- public API -------------------------------------------------------------------------
     @property
@@ -411,7 +412,8 @@ class Executor:
             self.current = HUMAN_NODE
             return ev
         self.replans += 1
-        prefix = f"r{self.replans}."
+        self._replan_seq += 1     # node prefixes never repeat, even after a human's replan
+        prefix = f"r{self._replan_seq}."
         from_actions(actions, self.env, prefix=prefix, origin="replan", graph=self.graph,
                      eps=self.graph.node(failed).eps, eps_max=self.graph.node(failed).eps_max)
         ev.new_nodes = [f"{prefix}{i}" for i in range(len(actions))]
@@ -510,9 +512,9 @@ class Executor:
         prefix = f"{node.id}.repair{len(done)}."
         ids = [f"{prefix}{j}" for j in range(len(actions))]
         for j, act in enumerate(actions):
-            c = make_node(ids[j], act, self.env, origin="correction", eps=node.eps,
-                          eps_max=node.eps_max, corrects=node.id)
-            self.graph.add_node(c)
+            self.graph.add_node(make_node(ids[j], act, self.env, origin="correction",
+                                          eps=node.eps, eps_max=node.eps_max, corrects=node.id))
+        for j in range(len(ids)):
             self.graph.add_edge(ids[j], ids[j + 1] if j + 1 < len(ids) else node.id, MAIN)
             self.graph.add_edge(ids[j], ids[j], CORR, "retry")
             self.graph.add_edge(ids[j], REPLAN_NODE, FB, "replan")

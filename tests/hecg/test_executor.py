@@ -167,3 +167,15 @@ def test_repair_actions_from_condition_text():
     acts = repair_actions(["OPEN(1001)", "CLOSE(65, 1001)", "HOLDS_RH(65, 1002)"], names)
     assert [a.name for a in acts] == ["WALK", "OPEN", "GRAB"]
     assert repair_actions(["CLOSE(65, 424242)"], names) == []
+
+
+def test_a_repair_of_several_steps_is_one_chain():
+    cfg = EpisodeConfig(TASK, "full", 0)
+    env = make_env(cfg)
+    graph, planner = build_plan(cfg, env)
+    ex = Executor(graph, env, make_policy(cfg), planner=planner)
+    node = ex.graph.node("n0")
+    ids = ex._add_repair(node, ["CLOSE(65, 1001)", "OPEN(1001)"])
+    assert [ex.graph.node(i).action.name for i in ids] == ["WALK", "OPEN"]
+    assert ex.graph.main_successor(ids[0]) == ids[1]
+    assert ex.graph.main_successor(ids[1]) == "n0"

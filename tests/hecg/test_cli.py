@@ -9,33 +9,19 @@ from __future__ import annotations
 
 import copy
 import json
-import os
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[2]
+from tests.hecg.cli_helpers import REPO, hecg, hecg_command  # noqa: F401
+
 TASK = "27_2"
 
 
-def hecg_command() -> list[str]:
-    exe = Path(sys.executable).with_name("hecg")
-    if exe.exists():
-        return [str(exe)]
-    found = shutil.which("hecg")
-    if found:
-        return [found]
-    return [sys.executable, "-c", "import sys; from hecg.cli import main; sys.exit(main())"]
 
 
-def hecg(*args: str, cwd: Path, timeout: float = 120) -> subprocess.CompletedProcess:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
-    return subprocess.run([*hecg_command(), *args], cwd=cwd, env=env, stdin=subprocess.DEVNULL,
-                          capture_output=True, text=True, timeout=timeout)
 
 
 def one_error_line(proc: subprocess.CompletedProcess) -> str:

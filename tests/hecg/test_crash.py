@@ -9,10 +9,8 @@ from __future__ import annotations
 
 import os
 import re
-import shutil
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -20,31 +18,16 @@ import pytest
 
 from hecg.events import StepEvent
 from hecg.session import read_session
+from tests.hecg.cli_helpers import REPO, hecg, hecg_command  # noqa: F401
+from tests.hecg.cli_helpers import hecg_env as _env
 
-REPO = Path(__file__).resolve().parents[2]
 PASSED = re.compile(r"replay check passed: (\d+) steps")
 
 
-def hecg_command() -> list[str]:
-    exe = Path(sys.executable).with_name("hecg")
-    if exe.exists():
-        return [str(exe)]
-    found = shutil.which("hecg")
-    if found:
-        return [found]
-    return [sys.executable, "-c", "import sys; from hecg.cli import main; sys.exit(main())"]
 
 
-def _env() -> dict[str, str]:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
-    return env
 
 
-def hecg(*args: str, cwd: Path, timeout: float = 120) -> subprocess.CompletedProcess:
-    return subprocess.run([*hecg_command(), *map(str, args)], cwd=cwd, env=_env(),
-                          stdin=subprocess.DEVNULL, capture_output=True, text=True,
-                          timeout=timeout)
 
 
 def step_lines(path: Path) -> int:

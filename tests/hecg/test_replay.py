@@ -8,11 +8,9 @@ were.
 from __future__ import annotations
 
 import json
-import os
 import re
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -20,8 +18,8 @@ import pytest
 from hecg.exceptions import ConfigError, ReplayMismatchError, SessionCorruptError, SessionError
 from hecg.replay import Replayer, check_session, fork
 from hecg.session import read_session
+from tests.hecg.cli_helpers import REPO, hecg, hecg_command  # noqa: F401
 
-REPO = Path(__file__).resolve().parents[2]
 TASK = "27_2"
 
 # name -> hecg run options; the seed is part of the name
@@ -36,22 +34,8 @@ RECORDINGS = {
 }
 
 
-def hecg_command() -> list[str]:
-    exe = Path(sys.executable).with_name("hecg")
-    if exe.exists():
-        return [str(exe)]
-    found = shutil.which("hecg")
-    if found:
-        return [found]
-    return [sys.executable, "-c", "import sys; from hecg.cli import main; sys.exit(main())"]
 
 
-def hecg(*args: str, cwd: Path, timeout: float = 120) -> subprocess.CompletedProcess:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
-    return subprocess.run([*hecg_command(), *map(str, args)], cwd=cwd, env=env,
-                          stdin=subprocess.DEVNULL, capture_output=True, text=True,
-                          timeout=timeout)
 
 
 def one_error_line(proc: subprocess.CompletedProcess) -> str:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.hecg.cli_helpers import REPO, hecg, hecg_command  # noqa: F401
+from tests.hecg.cli_helpers import hecg
 
 TASK = "27_2"
 

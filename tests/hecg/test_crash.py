@@ -18,7 +18,7 @@ import pytest
 
 from hecg.events import StepEvent
 from hecg.session import read_session
-from tests.hecg.cli_helpers import REPO, hecg, hecg_command  # noqa: F401
+from tests.hecg.cli_helpers import hecg, hecg_command
 from tests.hecg.cli_helpers import hecg_env as _env
 
 PASSED = re.compile(r"replay check passed: (\d+) steps")

@@ -18,7 +18,7 @@ import pytest
 from hecg.exceptions import ConfigError, ReplayMismatchError, SessionCorruptError, SessionError
 from hecg.replay import Replayer, check_session, fork
 from hecg.session import read_session
-from tests.hecg.cli_helpers import REPO, hecg, hecg_command  # noqa: F401
+from tests.hecg.cli_helpers import hecg
 
 TASK = "27_2"
 

@@ -34,3 +34,13 @@ def hecg(*args, cwd: Path, timeout: float = 120) -> subprocess.CompletedProcess:
     return subprocess.run([*hecg_command(), *map(str, args)], cwd=cwd, env=hecg_env(),
                           stdin=subprocess.DEVNULL, capture_output=True, text=True,
                           timeout=timeout)
+
+
+def one_error_line(proc: subprocess.CompletedProcess) -> str:
+    """The single error line of a failed command (asserting there is exactly one)."""
+    assert proc.returncode != 0, f"expected a failure, got exit 0:\n{proc.stdout}"
+    assert "Traceback" not in proc.stderr, proc.stderr
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, f"expected one error line, got {len(lines)}:\n{proc.stderr}"
+    assert lines[0].startswith("hecg: error:"), lines[0]
+    return lines[0]

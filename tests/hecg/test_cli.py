@@ -10,28 +10,13 @@ from __future__ import annotations
 import copy
 import json
 import shutil
-import subprocess
 from pathlib import Path
 
 import pytest
 
-from tests.hecg.cli_helpers import hecg
+from tests.hecg.cli_helpers import hecg, one_error_line
 
 TASK = "27_2"
-
-
-
-
-
-
-def one_error_line(proc: subprocess.CompletedProcess) -> str:
-    """The single error line of a failed command (asserting there is exactly one)."""
-    assert proc.returncode != 0, f"expected a failure, got exit 0:\n{proc.stdout}"
-    assert "Traceback" not in proc.stderr, proc.stderr
-    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1, f"expected one error line, got {len(lines)}:\n{proc.stderr}"
-    assert lines[0].startswith("hecg: error:"), lines[0]
-    return lines[0]
 
 
 def snapshot(folder: Path) -> dict[str, bytes]:

@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 import re
 import shutil
-import subprocess
 from pathlib import Path
 
 import pytest
@@ -18,7 +17,7 @@ import pytest
 from hecg.exceptions import ConfigError, ReplayMismatchError, SessionCorruptError, SessionError
 from hecg.replay import Replayer, check_session, fork
 from hecg.session import read_session
-from tests.hecg.cli_helpers import hecg
+from tests.hecg.cli_helpers import hecg, one_error_line
 
 TASK = "27_2"
 
@@ -32,19 +31,6 @@ RECORDINGS = {
     "hardware-s1": ["--hardware-rate", "0.2", "--seed", "1"],
     "hardware-s2": ["--hardware-rate", "0.2", "--seed", "2"],
 }
-
-
-
-
-
-
-def one_error_line(proc: subprocess.CompletedProcess) -> str:
-    assert proc.returncode != 0, f"expected a failure, got exit 0:\n{proc.stdout}"
-    assert "Traceback" not in proc.stderr, proc.stderr
-    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1, f"expected one error line, got {len(lines)}:\n{proc.stderr}"
-    assert lines[0].startswith("hecg: error:"), lines[0]
-    return lines[0]
 
 
 def kinds(path: Path) -> set[str]:

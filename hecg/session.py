@@ -204,14 +204,26 @@ class SessionWriter:
         except OSError as e:
             raise SessionError(f"{self._path.parent}: cannot create the session folder "
                                f"({e.strerror or 'a file is in the way'})") from None
+        if self._path.exists():
+            raise SessionError(f"{self._path}: session file exists; refusing to overwrite it")
+        # the header is on disk under a hidden name first and the file appears under its own
+        # name only with it, so a kill at any moment never leaves an empty session file
+        tmp = self._path.with_name(f".{self._path.name}.{self._session_id}.tmp")
         try:
-            self._file = open(self._path, "x", encoding="utf-8", newline="\n")
+            with open(tmp, "x", encoding="utf-8", newline="\n") as f:
+                f.write(line + "\n")
+                f.flush()
+                os.fsync(f.fileno())
+            try:
+                os.link(tmp, self._path)   # fails if the name was taken meanwhile
+            finally:
+                tmp.unlink()
+            self._file = open(self._path, "a", encoding="utf-8", newline="\n")
         except FileExistsError:
             raise SessionError(
                 f"{self._path}: session file exists; refusing to overwrite it") from None
         except OSError as e:
             raise SessionError(f"{self._path}: cannot create session file ({e.strerror})") from None
-        self._write_line(line)
         _fsync_dir(self._path.parent)
 
     # -- properties ---------------------------------------------------------------------------

@@ -7,9 +7,11 @@ poses (at :data:`FPS` frames per simulated second), and :meth:`MeshcatView.expor
 writes them as a self-contained meshcat animation: one HTML file that replays the session
 in any browser, with no server.
 
-meshcat serves on 127.0.0.1 only. A view that started its own server shuts it down in
-:meth:`MeshcatView.close` (also as a context manager); one handed a visualizer leaves it
-to its owner.
+meshcat serves on 127.0.0.1 only: :func:`start_server` runs meshcat's server through
+:mod:`robots._meshcat_server`, whose web server and ZMQ socket both listen on the loopback
+interface (meshcat's own ``Visualizer()`` would listen on every interface). A view that
+started its own server shuts it down in :meth:`MeshcatView.close` (also as a context
+manager); one handed a visualizer leaves it to its owner.
 
 Examples
 --------
@@ -26,12 +28,17 @@ True
 from __future__ import annotations
 
 import atexit
-import contextlib
-import io
+import os
+import selectors
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+from meshcat import Visualizer
+from meshcat.visualizer import ViewerWindow
 
 from robots.quiet import quiet_stdout
 
@@ -42,6 +49,7 @@ FPS = 30
 STEPS_PER_FRAME = 8          # 240 Hz physics / 8 = 30 frames per simulated second
 ROOT = "tabletop"
 CAMERA = [0.75, 0.55, 0.45]   # the view's camera, relative to the table's middle (y up)
+START_TIMEOUT_S = 30.0        # the server prints its addresses within this, or is given up
 
 
 def _matrix(pos, orn) -> np.ndarray:
@@ -56,13 +64,85 @@ def _rgb(rgba) -> int:
     return (r << 16) | (g << 8) | b
 
 
+def start_server(timeout: float = START_TIMEOUT_S):
+    """A meshcat ``Visualizer`` with its own server, listening on 127.0.0.1 only.
+
+    The server is a child process (``vis.window.server_proc``) running
+    :mod:`robots._meshcat_server`; kill it to stop it (:meth:`MeshcatView.close` does for a
+    view that started it, and it is killed at exit).
+
+    Raises
+    ------
+    EnvSetupError
+        The server did not print its addresses within ``timeout`` seconds, or exited.
+    """
+    root = str(Path(__file__).resolve().parents[1])
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [env.get("PYTHONPATH")])])
+    errors = tempfile.TemporaryFile()
+    proc = subprocess.Popen([sys.executable, "-u", "-m", "robots._meshcat_server"],
+                            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=errors,
+                            env=env, start_new_session=True)
+    try:
+        zmq_url, web_url = _server_urls(proc, errors, timeout)
+    except BaseException:
+        _kill(proc)
+        raise
+    finally:
+        errors.close()
+        proc.stdout.close()
+    atexit.register(_kill, proc)
+    return Visualizer(window=_Window(proc, zmq_url, web_url))
+
+
+def _server_urls(proc, errors, timeout: float) -> tuple[str, str]:
+    """The ``zmq_url=`` and ``web_url=`` lines the server prints first."""
+    from hecg.exceptions import EnvSetupError
+
+    deadline = time.monotonic() + timeout
+    out = b""
+    with selectors.DefaultSelector() as sel:
+        sel.register(proc.stdout, selectors.EVENT_READ)
+        while out.count(b"\n") < 2:
+            left = deadline - time.monotonic()
+            chunk = os.read(proc.stdout.fileno(), 4096) if left > 0 and sel.select(left) \
+                else None
+            if chunk is None:
+                raise EnvSetupError(f"the meshcat server did not start within {timeout:g} s")
+            if not chunk:
+                errors.seek(0)
+                lines = errors.read().decode("utf-8", "replace").strip().splitlines()
+                why = lines[-1] if lines else f"exit status {proc.wait()}"
+                raise EnvSetupError(f"the meshcat server exited before it listened: {why}")
+            out += chunk
+    found = dict(line.partition("=")[::2] for line in out.decode().splitlines() if "=" in line)
+    if not {"zmq_url", "web_url"} <= found.keys():
+        raise EnvSetupError("the meshcat server did not say where it listens")
+    return found["zmq_url"].strip(), found["web_url"].strip()
+
+
+def _kill(proc) -> None:
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait()
+
+
+class _Window(ViewerWindow):
+    """meshcat's window onto a server started here (its addresses already known)."""
+
+    def __init__(self, proc, zmq_url: str, web_url: str):
+        self.server_proc, self.zmq_url, self.web_url = proc, zmq_url, web_url
+        self.connect_zmq()
+
+
 class MeshcatView:
     """Mirror a :class:`~robots.scene.TabletopScene` into meshcat.
 
     Parameters
     ----------
     scene : the scene to mirror (its physics steps call :meth:`tick`).
-    vis : a meshcat visualizer to draw into; ``None`` starts a server on 127.0.0.1.
+    vis : a meshcat visualizer to draw into; ``None`` starts a server on 127.0.0.1
+        (:func:`start_server`).
     max_rate_hz : live updates per wall-clock second at most.
     record : keep frames for :meth:`export_html`.
     meshes : ``visual`` (the Panda's coloured meshes, about 11 MB in an export) or
@@ -71,8 +151,6 @@ class MeshcatView:
 
     def __init__(self, scene, vis=None, max_rate_hz: float = 30.0, record: bool = True,
                  meshes: str = "visual"):
-        import meshcat
-
         if meshes not in ("visual", "collision"):
             from hecg.exceptions import ConfigError
 
@@ -81,8 +159,7 @@ class MeshcatView:
         self.meshes = meshes
         self._owns = vis is None
         if vis is None:
-            with quiet_stdout(), contextlib.redirect_stdout(io.StringIO()):
-                vis = meshcat.Visualizer()    # (it prints its address; see :attr:`url`)
+            vis = start_server()
             atexit.register(self.close)      # never leave a server behind
         self.vis = vis
         self.max_rate_hz = max_rate_hz
@@ -198,8 +275,16 @@ class MeshcatView:
         return self.vis.static_html()
 
     def export_html(self, path: str | Path) -> int:
-        """Write :meth:`animation_html` to ``path``; returns the number of frames."""
-        Path(path).write_text(self.animation_html())
+        """Write :meth:`animation_html` to ``path``; returns the number of frames.
+
+        The file is written whole or not at all (a temporary file, fsync, rename), and a
+        session or annotation file at ``path`` is never replaced (a one-line
+        :class:`~hecg.exceptions.ConfigError`).
+        """
+        from hecg.exceptions import ConfigError
+        from hecg.safeio import atomic_write
+
+        atomic_write(path, self.animation_html(), error=ConfigError)
         return max(1, len(self.frames))
 
     # -- lifetime ---------------------------------------------------------------------------

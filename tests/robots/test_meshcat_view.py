@@ -11,7 +11,7 @@ import pytest
 
 from hecg.envs.base import Action
 from robots.env import TabletopEnv
-from robots.meshcat_view import MeshcatView
+from robots.meshcat_view import MeshcatView, start_server
 from robots.scene import MUG_RGBA
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
@@ -50,10 +50,8 @@ def test_the_export_is_a_self_contained_animation(exported):
 
 
 def test_a_view_handed_a_visualizer_mirrors_poses_and_leaves_it_running():
-    import meshcat
-
     env = TabletopEnv("noisy_mug", seed=0)
-    vis = meshcat.Visualizer()
+    vis = start_server()
     try:
         view = MeshcatView(env.scene, vis=vis, record=True)
         env.execute(Action("MOVE_TO", (("mug", 10),)))

@@ -133,7 +133,11 @@ class TabletopEnv:
 
     # -- the workbench's keys (hecg-tui binds them on its live screen) -----------------------
     def workbench_actions(self):
-        """``(key, description, callback(app))``: open the 3D view, export its replay."""
+        """``(key, description, callback(app))``: open the 3D view, export its replay.
+
+        The workbench runs each callback in a worker thread, one at a time with the
+        executor's steps (they share the PyBullet client and the view's meshcat socket).
+        """
         return [("v", "3D view", self._open_view), ("e", "export 3D replay", self._export_view)]
 
     def _open_view(self, app) -> None:
@@ -149,7 +153,10 @@ class TabletopEnv:
         if self.view is None:
             raise ConfigError("open the 3D view first (v): it records from then on")
         folder = Path(getattr(app, "screenshot_dir", "."))
-        folder.mkdir(parents=True, exist_ok=True)
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ConfigError(f"cannot create {folder}: {exc.strerror}") from None
         path = folder / f"{self.task_id}-s{self.seed}-3d.html"
         n = self.view.export_html(path)
         app.notify(f"3D replay ({n} frames): {path}")

@@ -15,9 +15,11 @@ def test_v_opens_the_3d_view_and_e_exports_its_replay(tmp_path):
     async def go():
         async with app.run_test(size=(120, 40)) as pilot:
             await pilot.press("e")                 # nothing recorded yet: one clear notice
+            await app.workers.wait_for_complete()  # (v and e run in a worker, as steps do)
             await pilot.pause()
             assert env.view is None
             await pilot.press("v")
+            await app.workers.wait_for_complete()
             await pilot.pause()
             assert env.view is not None and env.view.url.startswith("http://127.0.0.1:")
             await pilot.press("s", "s")
@@ -25,6 +27,7 @@ def test_v_opens_the_3d_view_and_e_exports_its_replay(tmp_path):
             await pilot.pause()
             assert len(app.driver.ex.events) == 2
             await pilot.press("e")
+            await app.workers.wait_for_complete()
             await pilot.pause()
             notes = [n.message for n in app._notifications]
             assert any("open the 3D view first" in m for m in notes)

@@ -128,7 +128,14 @@ def make_frame(events: list[StepEvent], graph: PlanGraph, current: str | None, s
 
 # -- live -----------------------------------------------------------------------------------
 class LiveDriver:
-    """A live episode: step, run to a breakpoint, answer L4, override. Records its session."""
+    """A live episode: step, run to a breakpoint, answer L4, override. Records its session.
+
+    Steps run in a worker thread while the UI thread answers keys. The environment (a
+    simulator such as PyBullet, a meshcat view's socket) is not thread-safe, so every call
+    that reaches it holds :attr:`lock`: a step, a frame (goal progress reads the world),
+    an answer, an override, and an environment's own action (:meth:`env_action`). The lock
+    is never held while waiting for the UI thread.
+    """
 
     def __init__(self, episode: Episode):
         self.episode = episode
@@ -136,6 +143,7 @@ class LiveDriver:
         self.names = panels.object_names(self.ex.env)
         self.breakpoints = Breakpoints()
         self.pause = threading.Event()
+        self.lock = threading.RLock()   # one caller at a time in the executor and its env
         self.in_flight = False
         self.closed = False
 
@@ -165,8 +173,10 @@ class LiveDriver:
         return self.ex.done
 
     def frame(self, note: str = "") -> Frame:
-        return make_frame(self.ex.events, self.ex.graph, None if self.ex.done else
-                          self.ex.current, self.ex.state, self.ex.goal_report(), self.names, note)
+        with self.lock:
+            return make_frame(self.ex.events, self.ex.graph, None if self.ex.done else
+                              self.ex.current, self.ex.state, self.ex.goal_report(), self.names,
+                              note)
 
     def _after(self) -> None:
         if self.ex.done:
@@ -174,13 +184,14 @@ class LiveDriver:
 
     def step(self) -> Frame:
         """One executor step (blocking: run it in a worker)."""
-        self.in_flight = True
-        try:
-            self.ex.step()
-        finally:
-            self.in_flight = False
-        self._after()
-        return self.frame()
+        with self.lock:
+            self.in_flight = True
+            try:
+                self.ex.step()
+            finally:
+                self.in_flight = False
+            self._after()
+            return self.frame()
 
     def run(self, on_frame: Callable[[Frame], None] | None = None,
             max_steps: int = 10_000) -> Frame:
@@ -188,36 +199,40 @@ class LiveDriver:
         self.pause.clear()
         note = ""
         for _ in range(max_steps):
-            if self.ex.done:
-                note = f"episode over: {self.ex.state}"
-                break
-            if self.ex.state == AWAITING_HUMAN:
-                note = "L4 escalation: waiting for an answer"
-                break
-            if self.pause.is_set():
-                note = "paused"
-                break
-            self.in_flight = True
-            try:
-                ev = self.ex.step()
-            finally:
-                self.in_flight = False
-            hit = self.breakpoints.hit(ev, self.ex.current)
-            if self.ex.done or hit:
-                note = hit or f"episode over: {self.ex.state}"
-                break
-            if on_frame is not None:
-                on_frame(self.frame())
-        self._after()
-        return self.frame(note)
+            with self.lock:      # released between steps: an env action may run there
+                if self.ex.done:
+                    note = f"episode over: {self.ex.state}"
+                    break
+                if self.ex.state == AWAITING_HUMAN:
+                    note = "L4 escalation: waiting for an answer"
+                    break
+                if self.pause.is_set():
+                    note = "paused"
+                    break
+                self.in_flight = True
+                try:
+                    ev = self.ex.step()
+                finally:
+                    self.in_flight = False
+                hit = self.breakpoints.hit(ev, self.ex.current)
+                if self.ex.done or hit:
+                    note = hit or f"episode over: {self.ex.state}"
+                    break
+                frame = self.frame() if on_frame is not None else None
+            if frame is not None:
+                on_frame(frame)          # (it may wait for the UI thread: never under the lock)
+        with self.lock:
+            self._after()
+            return self.frame(note)
 
     def escalation(self):
         return self.ex.pending_escalation()
 
     def resume(self, answer: HumanAnswer) -> Frame:
-        self.ex.resume(answer)
-        self._after()
-        return self.frame(f"answered {answer.kind}")
+        with self.lock:
+            self.ex.resume(answer)
+            self._after()
+            return self.frame(f"answered {answer.kind}")
 
     def last_decided(self) -> str | None:
         """The node an override chooses another outgoing edge of."""
@@ -227,9 +242,16 @@ class LiveDriver:
         return panels.override_choices(self.ex.graph, self.last_decided())
 
     def override(self, edge_key: str) -> Frame:
-        self.ex.override(edge_key)
-        self._after()
-        return self.frame(f"override: {edge_key}")
+        with self.lock:
+            self.ex.override(edge_key)
+            self._after()
+            return self.frame(f"override: {edge_key}")
+
+    def env_action(self, callback: Callable[[Any], None], app: Any) -> None:
+        """Run an environment's own action (``workbench_actions()``, e.g. the 3D view) with
+        the executor's steps, never during one: it drives the same simulation."""
+        with self.lock:
+            callback(app)
 
     def close(self, status: str | None = None) -> None:
         """Write the footer (the episode's result; ``status`` when it did not end)."""

@@ -26,7 +26,9 @@ def env_actions(driver: LiveDriver) -> list[tuple[str, str, object]]:
 
     An environment offers them with a ``workbench_actions()`` method (for example a 3D view
     of a tabletop scene); the live screen binds each key and lists it in the footer and the
-    command palette.
+    command palette. A callback runs in a worker thread, under the driver's lock
+    (:meth:`~workbench.tui.driver.LiveDriver.env_action`): it may use the environment's
+    simulator as the steps do, and ``app.notify`` (thread-safe), but nothing else of the UI.
     """
     get = getattr(driver.ex.env, "workbench_actions", None)
     if get is None:
@@ -219,8 +221,14 @@ class LiveScreen(PlainNotify, Screen):
             self.paint(self.driver.frame(str(exc)))
 
     def action_env_action(self, i: int) -> None:
+        """An environment's action, off the UI thread and never during a step (the keys
+        keep answering while it waits for the step in flight)."""
+        self._env_worker(i)
+
+    @work(thread=True, group="env")
+    def _env_worker(self, i: int) -> None:
         key, desc, callback = self._env_actions[i]
         try:
-            callback(self.app)
+            self.driver.env_action(callback, self.app)
         except HECGError as exc:
-            self.notify(f"{desc}: {exc}", severity="error")
+            self.app.notify(f"{desc}: {exc}", severity="error")

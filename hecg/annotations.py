@@ -27,6 +27,7 @@ Examples
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 from dataclasses import asdict, dataclass, field
@@ -34,8 +35,10 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from hecg import safeio
 from hecg.error_types import ErrorType
 from hecg.exceptions import AnnotationCorruptError, AnnotationError
+from hecg.records import describe, is_kind, short, type_name
 
 LABELS = ("emc_correct", "emc_wrong", "transition_good", "transition_bad", "comment")
 EMC_LABELS = ("emc_correct", "emc_wrong")
@@ -43,6 +46,10 @@ TRANSITION_LABELS = ("transition_good", "transition_bad")
 FORMAT = "hecg-annotation"
 VERSION = 1
 SUFFIX = ".annotations.jsonl"
+
+#: the fields of an annotation and their kinds (:mod:`hecg.records`)
+FIELDS = {"session_id": "str", "step": "int", "node": "str", "label": "str",
+          "right_class": "str?", "comment": "str", "author": "str", "created": "str"}
 
 
 def annotations_path(session_path: str | os.PathLike[str]) -> Path:
@@ -67,16 +74,23 @@ class Annotation:
         timespec="milliseconds"))
 
     def __post_init__(self):
+        for name, kind in FIELDS.items():
+            value = getattr(self, name)
+            if not is_kind(value, kind):
+                raise AnnotationError(f"annotation field {name!r} must be {describe(kind)}, "
+                                      f"not {type_name(value)}")
         if self.label not in LABELS:
-            raise AnnotationError(f"unknown annotation label {self.label!r}; choose from "
-                                  f"{', '.join(LABELS)}")
-        if not isinstance(self.step, int) or isinstance(self.step, bool) or self.step < 0:
-            raise AnnotationError(f"annotation step must be a step index >= 0, got {self.step!r}")
+            raise AnnotationError(f"unknown annotation label {short(self.label)!r}; choose "
+                                  f"from {', '.join(LABELS)}")
+        if self.step < 0:
+            raise AnnotationError(f"annotation step must be a step index >= 0, got "
+                                  f"{short(str(self.step))}")
         if self.label == "emc_wrong":
             known = [t.value for t in ErrorType]
             if self.right_class not in known:
+                got = short(self.right_class) if self.right_class is not None else None
                 raise AnnotationError(f"'emc_wrong' needs the right EMC class, one of "
-                                      f"{', '.join(known)}; got {self.right_class!r}")
+                                      f"{', '.join(known)}; got {got!r}")
         elif self.right_class is not None:
             raise AnnotationError(f"only 'emc_wrong' takes a right class, not {self.label!r}")
         if self.label == "comment" and not self.comment.strip():
@@ -87,8 +101,21 @@ class Annotation:
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> Annotation:
+        """An annotation from its JSON; a missing field or one of the wrong kind is an
+        :class:`~hecg.exceptions.AnnotationError` naming it."""
+        if not isinstance(d, dict):
+            raise AnnotationError(f"an annotation must be a JSON object, not {type_name(d)}")
+        missing = [k for k in ("session_id", "step", "node", "label") if k not in d]
+        if missing:
+            raise AnnotationError(f"annotation has no field {missing[0]!r}")
         keys = cls.__dataclass_fields__
         return cls(**{k: v for k, v in d.items() if k in keys})
+
+    def line(self) -> bytes:
+        """The annotation as one line of its file: ASCII, every other character escaped
+        (so any text, a lone surrogate included, is recorded and reads back the same)."""
+        text = json.dumps(self.to_json(), sort_keys=True, separators=(",", ":"))
+        return text.encode("ascii") + b"\n"
 
 
 def append_annotation(session_path: str | os.PathLike[str], annotation: Annotation) -> Path:
@@ -105,17 +132,33 @@ def append_annotation(session_path: str | os.PathLike[str], annotation: Annotati
             raise AnnotationCorruptError(
                 f"{path}: line {len(anns) + 1} is incomplete (an interrupted write); "
                 f"remove that line to add annotations")
-    line = json.dumps(annotation.to_json(), sort_keys=True, separators=(",", ":")) + "\n"
+    line = annotation.line()
     try:
         fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
-        try:
-            os.write(fd, line.encode())
-            os.fsync(fd)
-        finally:
-            os.close(fd)
     except OSError as exc:
-        raise AnnotationError(f"cannot write {path}: {exc.strerror}") from None
+        raise AnnotationError(f"cannot write {path}: {_strerror(exc)}") from None
+    try:
+        size = os.fstat(fd).st_size
+        try:
+            view = memoryview(line)
+            while view:
+                view = view[os.write(fd, view):]
+            os.fsync(fd)
+        except OSError as exc:
+            try:   # cut a part-written line off again: the file stays as it was
+                os.ftruncate(fd, size)
+            except OSError:
+                pass
+            raise AnnotationError(f"cannot write {path}: {_strerror(exc)}") from None
+    finally:
+        os.close(fd)
     return path
+
+
+def _strerror(exc: OSError) -> str:
+    if exc.errno == errno.ENOSPC:
+        return "no space left on the device"
+    return exc.strerror or str(exc)
 
 
 def read_annotations(session_path: str | os.PathLike[str]) -> list[Annotation]:
@@ -136,30 +179,28 @@ def read_annotation_file(path: str | os.PathLike[str]) -> list[Annotation]:
 
 
 def _read(path: Path) -> tuple[list[Annotation], bool]:
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise AnnotationError(f"{path}: cannot read annotation file ({exc.strerror})") from None
+    data = safeio.read_bytes(path, kind="annotations", error=AnnotationError)
     lines = data.split(b"\n")
     torn = lines.pop() != b""   # no newline at the end: a write was interrupted there
     out = []
     for n, raw in enumerate(lines, start=1):
+        where = f"{path}: line {n}"
         if not raw.strip():
-            raise AnnotationCorruptError(f"{path}: line {n}: empty line")
-        try:
-            d = json.loads(raw)
-        except ValueError:
-            raise AnnotationCorruptError(f"{path}: line {n}: invalid JSON") from None
+            raise AnnotationCorruptError(f"{where}: empty line")
+        d = safeio.loads(raw, error=AnnotationCorruptError, what=where)
         if not isinstance(d, dict) or d.get("format") != FORMAT:
-            raise AnnotationCorruptError(f"{path}: line {n}: not a hecg annotation")
-        if not isinstance(d.get("version"), int) or d["version"] > VERSION:
+            raise AnnotationCorruptError(f"{where}: not a hecg annotation")
+        version = d.get("version")
+        if not isinstance(version, int) or isinstance(version, bool) or version > VERSION:
+            shown = version if is_kind(version, "int") and abs(version) < 10**6 \
+                else type_name(version)
             raise AnnotationCorruptError(
-                f"{path}: line {n}: annotation version {d.get('version')!r} is not readable "
-                f"by this hecg (reads up to {VERSION})")
+                f"{where}: annotation version {shown} is not readable by this hecg "
+                f"(reads up to {VERSION})")
         try:
             out.append(Annotation.from_json(d))
         except (TypeError, AnnotationError) as exc:
-            raise AnnotationCorruptError(f"{path}: line {n}: {exc}") from None
+            raise AnnotationCorruptError(f"{where}: {short(str(exc), 200)}") from None
     return out, torn
 
 

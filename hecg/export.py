@@ -30,16 +30,25 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import os
-from datetime import datetime
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from hecg import safeio
 from hecg.annotations import annotations_path, latest_by_step, read_annotations
-from hecg.exceptions import ConfigError
-from hecg.session import Session, decode_float, read_session
+from hecg.exceptions import ConfigError, SessionCorruptError
+from hecg.records import check
+from hecg.session import Session, decode_float, read_session, step_event
 
 FORMATS = ("jsonl", "csv", "parquet")
+
+#: the header fields an export reads, and their kinds (:mod:`hecg.records`)
+HEADER_FIELDS = {"task_id": "str?", "variant": "str?", "seed": "int?", "created": "str?"}
+
+#: the latest log time MCAP can hold (nanoseconds since 1970, a signed 64-bit number)
+MAX_NS = 2**63 - 1
 
 #: the columns of an annotation export, in order
 ANNOTATION_COLUMNS = (
@@ -58,10 +67,31 @@ def _num(x: Any) -> float | None:
         return None
 
 
-def _step_event(session: Session, step: int) -> dict[str, Any]:
-    for rec in session.steps:
-        ev = rec.get("event")
-        if isinstance(ev, dict) and ev.get("index", rec.get("index")) == step:
+def _events(session: Session) -> list[dict[str, Any]]:
+    """The event of every step record, its fields checked (``{}`` for a record without one).
+
+    Raises
+    ------
+    SessionCorruptError
+        A step record or header field of the wrong kind, naming the file, line and field.
+    """
+    h = check(session.header, HEADER_FIELDS, where=f"{session.path}: line 1",
+              error=SessionCorruptError, what="header")
+    if h.get("seed") is not None and not -(2**63) <= h["seed"] < 2**63:
+        raise SessionCorruptError(f"{session.path}: line 1: field 'seed' is out of range")
+    out = []
+    for k, rec in enumerate(session.steps):
+        if isinstance(rec, dict) and "event" not in rec:
+            check(rec, {"index": "int"}, where=session.where(k), error=SessionCorruptError)
+            out.append({})
+        else:
+            out.append(step_event(session, k, required=()))
+    return out
+
+
+def _step_event(session: Session, events: list[dict[str, Any]], step: int) -> dict[str, Any]:
+    for rec, ev in zip(session.steps, events, strict=True):
+        if ev and ev.get("index", rec.get("index")) == step:
             return ev
     return {}
 
@@ -75,10 +105,11 @@ def annotation_rows(sessions: list[str | os.PathLike[str]]) -> list[dict[str, An
     rows = []
     for path in sessions:
         s = read_session(path)
+        events = _events(s)
         h = s.header
         anns = read_annotations(path)
         for (step, node), a in sorted(latest_by_step(anns).items()):
-            ev = _step_event(s, step)
+            ev = _step_event(s, events, step)
             rep = ev.get("report") or {}
             rows.append({
                 "session_id": s.session_id, "session": str(path), "task_id": h.get("task_id"),
@@ -113,13 +144,9 @@ def _check_out(out: str | os.PathLike[str],
 
 
 def _write_atomic(out: Path, data: bytes) -> None:
-    tmp = out.with_name(f".{out.name}.tmp")
-    try:
-        tmp.write_bytes(data)
-        os.replace(tmp, out)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise ConfigError(f"cannot write {out}: {exc.strerror}") from None
+    """Write through a unique temporary file, fsync and rename; never over a session or
+    annotation file (:func:`hecg.safeio.atomic_write`)."""
+    safeio.atomic_write(out, data, error=ConfigError)
 
 
 def export_annotations(sessions: list[str | os.PathLike[str]], fmt: str,
@@ -162,12 +189,28 @@ def _parquet(rows: list[dict[str, Any]]) -> bytes:
 
 # -- MCAP -----------------------------------------------------------------------------------
 def _ns(iso: str | None) -> int:
+    """Nanoseconds since 1970 of an ISO time (0 when absent, unreadable or out of range)."""
     if not iso:
         return 0
     try:
-        return int(datetime.fromisoformat(iso).timestamp() * 1e9)
-    except ValueError:
+        t = datetime.fromisoformat(iso)
+        if t.tzinfo is None:
+            t = t.replace(tzinfo=UTC)
+        ns = int(t.timestamp() * 1e9)
+    except (ValueError, OverflowError, OSError):
         return 0
+    return ns if 0 <= ns <= MAX_NS else 0
+
+
+def _step_ns(session: Session, k: int, ev: dict[str, Any]) -> int:
+    """The wall time of step ``k`` in nanoseconds (at least 1), checked."""
+    wall = _num(ev.get("wall_s"))
+    if wall is None:
+        return 1
+    if not math.isfinite(wall) or wall < 0 or wall > MAX_NS / 1e9:
+        raise SessionCorruptError(f"{session.where(k)}: field 'event.wall_s' must be a finite "
+                                  "number of seconds >= 0")
+    return max(1, int(wall * 1e9))
 
 
 def _schema(title: str) -> bytes:
@@ -186,6 +229,7 @@ def export_mcap(session: str | os.PathLike[str], out: str | os.PathLike[str]) ->
             from None
     out = _check_out(out, [session])
     s = read_session(session)
+    events = _events(s)
     anns = read_annotations(session)
     buf = io.BytesIO()
     w = Writer(buf, compression=CompressionType.ZSTD)
@@ -207,9 +251,11 @@ def export_mcap(session: str | os.PathLike[str], out: str | os.PathLike[str]) ->
     put("/hecg/header", t0, s.header, 0)
     t = t0
     step_time = {}
-    for i, rec in enumerate(s.steps):
-        ev = rec.get("event") if isinstance(rec.get("event"), dict) else {}
-        t += max(1, int((_num(ev.get("wall_s")) or 0.0) * 1e9))
+    for i, (rec, ev) in enumerate(zip(s.steps, events, strict=True)):
+        t += _step_ns(s, i, ev)
+        if t > MAX_NS:
+            raise SessionCorruptError(f"{s.where(i)}: the steps' wall times add up past the "
+                                      "latest time MCAP can hold")
         step_time[ev.get("index", i)] = t
         put("/hecg/step", t, {"step": ev.get("index", i), "state_hash": rec.get("state_hash"),
                               **ev}, i)

@@ -24,13 +24,17 @@ Examples
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass, field, replace
 from typing import Any
 
 import networkx as nx
 
+from hecg import safeio
 from hecg.envs.base import Action, Condition
 from hecg.exceptions import PlanError, PlanValidationError
+from hecg.records import check as check_fields
+from hecg.records import short
 
 MAIN, OPT, CORR, FB = "main", "opt", "corr", "fb"
 EDGE_KINDS = (MAIN, OPT, CORR, FB)
@@ -45,6 +49,17 @@ DEFAULT_EPS_MAX = 1.0
 
 GRAPH_FORMAT = "hecg-plan-graph"
 GRAPH_VERSION = 1
+
+#: the fields of a node, an edge, an action and a condition in a plan graph file, and their
+#: kinds (:mod:`hecg.records`)
+NODE_FIELDS = {"id": "str", "action": "dict?", "subtask": "str", "o_hat": "list[dict]",
+               "eps": "float", "eps_max": "float", "rules": "list[str]", "kind": "str",
+               "terminal": "bool", "origin": "str", "corrects": "str?", "index": "int?",
+               "parse_error": "str?"}
+EDGE_FIELDS = {"source": "str", "target": "str", "kind": "str", "handler": "str",
+               "cost": "num?", "substitute": "list[list[int]]"}
+ACTION_FIELDS = {"name": "str", "args": "list[list]"}
+CONDITION_FIELDS = {"relation": "str", "from_id": "int", "to_id": "int?", "negate": "bool"}
 
 
 @dataclass
@@ -106,25 +121,42 @@ class Node:
         return d
 
     @classmethod
-    def from_json(cls, d: dict[str, Any]) -> Node:
+    def from_json(cls, d: dict[str, Any], where: str = "plan graph") -> Node:
+        """A node from its JSON; a field of the wrong kind is a :class:`PlanError`."""
+        if not isinstance(d, dict):
+            raise PlanError(f"{where}: bad node: not a JSON object")
+        name = f"{where}: bad node {short(str(d.get('id')))!r}"
         try:
+            check_fields(d, NODE_FIELDS, where=name, error=PlanError, required=("id",),
+                         what="node")
+            action = d.get("action")
+            if action:
+                check_fields(action, ACTION_FIELDS, where=name, error=PlanError,
+                             required=("name",), what="action", prefix="action.")
+                if not all(len(a) == 2 for a in action.get("args", [])):
+                    raise PlanError(f"{name}: field 'action.args' must hold "
+                                    "[object, id] pairs")
+            for c in d.get("o_hat", []):
+                check_fields(c, CONDITION_FIELDS, where=name, error=PlanError,
+                             required=("relation", "from_id"), what="condition",
+                             prefix="o_hat[].")
             return cls(
-                id=str(d["id"]),
-                action=Action.from_json(d["action"]) if d.get("action") else None,
+                id=d["id"],
+                action=Action.from_json(action) if action else None,
                 subtask=d.get("subtask", ""),
                 o_hat=[Condition.from_json(c) for c in d.get("o_hat", [])],
                 eps=float(d.get("eps", DEFAULT_EPS)),
                 eps_max=float(d.get("eps_max", DEFAULT_EPS_MAX)),
                 rules=tuple(d.get("rules", ())),
                 kind=d.get("kind", ACTION),
-                terminal=bool(d.get("terminal", False)),
+                terminal=d.get("terminal", False),
                 origin=d.get("origin", "plan"),
                 corrects=d.get("corrects"),
                 index=d.get("index"),
                 parse_error=d.get("parse_error"),
             )
         except (KeyError, TypeError, ValueError) as exc:
-            raise PlanError(f"bad node {d!r}: {exc}") from None
+            raise PlanError(f"{name}: {short(str(exc), 200)}") from None
 
 
 @dataclass(frozen=True)
@@ -158,12 +190,18 @@ class Edge:
         return d
 
     @classmethod
-    def from_json(cls, d: dict[str, Any]) -> Edge:
-        try:
-            return cls(str(d["source"]), str(d["target"]), str(d["kind"]), d.get("handler", ""),
-                       d.get("cost"), tuple((int(a), int(b)) for a, b in d.get("substitute", [])))
-        except (KeyError, TypeError, ValueError) as exc:
-            raise PlanError(f"bad edge {d!r}: {exc}") from None
+    def from_json(cls, d: dict[str, Any], where: str = "plan graph") -> Edge:
+        """An edge from its JSON; a field of the wrong kind is a :class:`PlanError`."""
+        if not isinstance(d, dict):
+            raise PlanError(f"{where}: bad edge: not a JSON object")
+        name = (f"{where}: bad edge {short(str(d.get('source')), 40)!r} -> "
+                f"{short(str(d.get('target')), 40)!r}")
+        check_fields(d, EDGE_FIELDS, where=name, error=PlanError, what="edge",
+                     required=("source", "target", "kind"))
+        if not all(len(p) == 2 for p in d.get("substitute", [])):
+            raise PlanError(f"{name}: field 'substitute' must hold [from, to] pairs")
+        return cls(d["source"], d["target"], d["kind"], d.get("handler", ""), d.get("cost"),
+                   tuple((a, b) for a, b in d.get("substitute", [])))
 
 
 def edge_key(source: str, target: str, kind: str, handler: str = "") -> str:
@@ -265,23 +303,35 @@ class PlanGraph:
                 "edges": [e.to_json() for e in self.edges()]}
 
     @classmethod
-    def from_json(cls, d: dict[str, Any]) -> PlanGraph:
+    def from_json(cls, d: dict[str, Any], where: str = "plan graph") -> PlanGraph:
+        """A plan graph from its JSON (``where`` names it in messages).
+
+        Raises
+        ------
+        PlanError
+            Not a plan graph, a newer version, or a node or an edge with a missing field or
+            a field of the wrong kind (the message names the node or the edge and the field).
+        """
         if not isinstance(d, dict) or d.get("format") != GRAPH_FORMAT:
             raise PlanError(f"not a plan graph (expected format {GRAPH_FORMAT!r})")
         version = d.get("version", 0)
         if not isinstance(version, int) or isinstance(version, bool):
-            raise PlanError(f"plan graph version must be an integer, got {version!r}")
+            raise PlanError(f"plan graph version must be an integer, got "
+                            f"{short(repr(version))}")
         if version > GRAPH_VERSION:
-            raise PlanError(f"plan graph version {version} is newer than this hecg reads")
+            shown = version if version < 10**6 else "(a huge number)"
+            raise PlanError(f"plan graph version {shown} is newer than this hecg reads")
         for key in ("nodes", "edges"):
             if not isinstance(d.get(key, []), list) or not all(
                     isinstance(x, dict) for x in d.get(key, [])):
                 raise PlanError(f"plan graph {key!r} must be a list of objects")
+        check_fields(d, {"task": "str", "root": "str?"}, where=where, error=PlanError,
+                     what="plan graph")
         g = cls(d.get("task", ""), None)
         for nd in d.get("nodes", []):
-            g.add_node(Node.from_json(nd))
+            g.add_node(Node.from_json(nd, where))
         for ed in d.get("edges", []):
-            e = Edge.from_json(ed)
+            e = Edge.from_json(ed, where)
             g.g.add_edge(e.source, e.target, key=e.key, edge=e)
         g.root = d.get("root", g.root)
         return g
@@ -290,11 +340,33 @@ class PlanGraph:
         return json.dumps(self.to_json(), indent=1)
 
     @classmethod
-    def loads(cls, text: str) -> PlanGraph:
+    def loads(cls, text: str | bytes, what: str = "plan graph") -> PlanGraph:
+        """A plan graph from JSON text; any way the text is unreadable is a :class:`PlanError`
+        (nesting too deep and over-long numbers included; over 16 MiB is refused)."""
         try:
-            return cls.from_json(json.loads(text))
-        except json.JSONDecodeError as exc:
-            raise PlanError(f"plan graph is not valid JSON: {exc.msg} (line {exc.lineno})") from None
+            data = safeio.loads(text, error=PlanError, what=what,
+                                limit=safeio.LIMITS["graph"])
+        except PlanError as exc:
+            detail = str(exc).removeprefix(f"{what}: ")
+            if detail.startswith("invalid JSON "):
+                raise PlanError(f"{what} is not valid JSON "
+                                f"{detail.removeprefix('invalid JSON ')}") from None
+            raise PlanError(f"{what}: {detail}") from None
+        return cls.from_json(data, what)
+
+    @classmethod
+    def read(cls, path: str | os.PathLike[str]) -> PlanGraph:
+        """Read a plan graph file (at most 16 MiB, UTF-8 JSON).
+
+        Raises
+        ------
+        PlanError
+            The file is missing, unreadable, too large, not UTF-8, not valid JSON or not a
+            plan graph; the message names the file.
+        """
+        text = safeio.read_text(path, kind="graph", error=PlanError,
+                                what=f"plan graph {path}")
+        return cls.loads(text, f"plan graph {path}")
 
 
 def validate(graph: PlanGraph, vocabulary: dict[str, int] | None = None) -> list[str]:

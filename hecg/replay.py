@@ -14,16 +14,40 @@ from typing import Any
 
 from hecg.envs.base import Action
 from hecg.events import HumanAnswer, StepEvent
-from hecg.exceptions import HECGError, ReplayMismatchError, SessionCorruptError, SessionError
+from hecg.exceptions import (
+    HECGError,
+    PlanError,
+    ReplayMismatchError,
+    SessionCorruptError,
+    SessionError,
+)
 from hecg.executor import Executor
-from hecg.graph import PlanGraph
+from hecg.graph import PlanGraph, validate
+from hecg.records import check, short
 from hecg.runner import (
     EpisodeConfig,
     SessionRecorder,
     make_env,
     make_policy,
 )
-from hecg.session import Session, append_only_copy, new_session_path, read_session
+from hecg.session import (
+    Session,
+    append_only_copy,
+    new_session_path,
+    read_session,
+    step_event,
+)
+
+#: the fields of a session header's ``config`` (an ``EpisodeConfig``) and their kinds
+CONFIG_FIELDS = {
+    "task_id": "str", "variant": "str", "seed": "int", "fault_rate": "num",
+    "faults": "dict[num]", "hardware_rate": "num", "plans": "str", "threshold_scale": "num",
+    "temperature": "num", "prompts": "str?", "retrieval": "str", "experience": "str?",
+    "sample_policy": "bool", "planner": "str?", "llm": "str?", "model": "str?",
+    "ollama_host": "str?", "llm_timeout": "num?", "env": "str"}
+
+#: the longest action line a replan step may hold (a recorded action is a few dozen bytes)
+MAX_ACTION_LINE = 2000
 
 
 class RecordedPlanner:
@@ -37,7 +61,16 @@ class RecordedPlanner:
     def replan(self, request):
         if self.i >= len(self.plans):
             raise SessionError("replay needs a replan the log does not hold")
-        plan = [Action.from_script(a) for a in self.plans[self.i]]
+        plan = []
+        for a in self.plans[self.i]:
+            if len(a) > MAX_ACTION_LINE:
+                raise SessionCorruptError(f"a logged replan holds an action line of {len(a):,} "
+                                          f"characters (at most {MAX_ACTION_LINE})")
+            try:
+                plan.append(Action.from_script(a))
+            except (PlanError, ValueError):
+                raise SessionCorruptError(
+                    f"a logged replan holds an unreadable action {short(a)!r}") from None
         self.i += 1
         return plan, []
 
@@ -96,15 +129,10 @@ class Replayer:
 
     @classmethod
     def from_session(cls, s: Session, observers: list | None = None) -> Replayer:
-        try:
-            cfg = EpisodeConfig.from_json(s.header["config"])
-            graph = PlanGraph.from_json(s.header["plan_graph"])
-        except (KeyError, TypeError, AttributeError) as exc:
-            raise SessionCorruptError(f"{s.path}: header lacks {exc}") from None
-        for n, rec in enumerate(s.steps):
-            ev = rec.get("event")
-            if not isinstance(ev, dict) or not isinstance(ev.get("kind"), str):
-                raise SessionCorruptError(f"{s.path}: step {n}: no event with a kind")
+        cfg = session_config(s)
+        graph = session_graph(s)
+        for n in range(len(s.steps)):
+            step_event(s, n, required=("index", "kind", "node"))
         try:
             human = RecordedHuman(s.steps)
         except (KeyError, TypeError, HECGError) as exc:
@@ -157,6 +185,90 @@ class Replayer:
             if rec.get("state_hash") and ev.state_hash != rec["state_hash"]:
                 raise ReplayMismatchError(idx, rec["state_hash"], ev.state_hash or "")
         return ev
+
+
+def session_config(s: Session) -> EpisodeConfig:
+    """The episode configuration of a session's header, its fields checked.
+
+    Raises
+    ------
+    SessionCorruptError
+        No ``config`` in the header, a field of the wrong kind or out of its range.
+    """
+    from hecg.envs.faults import FAULT_KINDS
+    from hecg.policy import VARIANTS
+
+    where = f"{s.path}: line 1"
+    if "config" not in s.header:
+        raise SessionCorruptError(f"{where}: header lacks 'config'")
+    d = check(s.header["config"], CONFIG_FIELDS, where=where, error=SessionCorruptError,
+              what="config", prefix="config.", required=("task_id",))
+
+    def bad(name: str, why: str) -> SessionCorruptError:
+        return SessionCorruptError(f"{where}: field 'config.{name}' {why}")
+
+    if d.get("variant", "full") not in VARIANTS:
+        raise bad("variant", f"is not one of {', '.join(VARIANTS)}")
+    if d.get("retrieval", "none") not in ("none", "ccgr", "flat"):
+        raise bad("retrieval", "is not one of none, ccgr, flat")
+    if d.get("planner") not in (None, "gold", "recorded", "llm"):
+        raise bad("planner", "is not one of gold, recorded, llm")
+    if not 0 <= d.get("seed", 0) < 2**63:
+        raise bad("seed", "is not a seed (0 <= seed < 2**63)")
+    for name in ("fault_rate", "hardware_rate"):
+        if not 0.0 <= d.get(name, 0.0) <= 1.0:
+            raise bad(name, "is not a rate in [0, 1]")
+    for kind, rate in d.get("faults", {}).items():
+        if kind not in FAULT_KINDS or not 0.0 <= rate <= 1.0:
+            raise bad("faults", "holds an unknown fault kind or a rate outside [0, 1]")
+    for name in ("threshold_scale", "temperature"):
+        if not d.get(name, 1.0) > 0:
+            raise bad(name, "is not a positive number")
+    return EpisodeConfig.from_json(d)
+
+
+def session_graph(s: Session) -> PlanGraph:
+    """The plan graph of a session's header, read and checked (its structure only).
+
+    Raises
+    ------
+    SessionCorruptError
+        No ``plan_graph`` in the header, or one that is not a readable plan graph.
+    """
+    where = f"{s.path}: line 1"
+    if "plan_graph" not in s.header:
+        raise SessionCorruptError(f"{where}: header lacks 'plan_graph'")
+    try:
+        graph = PlanGraph.from_json(s.header["plan_graph"])
+    except PlanError as exc:
+        raise SessionCorruptError(f"{where}: plan_graph: {exc}") from None
+    problems = validate(graph)
+    if problems:
+        raise SessionCorruptError(f"{where}: plan_graph: invalid plan graph: "
+                                  + "; ".join(short(p, 200) for p in problems[:3])
+                                  + (f" (and {len(problems) - 3} more)" if len(problems) > 3
+                                     else ""))
+    return graph
+
+
+def step_events(s: Session) -> list[StepEvent]:
+    """The logged events of a session, every step record checked (see
+    :func:`hecg.session.step_event`).
+
+    Raises
+    ------
+    SessionCorruptError
+        A step record that cannot be read, naming the file, the line, the step and the field.
+    """
+    out = []
+    for n in range(len(s.steps)):
+        ev = step_event(s, n, required=("index", "kind", "node"))
+        try:
+            out.append(StepEvent.from_json(ev))
+        except (KeyError, TypeError, ValueError, AttributeError, HECGError) as exc:
+            raise SessionCorruptError(f"{s.where(n)}: unreadable step record "
+                                      f"({type(exc).__name__}: {short(str(exc))})") from None
+    return out
 
 
 def check_session(path: str | Path) -> int:

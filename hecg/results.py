@@ -34,10 +34,30 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from hecg import safeio
 from hecg.exceptions import ConfigError
+from hecg.records import check, type_name
 
 FORMAT = "hecg-bench-results"
 VERSION = 1
+
+#: the fields of a row (``EpisodeResult.to_json()``, the threshold scale and the key) and
+#: their kinds (:mod:`hecg.records`); what ``--resume`` hands to the summaries and tables
+ROW_FIELDS = {
+    "key": "str", "task_id": "str", "variant": "str", "seed": "int", "fault_rate": "num",
+    "threshold_scale": "num", "goal": "dict", "state": "str", "steps": "int",
+    "executed": "list[str]", "succeeded": "list[str]", "gold": "list[str]", "failures": "int",
+    "errors_by_type": "dict[int]", "errors_by_category": "dict[int]",
+    "corrections": "dict[int]", "replans": "int", "escalations": "int",
+    "recovery_steps": "int", "llm_calls": "int", "llm_tokens": "int", "llm_s": "num",
+    "emc_pairs": "list[list[str]]", "wall_s": "num", "unrecoverable": "bool",
+    "exec_success": "bool", "session": "str?", "transitions": "dict[int]",
+    "plan_source": "str"}
+ROW_REQUIRED = ("key", "task_id", "variant", "seed", "fault_rate", "goal", "state")
+GOAL_FIELDS = {"node_total": "int", "node_met": "int", "edge_total": "int", "edge_met": "int",
+               "action_total": "int", "action_met": "int", "unmet": "list[str]",
+               "ratio": "num", "success": "bool"}
+HEADER_FIELDS = {"sessions": "str?", "experience": "dict?", "episodes": "int?"}
 
 # fields that say how an episode was run, not what happened in it
 RUN_FIELDS = ("session",)
@@ -74,6 +94,19 @@ class Results:
     torn: bool = False
     good_size: int = 0   # bytes up to the end of the last whole line
     merges: set[str] = field(default_factory=set)   # sweeps merged into the experience
+    lines: dict[str, int] = field(default_factory=dict)   # the line of each row, by key
+
+    def episode_row(self, key: str) -> dict[str, Any]:
+        """The row of ``key`` once it holds every field of a finished episode (what a
+        resumed sweep hands to the summaries and tables).
+
+        Raises
+        ------
+        ConfigError
+            A field missing, naming the file and the line.
+        """
+        where = f"results file {self.path}: line {self.lines.get(key, '?')}"
+        return check_row(self.rows[key], where, required=ROW_REQUIRED)
 
 
 def read_results(path: str | os.PathLike[str]) -> Results:
@@ -86,41 +119,76 @@ def read_results(path: str | os.PathLike[str]) -> Results:
         message names the line).
     """
     path = Path(path)
-    try:
-        data = path.read_bytes()
-    except IsADirectoryError:
-        raise ConfigError(f"results file {path} is a folder") from None
-    except OSError as exc:
-        raise ConfigError(f"cannot read results file {path}: {exc.strerror}") from None
+    if path.is_dir():
+        raise ConfigError(f"results file {path} is a folder")
+    data = safeio.read_bytes(path, kind="results", error=ConfigError,
+                             what=f"results file {path}")
     lines = data.split(b"\n")
     tail = lines.pop()          # after the last newline: b"" when the file ends cleanly
     out = Results(path, {}, good_size=len(data) - len(tail), torn=bool(tail))
     for n, raw in enumerate(lines, 1):
         try:
-            rec = json.loads(raw)
-        except (json.JSONDecodeError, UnicodeDecodeError):
-            rec = None
+            rec = safeio.loads(raw, error=ConfigError, what=f"results file {path}: line {n}")
+        except ConfigError as exc:
+            if n == 1:
+                raise ConfigError(f"{path} is not a hecg results file (format {FORMAT!r})") \
+                    from None
+            raise ConfigError(f"results file {path} is damaged at line {n} "
+                              f"({str(exc).rsplit(': ', 1)[-1]})") from None
         if not isinstance(rec, dict):
             if n == 1:
                 raise ConfigError(f"{path} is not a hecg results file (format {FORMAT!r})")
             raise ConfigError(f"results file {path} is damaged at line {n}")
         if n == 1:
-            if rec.get("format") != FORMAT:
-                raise ConfigError(f"{path} is not a hecg results file (format {FORMAT!r})")
-            if not isinstance(rec.get("version"), int) or rec["version"] > VERSION:
-                raise ConfigError(f"results file {path} has version {rec.get('version')!r}; "
-                                  f"this hecg reads version {VERSION}")
-            out.header = rec
+            out.header = _header(path, rec)
             continue
         if rec.get("type") == "merge":
-            out.merges.add(str(rec.get("sweep")))
+            check(rec, {"sweep": "str"}, where=f"results file {path}: line {n}",
+                  error=ConfigError, required=("sweep",), what="merge note")
+            out.merges.add(rec["sweep"])
             continue
         key = rec.get("key")
         if not isinstance(key, str):
             raise ConfigError(f"results file {path}: line {n} has no episode key")
-        out.rows[key] = rec
+        out.rows[key] = check_row(rec, f"results file {path}: line {n}")
+        out.lines[key] = n
     # no whole line at all (a sweep killed while writing its header): nothing recorded yet
     return out
+
+
+def _header(path: Path, rec: dict[str, Any]) -> dict[str, Any]:
+    if rec.get("format") != FORMAT:
+        raise ConfigError(f"{path} is not a hecg results file (format {FORMAT!r})")
+    version = rec.get("version")
+    if not isinstance(version, int) or isinstance(version, bool) or version > VERSION:
+        shown = version if isinstance(version, int) and abs(version) < 10**6 \
+            else type_name(version)
+        raise ConfigError(f"results file {path} has version {shown}; "
+                          f"this hecg reads version {VERSION}")
+    where = f"results file {path}: line 1"
+    check(rec, HEADER_FIELDS, where=where, error=ConfigError, what="header")
+    if rec.get("experience") is not None:
+        check(rec["experience"], {"source": "str?", "sha256": "str?"}, where=where,
+              error=ConfigError, what="experience", prefix="experience.")
+    return rec
+
+
+def check_row(row: Any, where: str, required: tuple[str, ...] = ("key",)) -> dict[str, Any]:
+    """``row`` once its fields are of the kinds a finished episode's row has (and the
+    ``required`` ones are there).
+
+    Raises
+    ------
+    ConfigError
+        Naming ``where`` (the file and line) and the field.
+    """
+    check(row, ROW_FIELDS, where=where, error=ConfigError, required=required, what="row")
+    if "goal" in row:
+        check(row["goal"], GOAL_FIELDS, where=where, error=ConfigError, what="goal",
+              prefix="goal.")
+    if not all(len(p) == 2 for p in row.get("emc_pairs", [])):
+        raise ConfigError(f"{where}: field 'emc_pairs' must hold [injected, predicted] pairs")
+    return row
 
 
 class ResultsWriter:

@@ -43,11 +43,14 @@ inf
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import errno
 import json
 import math
 import os
 import re
+import threading
 import uuid
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -58,7 +61,9 @@ from typing import Any
 import numpy as np
 
 import hecg
+from hecg import safeio
 from hecg.exceptions import ConfigError, SessionCorruptError, SessionError
+from hecg.records import type_name
 
 FORMAT = "hecg-session"
 VERSION = 1
@@ -165,13 +170,60 @@ def decode_float(value: Any) -> float | None:
     raise ValueError(f"not a float: {value!r}")
 
 
-def _dumps(record: dict[str, Any]) -> str:
-    return json.dumps(to_jsonable(record), sort_keys=True, separators=(",", ":"),
-                      allow_nan=False, ensure_ascii=False)
+def encode_line(record: dict[str, Any]) -> bytes:
+    r"""One session line (without its newline) as UTF-8 bytes.
+
+    Text is written as it is, except in a line holding a lone surrogate (``"\ud800"``, which
+    UTF-8 cannot encode, e.g. from a model's broken answer): that line is written with every
+    non-ASCII character escaped, so it reads back as the very same strings.
+
+    Examples
+    --------
+    >>> encode_line({"a": "é"})
+    b'{"a":"\xc3\xa9"}'
+    >>> encode_line({"a": "\ud800é"})
+    b'{"a":"\\ud800\\u00e9"}'
+    >>> json.loads(encode_line({"a": "\ud800"}))["a"] == "\ud800"
+    True
+    """
+    value = to_jsonable(record)
+    line = json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=False,
+                      ensure_ascii=False)
+    try:
+        return line.encode("utf-8")
+    except UnicodeEncodeError:
+        return json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=False,
+                          ensure_ascii=True).encode("ascii")
 
 
 # ---------------------------------------------------------------------------------------------
 # writing
+
+#: errors of ``os.link`` that mean "this filesystem has no hard links" (not "the name exists")
+_NO_LINKS = {errno.EPERM, errno.ENOTSUP, errno.EOPNOTSUPP, errno.EXDEV, errno.EMLINK,
+             errno.ENOSYS}
+
+
+def _strerror(e: OSError) -> str:
+    if e.errno == errno.ENOSPC:
+        return "no space left on the device"
+    return e.strerror or str(e)
+
+
+def _write_all(fd: int, data: bytes) -> None:
+    """Write every byte of ``data`` to ``fd`` (``os.write`` may write fewer), then fsync."""
+    view = memoryview(data)
+    while view:
+        n = os.write(fd, view)
+        if n <= 0:
+            raise OSError(errno.EIO, "nothing written")
+        view = view[n:]
+    os.fsync(fd)
+
+
+def _unlink(path: Path) -> None:
+    with contextlib.suppress(OSError):
+        path.unlink()
 
 
 class SessionWriter:
@@ -187,6 +239,23 @@ class SessionWriter:
     Used as a context manager, it writes a footer ``{"status": "aborted", "error": ...}``
     when the block raises, and a plain footer when it ends normally and :meth:`close` was
     not called in it.
+
+    Notes
+    -----
+    The writer may be shared by threads (the workbench's worker steps while its UI thread
+    closes the session on quit): records are written one at a time, and once the footer is
+    written every later record is refused with ``SessionError``, so no record ever follows
+    the footer.
+
+    When a write fails (a full disk, an I/O error), the part of the line that reached the
+    file is cut off again where possible, the writer refuses every later record, and the
+    file stays a readable session without a footer (``SessionError`` in one line; no
+    ``OSError`` leaves the writer).
+
+    The file appears under its name only with its header in it: the header is written to a
+    hidden temporary file that is then hard-linked to the name. Where the filesystem has no
+    hard links the file is created under its name exclusively and the header written into
+    it; nothing is left behind when that fails.
     """
 
     def __init__(self, path: str | os.PathLike[str], header: dict[str, Any]):
@@ -194,11 +263,13 @@ class SessionWriter:
         self._session_id = uuid.uuid4().hex
         self._steps = 0
         self._closed = False
+        self._failed: str | None = None
+        self._lock = threading.RLock()
         first = {k: v for k, v in dict(header).items() if k not in RESERVED_HEADER_KEYS}
         first.update(type="header", format=FORMAT, version=VERSION,
                      hecg_version=hecg.__version__, session_id=self._session_id,
                      created=_iso(_now()))
-        line = _dumps(first)  # fail on a bad value before the file exists
+        line = encode_line(first) + b"\n"  # fail on a bad value before the file exists
         try:
             self._path.parent.mkdir(parents=True, exist_ok=True)
         except OSError as e:
@@ -206,25 +277,69 @@ class SessionWriter:
                                f"({e.strerror or 'a file is in the way'})") from None
         if self._path.exists():
             raise SessionError(f"{self._path}: session file exists; refusing to overwrite it")
+        self._fd = self._create(line)
+        self._size = len(line)
+        _fsync_dir(self._path.parent)
+
+    def _create(self, line: bytes) -> int:
+        """Create the file holding only ``line``; its descriptor, open for appending."""
         # the header is on disk under a hidden name first and the file appears under its own
         # name only with it, so a kill at any moment never leaves an empty session file
         tmp = self._path.with_name(f".{self._path.name}.{self._session_id}.tmp")
+        flags = os.O_WRONLY | os.O_APPEND | getattr(os, "O_CLOEXEC", 0)
         try:
-            with open(tmp, "x", encoding="utf-8", newline="\n") as f:
-                f.write(line + "\n")
-                f.flush()
-                os.fsync(f.fileno())
+            fd = os.open(tmp, flags | os.O_CREAT | os.O_EXCL, 0o666)
+        except OSError as e:
+            raise SessionError(f"{self._path}: cannot create session file "
+                               f"({_strerror(e)})") from None
+        try:
+            try:
+                _write_all(fd, line)
+            except OSError as e:
+                raise SessionError(f"{self._path}: cannot create session file "
+                                   f"({_strerror(e)})") from None
             try:
                 os.link(tmp, self._path)   # fails if the name was taken meanwhile
-            finally:
-                tmp.unlink()
-            self._file = open(self._path, "a", encoding="utf-8", newline="\n")
+            except FileExistsError:
+                raise SessionError(
+                    f"{self._path}: session file exists; refusing to overwrite it") from None
+            except OSError as e:
+                if e.errno not in _NO_LINKS:
+                    raise SessionError(f"{self._path}: cannot create session file "
+                                       f"({_strerror(e)})") from None
+                os.close(fd)
+                fd = -1
+                _unlink(tmp)
+                return self._create_in_place(line)
+        except BaseException:
+            if fd >= 0:
+                os.close(fd)
+            raise
+        finally:
+            _unlink(tmp)
+        return fd
+
+    def _create_in_place(self, line: bytes) -> int:
+        """Without hard links: create the name exclusively, write the header, fsync."""
+        flags = os.O_WRONLY | os.O_APPEND | getattr(os, "O_CLOEXEC", 0)
+        try:
+            fd = os.open(self._path, flags | os.O_CREAT | os.O_EXCL, 0o666)
         except FileExistsError:
             raise SessionError(
                 f"{self._path}: session file exists; refusing to overwrite it") from None
         except OSError as e:
-            raise SessionError(f"{self._path}: cannot create session file ({e.strerror})") from None
-        _fsync_dir(self._path.parent)
+            raise SessionError(f"{self._path}: cannot create session file "
+                               f"({_strerror(e)})") from None
+        try:
+            _write_all(fd, line)
+        except BaseException as e:
+            os.close(fd)
+            _unlink(self._path)   # ours: created exclusively just now
+            if isinstance(e, OSError):
+                raise SessionError(f"{self._path}: cannot create session file "
+                                   f"({_strerror(e)})") from None
+            raise
+        return fd
 
     # -- properties ---------------------------------------------------------------------------
     @property
@@ -245,23 +360,41 @@ class SessionWriter:
         return self._closed
 
     # -- writing ------------------------------------------------------------------------------
-    def _write_line(self, line: str) -> None:
-        self._file.write(line + "\n")
-        self._file.flush()
-        os.fsync(self._file.fileno())
+    def _write_line(self, line: bytes) -> None:
+        """Append one encoded line; on failure cut the file back and refuse later records."""
+        try:
+            _write_all(self._fd, line + b"\n")
+        except OSError as e:
+            with contextlib.suppress(OSError):
+                os.ftruncate(self._fd, self._size)   # no torn line left where it can be helped
+            self._failed = _strerror(e)
+            self._close_fd()
+            raise SessionError(f"{self._path}: cannot write to the session file "
+                               f"({self._failed}); the records before are kept") from None
+        self._size += len(line) + 1
 
-    def _record(self, kind: str, record: dict[str, Any]) -> None:
+    def _check_open(self) -> None:
+        if self._failed is not None:
+            raise SessionError(f"{self._path}: session is closed after a failed write "
+                               f"({self._failed})")
         if self._closed:
             raise SessionError(f"{self._path}: session is closed")
+
+    def _record(self, kind: str, record: dict[str, Any]) -> None:
         if record.get("type", kind) != kind:
             raise ValueError(f"record type {record['type']!r} given to a {kind!r} record")
-        self._write_line(_dumps({**record, "type": kind}))
+        line = encode_line({**record, "type": kind})
+        with self._lock:
+            self._check_open()
+            self._write_line(line)
 
     def write_step(self, record: dict[str, Any]) -> int:
         """Append ``{"type": "step", **record}``; return the step's index (0, 1, ...)."""
-        self._record("step", record)
-        self._steps += 1
-        return self._steps - 1
+        with self._lock:
+            self._check_open()
+            self._record("step", record)
+            self._steps += 1
+            return self._steps - 1
 
     def write(self, kind: str, record: dict[str, Any]) -> None:
         """Append a record of another type, ``{"type": kind, **record}``."""
@@ -277,15 +410,25 @@ class SessionWriter:
         """Append the footer and close the file; a no-op when already closed.
 
         The footer gets ``steps`` (steps written) and ``closed`` (ISO UTC time) unless
-        ``footer`` sets them.
+        ``footer`` sets them. After a failed write there is no footer (the file reads as an
+        interrupted session) and this only closes the file.
         """
-        if self._closed:
-            return
-        try:
-            self._record("footer", {"steps": self._steps, "closed": _iso(_now()), **(footer or {})})
-        finally:
-            self._closed = True
-            self._file.close()
+        with self._lock:
+            if self._closed:
+                return
+            try:
+                if self._failed is None:
+                    self._record("footer", {"steps": self._steps, "closed": _iso(_now()),
+                                            **(footer or {})})
+            finally:
+                self._closed = True
+                self._close_fd()
+
+    def _close_fd(self) -> None:
+        if self._fd >= 0:
+            with contextlib.suppress(OSError):
+                os.close(self._fd)
+            self._fd = -1
 
     def __enter__(self) -> SessionWriter:
         return self
@@ -331,6 +474,7 @@ class Session:
     records : every record after the header, in order: steps, other kinds and the footer.
     footer : the footer, or ``None`` if the writer never closed the file (killed, crashed).
     torn : the last line was incomplete and was dropped.
+    step_lines : the line number of each step record in the file (for messages).
     """
 
     path: Path
@@ -339,6 +483,7 @@ class Session:
     records: list[dict[str, Any]] = field(default_factory=list)
     footer: dict[str, Any] | None = None
     torn: bool = False
+    step_lines: list[int] = field(default_factory=list)
 
     @property
     def complete(self) -> bool:
@@ -349,6 +494,23 @@ class Session:
     def session_id(self) -> str:
         return str(self.header.get("session_id", ""))
 
+    def where(self, step: int) -> str:
+        """How messages name step record ``step``: ``"<file>: line <n>: step <step>"``."""
+        n = self.step_lines[step] if 0 <= step < len(self.step_lines) else None
+        return f"{self.path}: " + (f"line {n}: " if n else "") + f"step {step}"
+
+
+def _syntax_error(raw: bytes) -> bool:
+    """Whether ``raw`` fails to parse as JSON because it is cut short or garbled (what a
+    torn write leaves), not because of its nesting or its numbers."""
+    try:
+        json.loads(raw)
+    except json.JSONDecodeError:
+        return True
+    except (ValueError, RecursionError):
+        return False
+    return False
+
 
 def read_session(path: str | os.PathLike[str]) -> Session:
     """Read a session file.
@@ -356,18 +518,20 @@ def read_session(path: str | os.PathLike[str]) -> Session:
     Raises
     ------
     SessionError
-        The file is missing or empty, or was written by a newer session format version.
+        The file is missing, empty or too large, or was written by a newer session format
+        version.
     SessionCorruptError
         A damaged line before the last one, a missing or invalid header, another format, a
-        record after the footer. The message names the file and the line.
+        record after the footer, JSON nested too deeply or with over-long numbers. The
+        message names the file and the line.
     """
     path = Path(path)
     try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise SessionError(f"{path}: no such session file") from None
-    except OSError as e:
-        raise SessionError(f"{path}: cannot read session file ({e.strerror})") from None
+        data = safeio.read_bytes(path, kind="session", error=SessionError)
+    except SessionError as exc:
+        if not path.exists() and not path.is_symlink():
+            raise SessionError(f"{path}: no such session file") from None
+        raise exc from None
     if not data:
         raise SessionError(f"{path}: empty session file")
 
@@ -379,54 +543,157 @@ def read_session(path: str | os.PathLike[str]) -> Session:
         lines.pop()
         torn = True
 
-    parsed: list[dict[str, Any]] = []
+    parsed: list[tuple[int, dict[str, Any]]] = []
     for n, raw in enumerate(lines, start=1):
         try:
-            rec = json.loads(raw)
-        except ValueError as e:
-            if n == len(lines) and not torn:
+            rec = safeio.loads(raw, error=SessionCorruptError, what=f"{path}: line {n}")
+        except SessionCorruptError:
+            if n == len(lines) and not torn and _syntax_error(raw):
                 torn = True  # damaged last line: dropped like a torn one
                 break
-            reason = e.msg if isinstance(e, json.JSONDecodeError) else "not UTF-8"
-            raise SessionCorruptError(f"{path}: line {n}: invalid JSON ({reason})") from None
+            raise
         if not isinstance(rec, dict) or not isinstance(rec.get("type"), str):
             raise SessionCorruptError(f"{path}: line {n}: not a session record (no 'type')")
-        parsed.append(rec)
+        parsed.append((n, rec))
 
     if not parsed:
         raise SessionCorruptError(f"{path}: line 1: no complete header line")
-    header = parsed[0]
+    header = parsed[0][1]
     _check_header(path, header)
 
     session = Session(path=path, header=header, torn=torn)
-    for n, rec in enumerate(parsed[1:], start=2):
+    for n, rec in parsed[1:]:
         kind = rec["type"]
         if session.footer is not None:
-            raise SessionCorruptError(f"{path}: line {n}: {kind!r} record after the footer")
+            raise SessionCorruptError(f"{path}: line {n}: {_short(kind)!r} record after "
+                                      "the footer")
         if kind == "header":
             raise SessionCorruptError(f"{path}: line {n}: second header")
         session.records.append(rec)
         if kind == "step":
             session.steps.append(rec)
+            session.step_lines.append(n)
         elif kind == "footer":
             session.footer = rec
     return session
 
 
+def _short(text: str, limit: int = 60) -> str:
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def _check_header(path: Path, header: dict[str, Any]) -> None:
     if header.get("type") != "header":
-        raise SessionCorruptError(f"{path}: line 1: no header (first record is {header['type']!r})")
-    if header.get("format") != FORMAT:
         raise SessionCorruptError(
-            f"{path}: line 1: not a hecg session (format {header.get('format')!r}, "
-            f"expected {FORMAT!r})")
+            f"{path}: line 1: no header (first record is {_short(header['type'])!r})")
+    fmt = header.get("format")
+    if fmt != FORMAT:
+        shown = repr(_short(fmt)) if isinstance(fmt, str) else type_name(fmt)
+        raise SessionCorruptError(
+            f"{path}: line 1: not a hecg session (format {shown}, expected {FORMAT!r})")
     version = header.get("version")
     if not isinstance(version, int) or isinstance(version, bool) or version < 1:
-        raise SessionCorruptError(f"{path}: line 1: invalid session version {version!r}")
+        shown = _short(repr(version)) if isinstance(version, int | float | str) \
+            else type_name(version)
+        raise SessionCorruptError(f"{path}: line 1: invalid session version {shown}")
     if version > VERSION:
+        by = header.get("hecg_version", "?")
+        by = _short(by, 30) if isinstance(by, str) else "?"
+        shown = version if version < 10**6 else "(a huge number)"
         raise SessionError(
-            f"{path}: written by a newer hecg ({header.get('hecg_version', '?')}, session "
-            f"version {version}); this hecg {hecg.__version__} reads versions up to {VERSION}")
+            f"{path}: written by a newer hecg ({by}, session version {shown}); this hecg "
+            f"{hecg.__version__} reads versions up to {VERSION}")
+
+
+# ---------------------------------------------------------------------------------------------
+# step records
+
+#: the fields of a step's ``event`` (``StepEvent.to_json()``) and their kinds
+#: (:mod:`hecg.records`); a step record is ``{"index", "event", "state_hash"}``
+STEP_FIELDS = {"index": "int", "event": "dict", "state_hash": "str?"}
+EVENT_FIELDS = {
+    "index": "int", "kind": "str", "node": "str", "action": "str?", "observation": "dict?",
+    "e": "float", "eps": "float", "eps_max": "float", "report": "dict?",
+    "scores": "list[dict]", "chosen": "str?", "chosen_by": "str", "correction": "str?",
+    "handler": "str?", "retrieved": "list[dict]", "llm_calls": "list[dict]",
+    "injected": "str?", "answer": "dict?", "escalation": "dict?", "new_nodes": "list[str]",
+    "new_plan": "list[str]", "state": "str", "next_node": "str?", "state_hash": "str?",
+    "goal": "dict?", "note": "str", "wall_s": "float"}
+REPORT_FIELDS = {"type": "str", "source": "str", "severity": "str", "category": "str",
+                 "level": "str", "handler": "str", "eval_category": "str",
+                 "runtime_class": "str?", "e": "float", "failures_at_node": "int"}
+SCORE_FIELDS = {"key": "str", "kind": "str", "target": "str", "handler": "str",
+                "admissible": "bool", "guard": "str", "Q": "float", "C": "float", "R": "float",
+                "Phi": "float", "logit": "float", "p": "float"}
+LLM_CALL_FIELDS = {"purpose": "str", "prompt": "any", "response": "any", "model": "str",
+                   "latency_s": "float", "tokens_in": "int", "tokens_out": "int"}
+ANSWER_FIELDS = {"kind": "str", "edge": "str?", "hint": "str?", "by": "str"}
+ESCALATION_FIELDS = {"node": "str", "action": "str?", "report": "dict", "reason": "str",
+                     "history": "list[dict]", "options": "list[str]"}
+RETRIEVED_FIELDS = {"score": "float?", "semantic": "float?", "structural": "float?",
+                    "reason": "any", "task": "any", "recovery": "dict?", "nodes": "list",
+                    "edges": "list"}
+RECOVERY_FIELDS = {"kind": "str?", "handler": "str?", "n": "float?", "success_rate": "float?",
+                   "mean_steps": "float?"}
+OBSERVATION_DIFF_FIELDS = {"added": "list[dict]", "removed": "list[dict]", "states": "list"}
+GOAL_FIELDS = {"node_total": "int", "node_met": "int", "edge_total": "int", "edge_met": "int",
+               "action_total": "int", "action_met": "int", "unmet": "list", "ratio": "float",
+               "success": "bool"}
+
+
+def step_event(session: Session, step: int, *, required: tuple[str, ...] = ("kind", "node")
+               ) -> dict[str, Any]:
+    """The ``event`` of step record ``step``, every field of it checked.
+
+    What replay, the workbench and the exports read of a step is checked here, once:
+    the record and its event are objects, each known field has its kind (nested reports,
+    edge scores, LLM calls, answers, escalations, retrieved cases included), the
+    ``required`` event fields are present.
+
+    Raises
+    ------
+    SessionCorruptError
+        Naming the file, the line, the step and the field.
+    """
+    from hecg.records import check
+
+    rec = session.steps[step]
+    where = session.where(step)
+
+    def part(value, spec, name, what, **kw):
+        return check(value, spec, where=where, error=SessionCorruptError, what=what,
+                     prefix=f"{name}.", **kw)
+
+    check(rec, STEP_FIELDS, where=where, error=SessionCorruptError, what="step record")
+    ev = rec.get("event")
+    if ev is None:
+        raise SessionCorruptError(f"{where}: no event with a kind")
+    part(ev, EVENT_FIELDS, "event", "event", required=required)
+    if ev.get("report") is not None:
+        part(ev["report"], REPORT_FIELDS, "event.report", "report")
+    for n, x in enumerate(ev.get("scores") or []):
+        part(x, SCORE_FIELDS, f"event.scores[{n}]", "edge score", closed=True,
+             required=("key", "kind", "target", "handler", "admissible", "guard"))
+    for n, x in enumerate(ev.get("llm_calls") or []):
+        part(x, LLM_CALL_FIELDS, f"event.llm_calls[{n}]", "LLM call", closed=True,
+             required=("purpose", "prompt", "response"))
+    if ev.get("answer"):
+        part(ev["answer"], ANSWER_FIELDS, "event.answer", "answer", closed=True,
+             required=("kind",))
+    if ev.get("escalation"):
+        esc = part(ev["escalation"], ESCALATION_FIELDS, "event.escalation", "escalation",
+                   closed=True, required=tuple(ESCALATION_FIELDS))
+        part(esc["report"], REPORT_FIELDS, "event.escalation.report", "report")
+    for n, x in enumerate(ev.get("retrieved") or []):
+        part(x, RETRIEVED_FIELDS, f"event.retrieved[{n}]", "retrieved case")
+        if x.get("recovery"):
+            part(x["recovery"], RECOVERY_FIELDS, f"event.retrieved[{n}].recovery", "recovery")
+    diff = (ev.get("observation") or {}).get("diff")
+    if diff is not None:
+        part(diff, OBSERVATION_DIFF_FIELDS, "event.observation.diff", "state diff")
+    if ev.get("goal") is not None:
+        part(ev["goal"], GOAL_FIELDS, "event.goal", "goal")
+    return ev
 
 
 # ---------------------------------------------------------------------------------------------

@@ -208,7 +208,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return getattr(commands, f"cmd_{args.command.replace('-', '_')}")(args)
     except HECGError as exc:
-        sys.stderr.write(f"hecg: error: {exc}\n")
+        from hecg.termtext import visible  # one line, no control character of the input
+
+        sys.stderr.write(f"hecg: error: {visible(exc)}\n")
         return exc.exit_code
     except KeyboardInterrupt:
         sys.stderr.write("hecg: interrupted; everything recorded so far is on disk\n")

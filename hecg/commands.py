@@ -12,10 +12,12 @@ from rich.table import Table
 
 from hecg.events import StepEvent
 from hecg.exceptions import ConfigError, HECGError, SessionCorruptError
+from hecg.termtext import line, pad, text, visible
 
-# wide enough for the tables when the output is not a terminal (a file, a pipe)
-out = Console(highlight=False, width=None if sys.stdout.isatty() else 160)
-err = Console(stderr=True, highlight=False)
+# wide enough for the tables when the output is not a terminal (a file, a pipe); no emoji
+# codes: `:thumbs_up:` in a name is shown as it is
+out = Console(highlight=False, emoji=False, width=None if sys.stdout.isatty() else 160)
+err = Console(stderr=True, highlight=False, emoji=False)
 
 
 # -- printing steps -------------------------------------------------------------------------
@@ -24,63 +26,71 @@ def _num(x: float) -> str:
 
 
 def print_step(ev: StepEvent, console: Console = out) -> None:
-    """One line per step, then the edge probabilities of a decision."""
-    head = f"[bold]#{ev.index:<3}[/] {ev.kind:<8} {ev.node:<16}"
+    """One line per step, then the edge probabilities of a decision.
+
+    The names in it come from plan graphs, sessions and the answers of models: each is
+    shown as it is (never read as markup, control characters made visible).
+    """
+    head = (("#" + pad(ev.index, 3), "bold"), f" {pad(ev.kind, 8)} {pad(ev.node, 16)}")
     if ev.kind == "action":
-        ok = "[green]ok[/]" if not ev.failed else "[red]FAIL[/]"
-        line = (f"{head} {ev.action}  e={_num(ev.e)} (eps {_num(ev.eps)}, max {_num(ev.eps_max)})"
-                f" {ok}")
-        if ev.report.type != "None":
-            line += (f"  EMC {ev.report.type} / {ev.report.source} / {ev.report.severity}"
-                     f" -> {ev.report.level} {ev.report.handler}")
-        console.print(line)
+        ok = ("ok", "green") if not ev.failed else ("FAIL", "red")
+        parts = [*head, f" {ev.action}  e={_num(ev.e)} (eps {_num(ev.eps)}, "
+                        f"max {_num(ev.eps_max)}) ", ok]
+        r = ev.report
+        if r.type != "None":
+            parts.append(f"  EMC {r.type} / {r.source} / {r.severity} -> {r.level} {r.handler}")
+        console.print(line(*parts))
         shown = [s for s in ev.scores if s.admissible]
         if ev.failed and shown:
-            parts = []
+            edges = []
             for s in sorted(shown, key=lambda s: -s.p):
                 mark = "*" if s.key == ev.chosen else " "
-                parts.append(f"{mark}{s.kind}/{s.handler or '-'}->{s.target} p={s.p:.2f}")
-            console.print("      edges: " + "  ".join(parts))
+                edges.append(f"{mark}{s.kind}/{s.handler or '-'}->{s.target} p={s.p:.2f}")
+            console.print(line("      edges: " + "  ".join(edges)))
     elif ev.kind == "replan":
-        console.print(f"{head} [yellow]L3[/] {ev.note}")
+        console.print(line(*head, " ", ("L3", "yellow"), f" {ev.note}"))
     elif ev.kind == "escalate":
         ans = f" answered {ev.answer.kind} ({ev.answer.by})" if ev.answer else ""
-        console.print(f"{head} [magenta]L4[/] {ev.escalation.reason if ev.escalation else ''}{ans}")
+        reason = ev.escalation.reason if ev.escalation else ""
+        console.print(line(*head, " ", ("L4", "magenta"), f" {reason}{ans}"))
     elif ev.kind in ("human", "override"):
         what = ev.answer.kind if ev.answer else ev.chosen
-        console.print(f"{head} human: {what} {ev.note}")
+        console.print(line(*head, f" human: {what} {ev.note}"))
     else:
-        console.print(f"{head} {ev.note}")
+        console.print(line(*head, f" {ev.note}"))
 
 
 def print_result(res, console: Console = out) -> None:
     g = res.goal
-    console.print(
-        f"[bold]{res.task_id}[/] {res.variant} seed {res.seed}: state {res.state}, goals "
+    console.print(line(
+        (res.task_id, "bold"),
+        f" {res.variant} seed {res.seed}: state {res.state}, goals "
         f"{g['node_met'] + g['edge_met'] + g['action_met']}/"
         f"{g['node_total'] + g['edge_total'] + g['action_total']}"
         f" ({'success' if g['success'] else 'not reached'}), {res.steps} steps, "
         f"{res.failures} failures, corrections {res.corrections}, "
-        f"{res.escalations} escalations")
+        f"{res.escalations} escalations"))
     if g.get("unmet"):
-        console.print("  unmet: " + "; ".join(g["unmet"]))
+        console.print(line("  unmet: " + "; ".join(map(str, g["unmet"]))))
     if res.session:
-        console.print(f"  session: {res.session}")
+        console.print(line(f"  session: {res.session}"))
 
 
 # -- L4 on a terminal -----------------------------------------------------------------------
 def terminal_human(esc):
     from hecg.events import HumanAnswer
 
-    err.print(f"[magenta]L4 escalation[/] at {esc.node} ({esc.action}): {esc.reason}")
+    err.print(line(("L4 escalation", "magenta"), f" at {esc.node} ({esc.action}): {esc.reason}"))
     for h in esc.history[-5:]:
-        err.print(f"  step {h['step']}: {h['action']} -> {h['type']} {h['message']}")
+        err.print(line(f"  step {h.get('step')}: {h.get('action')} -> {h.get('type')} "
+                       f"{h.get('message')}"))
     while True:
-        err.print(f"answer [{'/'.join(esc.options)}] (alternative EDGE_KEY, replan HINT): ", end="")
-        line = sys.stdin.readline()
-        if not line:
+        err.print(line(f"answer [{'/'.join(map(str, esc.options))}] (alternative EDGE_KEY, "
+                       "replan HINT): "), end="")
+        answer = sys.stdin.readline()
+        if not answer:
             return HumanAnswer("abort")
-        kind, _, rest = line.strip().partition(" ")
+        kind, _, rest = answer.strip().partition(" ")
         try:
             if kind == "alternative":
                 return HumanAnswer("alternative", edge=rest.strip())
@@ -88,7 +98,7 @@ def terminal_human(esc):
                 return HumanAnswer("replan", hint=rest.strip() or None)
             return HumanAnswer(kind)
         except ConfigError as exc:
-            err.print(str(exc))
+            err.print(line(str(exc)))
 
 
 # -- commands -------------------------------------------------------------------------------
@@ -153,7 +163,7 @@ def cmd_run(args) -> int:
         xg = ExperienceGraph.load(path) if path.exists() else ExperienceGraph()
         xg.add_executor(ex)
         xg.save(path)
-        out.print(f"  experience: {path} ({len(xg.cases)} failure cases)")
+        out.print(line(f"  experience: {path} ({len(xg.cases)} failure cases)"))
     return 0 if res.goal["success"] else 1
 
 
@@ -171,7 +181,8 @@ def cmd_replay(args) -> int:
                                           f"({type(exc).__name__}: {exc})") from None
             print_step(ev)
         status = s.footer.get("status") if s.footer else "no footer (interrupted)"
-        out.print(f"{len(s.steps)} steps; {status}" + ("; torn last line dropped" if s.torn else ""))
+        out.print(line(f"{len(s.steps)} steps; {status}"
+                       + ("; torn last line dropped" if s.torn else "")))
         return 0
     r = Replayer.from_session(s)
     n = 0
@@ -179,8 +190,8 @@ def cmd_replay(args) -> int:
         n += 1
         if not args.quiet:
             print_step(ev)
-    out.print(f"[green]replay check passed[/]: {n} steps, every state hash matches"
-              + ("; torn last line dropped" if s.torn else ""))
+    out.print(line(("replay check passed", "green"), f": {n} steps, every state hash matches"
+                   + ("; torn last line dropped" if s.torn else "")))
     return 0
 
 
@@ -270,7 +281,7 @@ def cmd_bench(args) -> int:
     finally:
         runner.close()
     for note in notes:
-        out.print(note)
+        out.print(line(note))
     cols = ["n_episodes", "tsr", "tsr_r", "tsr_c", "er", "aa", "efficiency", "goal_sr", "exec_sr",
             "recovery_steps", "escalations", "replans", "emc_macro_accuracy"]
     for rate, per_variant in result["by_fault_rate"].items():
@@ -279,7 +290,7 @@ def cmd_bench(args) -> int:
         for c in cols:
             t.add_column(c, justify="right")
         for v, summ in per_variant.items():
-            t.add_row(v, *[fmt(summ.get(c)) for c in cols])
+            t.add_row(text(v), *[text(fmt(summ.get(c))) for c in cols])
         out.print(t)
     if getattr(args, "tables", True):
         from hecg.report import paper_tables, print_reports
@@ -290,7 +301,7 @@ def cmd_bench(args) -> int:
             args.json.write_text(json.dumps(result, indent=1, default=str))
         except OSError as exc:
             raise ConfigError(f"cannot write {args.json}: {exc.strerror}") from None
-        out.print(f"results: {args.json}")
+        out.print(line(f"results: {args.json}"))
     if plots is not None:
         from hecg.plots import write_plots
 
@@ -300,11 +311,11 @@ def cmd_bench(args) -> int:
         except OSError as exc:
             raise ConfigError(f"cannot write the plots into {plots}: {exc.strerror}") from None
         for path in written:
-            out.print(f"plot: {path}")
+            out.print(line(f"plot: {path}"))
         for note in skipped:
-            out.print(f"plot skipped: {note}")
+            out.print(line(f"plot skipped: {note}"))
     if session_dir:
-        out.print(f"sessions: {session_dir}")
+        out.print(line(f"sessions: {session_dir}"))
     return 0
 
 
@@ -325,7 +336,7 @@ def cmd_tasks(args) -> int:
     for tid in family.task_ids():
         name = family.task_name(tid)
         if q in tid.lower() or q in name.lower():
-            out.print(f"{tid:<10} {name}")
+            out.print(line(f"{pad(tid, 10)} {name}"))
     return 0
 
 
@@ -352,6 +363,7 @@ def cmd_graph(args) -> int:
         except OSError as exc:
             raise ConfigError(f"cannot write {args.out}: {exc.strerror}") from None
     else:
+        text = visible(text, multiline=True)   # names in DOT / Mermaid labels
         sys.stdout.write(text if text.endswith("\n") else text + "\n")
     return 0
 
@@ -368,9 +380,10 @@ def cmd_validate(args) -> int:
         raise ConfigError(f"plan graph {args.graph} is not UTF-8 text") from None
     problems = validate(PlanGraph.loads(text), action_vocabulary())
     if problems:
-        sys.stderr.write(f"hecg: error: {args.graph}: invalid plan graph: {'; '.join(problems)}\n")
+        what = visible(f"{args.graph}: invalid plan graph: {'; '.join(problems)}")
+        sys.stderr.write(f"hecg: error: {what}\n")
         return 1
-    out.print(f"{args.graph}: valid")
+    out.print(line(f"{args.graph}: valid"))
     return 0
 
 
@@ -379,10 +392,10 @@ def cmd_export(args) -> int:
 
     if args.export_what == "annotations":
         n = export_annotations(args.sessions, args.format, args.out)
-        out.print(f"{args.out}: {n} annotated steps from {len(args.sessions)} session(s)")
+        out.print(line(f"{args.out}: {n} annotated steps from {len(args.sessions)} session(s)"))
     else:
         n = export_mcap(args.session, args.out)
-        out.print(f"{args.out}: {n} MCAP messages")
+        out.print(line(f"{args.out}: {n} MCAP messages"))
     return 0
 
 

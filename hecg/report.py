@@ -41,6 +41,7 @@ from rich.table import Table
 
 from hecg.metrics import LEVELS, EpisodeResult, aa, efficiency, er, goal_sr, tsr, tsr_c, tsr_r
 from hecg.policy import VARIANTS
+from hecg.termtext import text
 
 TRANSITION_KINDS = ("main", "opt", "corr", "fb")
 CORRECTION_VARIANTS = ("flat", "no_transition", "full")
@@ -547,7 +548,8 @@ def rich_table(report: Report) -> Table:
         end = not last and (
             (report.group is not None and nxt.get(report.group) != row.get(report.group))
             or (nxt.get("task") == ALL_TASKS and row.get("task") != ALL_TASKS))
-        t.add_row(*[c.render(row.get(c.key)) for c in report.columns], end_section=end)
+        # task names and model names come from the results: shown as they are
+        t.add_row(*[text(c.render(row.get(c.key))) for c in report.columns], end_section=end)
     return t
 
 

@@ -239,6 +239,14 @@ def main(argv: list[str] | None = None) -> int:
         return exc.exit_code
 
 
+def _refuse_recorded(path) -> None:
+    from hecg.safeio import is_recorded_file
+
+    if is_recorded_file(path):
+        raise ConfigError(f"--json {path} is a recorded session or annotation file; "
+                          "choose another file")
+
+
 def _main(args) -> int:
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
@@ -253,6 +261,7 @@ def _main(args) -> int:
             raise ConfigError(f"--json {args.json} is a folder; give a file name")
         if not args.json.parent.exists():
             raise ConfigError(f"folder of --json does not exist: {args.json.parent}")
+        _refuse_recorded(args.json)
     err = Console(stderr=True)
     if args.no_progress:
         res = run(args.nodes, args.queries, args.k, args.seed, args.real, args.fault_rate)
@@ -274,10 +283,9 @@ def _main(args) -> int:
               f"(peak {res.get('peak_rss_mb')} MB); built in {res['build_s']} s "
               f"({res['real_episodes']} real + {res['perturbed_episodes']} copied episodes)")
     if args.json is not None:
-        try:
-            args.json.write_text(json.dumps(res, indent=1) + "\n")
-        except OSError as exc:
-            raise ConfigError(f"cannot write {args.json}: {exc.strerror}") from None
+        from hecg.safeio import atomic_write  # renamed into place; never over a session
+
+        atomic_write(args.json, json.dumps(res, indent=1) + "\n", error=ConfigError)
         out.print(f"figures: {args.json}")
     return 0
 

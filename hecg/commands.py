@@ -11,7 +11,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from hecg.events import StepEvent
-from hecg.exceptions import ConfigError, HECGError, SessionCorruptError
+from hecg.exceptions import ConfigError, HECGError
 from hecg.termtext import line, pad, text, visible
 
 # wide enough for the tables when the output is not a terminal (a file, a pipe); no emoji
@@ -127,14 +127,9 @@ def cmd_run(args) -> int:
     ep = start_episode(cfg, args.sessions, record=args.graph is None and not args.no_session,
                        human=human)
     if args.graph is not None:
-        try:
-            text = args.graph.read_text()
-        except OSError as exc:
-            raise ConfigError(f"cannot read plan graph {args.graph}: {exc.strerror}") from None
-        except UnicodeDecodeError:
-            raise ConfigError(f"plan graph {args.graph} is not UTF-8 text") from None
+        graph = PlanGraph.read(args.graph)
         env = make_env(cfg)
-        graph = check(PlanGraph.loads(text), env.action_vocabulary())
+        graph = check(graph, env.action_vocabulary())
         observers = []
         writer = None
         if not args.no_session:
@@ -168,17 +163,12 @@ def cmd_run(args) -> int:
 
 
 def cmd_replay(args) -> int:
-    from hecg.replay import Replayer
+    from hecg.replay import Replayer, step_events
     from hecg.session import read_session
 
     s = read_session(args.session)
     if not args.check:
-        for n, rec in enumerate(s.steps):
-            try:
-                ev = StepEvent.from_json(rec["event"])
-            except (KeyError, TypeError, ValueError, AttributeError, HECGError) as exc:
-                raise SessionCorruptError(f"{args.session}: step {n}: unreadable step record "
-                                          f"({type(exc).__name__}: {exc})") from None
+        for ev in step_events(s):   # every record checked before the first is printed
             print_step(ev)
         status = s.footer.get("status") if s.footer else "no footer (interrupted)"
         out.print(line(f"{len(s.steps)} steps; {status}"
@@ -252,6 +242,7 @@ def cmd_bench(args) -> int:
         raise ConfigError(f"folder of --json does not exist: {args.json.parent}")
     if args.json is not None and args.json.is_dir():
         raise ConfigError(f"--json {args.json} is a folder; give a file name")
+    _refuse_recorded("--json", args.json)
     plots = getattr(args, "plots", None)
     if plots is not None:
         if plots.exists() and not plots.is_dir():
@@ -296,11 +287,10 @@ def cmd_bench(args) -> int:
         from hecg.report import paper_tables, print_reports
 
         print_reports(paper_tables(result["episodes"]), out)
-    if args.json is not None:
-        try:
-            args.json.write_text(json.dumps(result, indent=1, default=str))
-        except OSError as exc:
-            raise ConfigError(f"cannot write {args.json}: {exc.strerror}") from None
+    if args.json is not None:   # a temporary file renamed into place; never over a session
+        from hecg.safeio import atomic_write
+
+        atomic_write(args.json, json.dumps(result, indent=1, default=str), error=ConfigError)
         out.print(line(f"results: {args.json}"))
     if plots is not None:
         from hecg.plots import write_plots
@@ -352,16 +342,18 @@ def cmd_graph(args) -> int:
     from hecg.runner import EpisodeConfig, build_plan, make_env
 
     env_name = getattr(args, "env", "virtualhome")
+    _refuse_recorded("--out", args.out)
+    if args.out is not None and not args.out.absolute().parent.is_dir():
+        raise ConfigError(f"cannot write --out {args.out}: its folder does not exist")
     cfg = EpisodeConfig(args.task, env=env_name)
     _check_task(args.task, env_name)
     graph, _ = build_plan(cfg, make_env(cfg))
     text = {"json": graph.dumps, "dot": lambda: to_dot(graph),
             "mermaid": lambda: to_mermaid(graph)}[args.format]()
-    if args.out:
-        try:
-            args.out.write_text(text)
-        except OSError as exc:
-            raise ConfigError(f"cannot write {args.out}: {exc.strerror}") from None
+    if args.out:   # a temporary file renamed into place; never over a session
+        from hecg.safeio import atomic_write
+
+        atomic_write(args.out, text, error=ConfigError)
     else:
         text = visible(text, multiline=True)   # names in DOT / Mermaid labels
         sys.stdout.write(text if text.endswith("\n") else text + "\n")
@@ -372,13 +364,7 @@ def cmd_validate(args) -> int:
     from hecg.envs.virtualhome import action_vocabulary
     from hecg.graph import PlanGraph, validate
 
-    try:
-        text = Path(args.graph).read_text()
-    except OSError as exc:
-        raise ConfigError(f"cannot read {args.graph}: {exc.strerror}") from None
-    except UnicodeDecodeError:
-        raise ConfigError(f"plan graph {args.graph} is not UTF-8 text") from None
-    problems = validate(PlanGraph.loads(text), action_vocabulary())
+    problems = validate(PlanGraph.read(args.graph), action_vocabulary())
     if problems:
         what = visible(f"{args.graph}: invalid plan graph: {'; '.join(problems)}")
         sys.stderr.write(f"hecg: error: {what}\n")
@@ -397,6 +383,15 @@ def cmd_export(args) -> int:
         n = export_mcap(args.session, args.out)
         out.print(line(f"{args.out}: {n} MCAP messages"))
     return 0
+
+
+def _refuse_recorded(option: str, path: Path | None) -> None:
+    """An output option naming a session or annotation file fails before any work is done."""
+    from hecg.safeio import is_recorded_file
+
+    if path is not None and is_recorded_file(path):
+        raise ConfigError(f"{option} {path} is a recorded session or annotation file; "
+                          "choose another file")
 
 
 def _check_task(task_id: str, env: str = "virtualhome") -> None:

@@ -189,7 +189,7 @@ def run_sweep(configs: Sequence[EpisodeConfig], runner: Runner | None = None, *,
         if resume and results.exists():
             r = read_results(results)
             recorded, resume_at = r.header or None, r.good_size
-            done = {k: v for k, v in r.rows.items() if k in seen}
+            done = {k: r.episode_row(k) for k in r.rows if k in seen}
             merged_before = _sweep_digest(keys) in r.merges
             if r.torn:
                 notes.append(f"torn last line of {results} dropped")

@@ -199,6 +199,8 @@ def main(argv: list[str] | None = None) -> int:
         pass
     for d in app._live_drivers():
         d.close("interrupted")
+        if d.close_problem:
+            sys.stderr.write(f"hecg-tui: error: {d.close_problem}\n")
     if app.driver is not None and app.driver.session_path is not None:
         print(f"session: {app.driver.session_path}")
     return app.return_code or 0

@@ -28,7 +28,7 @@ from typing import Any
 from hecg.annotations import Annotation, append_annotation, read_annotations
 from hecg.error_types import ErrorType
 from hecg.events import AWAITING_HUMAN, HumanAnswer, StepEvent
-from hecg.exceptions import ConfigError, HECGError, SessionCorruptError
+from hecg.exceptions import ConfigError, HECGError
 from hecg.graph import PlanGraph
 from hecg.runner import Episode, EpisodeConfig, start_episode
 from hecg.session import read_session
@@ -146,6 +146,8 @@ class LiveDriver:
         self.lock = threading.RLock()   # one caller at a time in the executor and its env
         self.in_flight = False
         self.closed = False
+        self.close_problem: str | None = None   # why the footer could not be written
+        self._closing = threading.Lock()
 
     @classmethod
     def start(cls, cfg: EpisodeConfig, session_dir: str | Path | None = None,
@@ -254,15 +256,26 @@ class LiveDriver:
             callback(app)
 
     def close(self, status: str | None = None) -> None:
-        """Write the footer (the episode's result; ``status`` when it did not end)."""
-        if self.closed:
-            return
-        self.closed = True
+        """Write the footer (the episode's result; ``status`` when it did not end).
+
+        Safe from any thread at any time, a step in flight included (the app quitting
+        during a long step): the session writer takes one record at a time and refuses
+        any after the footer, so that step is not recorded and the file stays readable.
+        A footer that cannot be written (a full disk) leaves the session without one; why
+        is kept in :attr:`close_problem`.
+        """
+        with self._closing:
+            if self.closed:
+                return
+            self.closed = True
         w = self.episode.writer
-        if self.ex.done:
-            self.episode.close()
-        elif w is not None and not w.closed:
-            w.close({"status": status or "interrupted", "steps": len(self.ex.events)})
+        try:
+            if self.ex.done:
+                self.episode.close()
+            elif w is not None and not w.closed:
+                w.close({"status": status or "interrupted", "steps": len(self.ex.events)})
+        except HECGError as exc:
+            self.close_problem = str(exc)
 
 
 # -- replay ---------------------------------------------------------------------------------
@@ -278,11 +291,9 @@ class ReplayDriver:
     def __init__(self, path: str | Path):
         self.path = Path(path)
         self.session = read_session(self.path)
-        try:
-            self.events = [StepEvent.from_json(r["event"]) for r in self.session.steps]
-        except (KeyError, TypeError, ValueError, AttributeError, HECGError) as exc:
-            raise SessionCorruptError(f"{self.path}: unreadable step record "
-                                      f"({type(exc).__name__}: {exc})") from None
+        from hecg.replay import step_events
+
+        self.events = step_events(self.session)   # every step record checked (one line)
         self.problem: str | None = None
         self._frames: list[Frame] = []
         self._replay()

@@ -54,13 +54,14 @@ Examples
 
 from __future__ import annotations
 
+import contextlib
 import heapq
 import json
 import math
 import os
 import re
 from collections import Counter, defaultdict
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -72,6 +73,8 @@ from hecg.envs.base import Action
 from hecg.exceptions import ConfigError, HECGError
 from hecg.graph import Edge
 from hecg.policy import Context, FailureRisk, ProgressValue
+from hecg.safeio import atomic_write, locked
+from hecg.safeio import load as load_json
 
 FORMAT = "hecg-experience"
 VERSION = 1
@@ -240,6 +243,8 @@ class ExperienceGraph:
     g : the ``networkx.MultiDiGraph``; edge keys are the edge types.
     episodes : one dict per episode (``id, task, success, steps``), in the order added.
     cases : every failure outcome as a :class:`Case`, in the order added.
+    merged : ids of what was merged in already (``<sweep id>/<episode key>``, see
+        :func:`hecg.sweep.merge_experience`), so that a merge happens once.
 
     Examples
     --------
@@ -263,6 +268,7 @@ class ExperienceGraph:
         self.episodes: list[dict[str, Any]] = []
         self.cases: list[Case] = []
         self.episode_cases: list[list[int]] = []
+        self.merged: set[str] = set()
 
     # -- size ---------------------------------------------------------------------------------
     def __len__(self) -> int:
@@ -415,19 +421,48 @@ class ExperienceGraph:
 
     # -- persistence --------------------------------------------------------------------------
     def to_json(self) -> dict[str, Any]:
-        return {"format": FORMAT, "version": VERSION, "episodes": self.episodes,
-                "nodes": [[n, _jsonable(d)] for n, d in self.g.nodes(data=True)],
-                "edges": [[u, v, k] for u, v, k in self.g.edges(keys=True)]}
+        out = {"format": FORMAT, "version": VERSION, "episodes": self.episodes,
+               "nodes": [[n, _jsonable(d)] for n, d in self.g.nodes(data=True)],
+               "edges": [[u, v, k] for u, v, k in self.g.edges(keys=True)]}
+        if self.merged:       # (absent from files that never had a merge, as before)
+            out["merged"] = sorted(self.merged)
+        return out
 
     def save(self, path: str | os.PathLike[str]) -> None:
-        """Write the graph as versioned JSON (atomically: a temporary file, then a rename)."""
+        """Write the graph as versioned JSON, atomically: a unique temporary file, fsync'd,
+        renamed over ``path`` (and the folder fsync'd). A failure is a one-line
+        :class:`ConfigError`, leaves ``path`` as it was and no temporary file behind. Writers
+        in other processes should hold the file's lock (:meth:`updating`)."""
+        text = json.dumps(self.to_json(), separators=(",", ":"), allow_nan=False)
+        atomic_write(path, text, error=ConfigError)
+
+    @classmethod
+    @contextlib.contextmanager
+    def updating(cls, path: str | os.PathLike[str]) -> Iterator[ExperienceGraph]:
+        """Load ``path`` (an absent file is an empty graph), let the block add to it, save.
+
+        The whole load -> add -> save holds the file's lock (:func:`hecg.safeio.locked`), so
+        processes learning into one file at once lose none of each other's episodes. A block
+        that added nothing leaves the file untouched; an exception in the block saves
+        nothing.
+
+        >>> import tempfile, pathlib
+        >>> path = pathlib.Path(tempfile.mkdtemp()) / "xp.json"
+        >>> with ExperienceGraph.updating(path) as xg:
+        ...     _ = xg.add_episode([], "27_2 Wash clothes", success=True)
+        >>> len(ExperienceGraph.load(path).episodes)
+        1
+        """
         path = Path(path)
-        tmp = path.with_name(path.name + ".tmp")
-        try:
-            tmp.write_text(json.dumps(self.to_json(), separators=(",", ":"), allow_nan=False))
-            os.replace(tmp, path)
-        except OSError as exc:
-            raise ConfigError(f"cannot write experience file {path}: {exc.strerror}") from None
+        with locked(path, error=ConfigError):
+            xg = cls.load(path) if path.exists() else cls()
+            before = xg._size()
+            yield xg
+            if xg._size() != before or not path.exists():
+                xg.save(path)
+
+    def _size(self) -> tuple[int, ...]:
+        return self.n_nodes, self.n_edges, len(self.episodes), len(self.merged)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> ExperienceGraph:
@@ -436,34 +471,27 @@ class ExperienceGraph:
         Raises
         ------
         ConfigError
-            The file is missing, unreadable, not JSON, not an experience graph, from a newer
-            version, or damaged (the message is one line and names the file).
+            The file is missing, unreadable, too large, not JSON, not an experience graph,
+            from a newer version, or damaged: a field of the wrong type, a node or edge that
+            does not fit the graph's shape (the message is one line and names the file).
         """
         path = Path(path)
-        try:
-            data = json.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise ConfigError(f"experience file {path} does not exist") from None
-        except IsADirectoryError:
-            raise ConfigError(f"experience file {path} is a folder") from None
-        except OSError as exc:
-            raise ConfigError(f"cannot read experience file {path}: {exc.strerror}") from None
-        except UnicodeDecodeError:
-            raise ConfigError(f"experience file {path} is not UTF-8 text") from None
-        except json.JSONDecodeError as exc:
-            raise ConfigError(f"experience file {path} is not valid JSON "
-                              f"(line {exc.lineno}: {exc.msg})") from None
+        what = f"experience file {path}"
+        data = load_json(path, kind="experience", error=ConfigError, what=what)
         if not isinstance(data, dict) or data.get("format") != FORMAT:
             raise ConfigError(f"{path} is not a hecg experience graph (format {FORMAT!r})")
         version = data.get("version")
-        if not isinstance(version, int) or version > VERSION or version < 1:
-            raise ConfigError(f"experience file {path} has version {version!r}; "
+        if type(version) is not int or version > VERSION or version < 1:
+            raise ConfigError(f"{what} has version {_show(version)}; "
                               f"this hecg reads version {VERSION}")
+        problem = _shape_problem(data)
+        if problem is not None:
+            raise ConfigError(f"{what} is damaged: {problem}")
         try:
             return cls.from_json(data)
         except (KeyError, TypeError, ValueError, IndexError) as exc:
-            raise ConfigError(f"experience file {path} is damaged: "
-                              f"{type(exc).__name__}: {exc}") from None
+            raise ConfigError(f"{what} is damaged: {type(exc).__name__}: "
+                              f"{_show(str(exc), 120)}") from None
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> ExperienceGraph:
@@ -486,7 +514,132 @@ class ExperienceGraph:
                  if d["type"] == OUTCOME and not d["success"]]
         for _, _, n in sorted(fails):
             xg._add_case(n)
+        xg.merged = set(data.get("merged") or ())
         return xg
+
+
+# -- the shape of a saved graph (checked before anything is built from it) --------------------
+
+_INT, _STR, _BOOL, _OPT_STR, _NUM, _STRS = "int", "str", "bool", "str|null", "number", "[str]"
+#: per node type, the fields retrieval reads and their types (other fields: any JSON scalar)
+_FIELDS: dict[str, dict[str, str]] = {
+    TASK: {"episode": _INT, "task": _STR, "success": _BOOL, "steps": _INT},
+    STATE: {"episode": _INT, "step": _INT, "node": _STR, "action": _STR, "objects": _STRS,
+            "prev_action": _STR, "prev_error": _STR, "error": _STR, "attempt": _INT},
+    ACTION: {"episode": _INT, "step": _INT, "node": _STR, "name": _STR, "objects": _STRS,
+             "script": _STR},
+    OUTCOME: {"episode": _INT, "step": _INT, "success": _BOOL, "error": _STR, "level": _STR,
+              "handler": _STR, "severity": _STR, "e": _NUM, "injected": _OPT_STR},
+    RECOVERY: {"episode": _INT, "step": _INT, "kind": _STR, "handler": _STR, "level": _STR,
+               "edge": _STR, "by": _STR, "worked": _BOOL, "recovered": _BOOL, "steps": _INT,
+               "answer": _OPT_STR, "replanned": _BOOL},
+}
+_LETTER = {STATE: "s", ACTION: "a", OUTCOME: "o", RECOVERY: "r"}
+#: each edge type joins these (source type, target type) within one episode
+_ENDS = {CAUSES: {(ACTION, OUTCOME)}, ENABLES: {(STATE, ACTION), (OUTCOME, ACTION)},
+         FLR: {(OUTCOME, RECOVERY), (RECOVERY, OUTCOME)}, NEXT: {(TASK, STATE), (STATE, STATE)}}
+MAX_INT = 2**53              # ids, steps and counts above this are damage, not data
+MAX_EPISODE_STEPS = 100_000  # events per episode (the executor's budget is far smaller)
+
+
+def _show(x: Any, n: int = 60) -> str:
+    """``repr(x)``, cut to ``n`` characters (messages stay one short line)."""
+    r = repr(x)
+    return r if len(r) <= n else r[: n - 1] + "…"
+
+
+def _type_ok(value: Any, kind: str) -> bool:
+    if kind == _INT:
+        return type(value) is int and 0 <= value <= MAX_INT
+    if kind == _STR:
+        return isinstance(value, str)
+    if kind == _BOOL:
+        return isinstance(value, bool)
+    if kind == _OPT_STR:
+        return value is None or isinstance(value, str)
+    if kind == _NUM:
+        return value == "inf" or (type(value) in (int, float) and math.isfinite(value))
+    return isinstance(value, list) and all(isinstance(x, str) for x in value)   # _STRS
+
+
+def _node_problem(nid: Any, attrs: Any) -> str | None:
+    if not isinstance(nid, str) or not isinstance(attrs, dict):
+        return f"node {_show(nid)} is not [id, fields]"
+    kind = attrs.get("type")
+    if kind not in NODE_TYPES:
+        return f"node {_show(nid)} has no known type"
+    for name, want in _FIELDS[kind].items():
+        if not _type_ok(attrs.get(name), want):
+            return f"node {_show(nid)}: {name} is not {want}"
+    for name, value in attrs.items():
+        if name not in _FIELDS[kind] and isinstance(value, (dict, list)):
+            return f"node {_show(nid)}: {_show(name)} is not a plain value"
+    own = f"ep{attrs['episode']}" + (f"/{_LETTER[kind]}{attrs['step']}" if kind != TASK else "")
+    if nid != own:
+        return f"node {_show(nid)} should be named {own!r} (its episode and step)"
+    return None
+
+
+def _shape_problem(data: dict[str, Any]) -> str | None:
+    """What is wrong with the structure of a saved graph (``None``: nothing).
+
+    Checks every field that building and retrieval read, so that a file that loads can be
+    retrieved from: types, node names that match their episode and step, edges of a known
+    type between nodes of the right types in one episode, episodes in order with their
+    nodes, and the nodes of a failure case (state, action, outcome) all present.
+    """
+    nodes, edges, episodes = data.get("nodes"), data.get("edges"), data.get("episodes")
+    merged = data.get("merged", [])
+    for name, value in (("nodes", nodes), ("edges", edges), ("episodes", episodes),
+                        ("merged", merged)):
+        if not isinstance(value, list):
+            return f"{name} is not a list"
+    if not all(isinstance(m, str) for m in merged):
+        return "merged holds something other than names"
+    types: dict[str, dict[str, Any]] = {}
+    for item in nodes:
+        if not isinstance(item, list) or len(item) != 2:
+            return f"node {_show(item)} is not [id, fields]"
+        problem = _node_problem(*item)
+        if problem is not None:
+            return problem
+        if item[0] in types:
+            return f"node {_show(item[0])} appears twice"
+        types[item[0]] = item[1]
+    total = 0
+    for n, ep in enumerate(episodes):
+        if not isinstance(ep, dict) or ep.get("id") != n or type(ep.get("id")) is not int:
+            return f"episode {n} is out of order or has no id"
+        task = types.get(f"ep{n}")
+        if task is None or task["type"] != TASK:
+            return f"episode {n} has no task node"
+        if not (isinstance(ep.get("task"), str) and isinstance(ep.get("success"), bool)
+                and type(ep.get("steps")) is int and 0 <= ep["steps"] <= MAX_EPISODE_STEPS):
+            return f"episode {n}: task, success or steps of the wrong type"
+        total += ep["steps"]
+    if total > MAX_EPISODE_STEPS + 64 * len(nodes):
+        return f"its episodes claim {total:,} steps for {len(nodes):,} nodes"
+    for nid, attrs in types.items():
+        ep, kind = attrs["episode"], attrs["type"]
+        if ep >= len(episodes):
+            return f"node {_show(nid)} belongs to no episode"
+        if kind != TASK and attrs["step"] >= episodes[ep]["steps"]:
+            return f"node {_show(nid)}: step {attrs['step']} beyond its episode's steps"
+        if kind in (ACTION, OUTCOME):
+            for letter in "sao":
+                if f"ep{ep}/{letter}{attrs['step']}" not in types:
+                    return f"node {_show(nid)} lacks ep{ep}/{letter}{attrs['step']}"
+    for item in edges:
+        if not (isinstance(item, list) and len(item) == 3
+                and all(isinstance(x, str) for x in item)):
+            return f"edge {_show(item)} is not [source, target, type]"
+        u, v, k = item
+        if k not in EDGE_TYPES or u not in types or v not in types:
+            return f"edge {_show(u)} -> {_show(v)} ({_show(k)}) is not a typed edge between nodes"
+        a, b = types[u], types[v]
+        if (a["type"], b["type"]) not in _ENDS[k] or a["episode"] != b["episode"]:
+            return f"edge {_show(u)} -> {_show(v)}: a {k} edge cannot join these nodes"
+    return None
 
 
 def _jsonable(d: dict[str, Any]) -> dict[str, Any]:

@@ -155,9 +155,8 @@ def cmd_run(args) -> int:
         from hecg.ccgr import ExperienceGraph
 
         path = Path(args.experience)
-        xg = ExperienceGraph.load(path) if path.exists() else ExperienceGraph()
-        xg.add_executor(ex)
-        xg.save(path)
+        with ExperienceGraph.updating(path) as xg:     # locked: other learners wait
+            xg.add_executor(ex)
         out.print(line(f"  experience: {path} ({len(xg.cases)} failure cases)"))
     return 0 if res.goal["success"] else 1
 

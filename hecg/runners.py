@@ -14,11 +14,13 @@ ran them or on how it scheduled them (:func:`hecg.results.comparable` rows are e
 
 from __future__ import annotations
 
+import atexit
 import hashlib
 import importlib.util
 import logging
 import multiprocessing as mp
 import os
+import shutil
 import socket
 import tempfile
 from collections.abc import Iterator, Sequence
@@ -28,6 +30,7 @@ from typing import Any, Protocol
 from hecg.exceptions import ConfigError, HECGError
 from hecg.results import episode_key
 from hecg.runner import EpisodeConfig, run_episode
+from hecg.safeio import atomic_write
 
 Job = dict[str, Any]   # {"config": EpisodeConfig.to_json(), "key": str, "session": str | None}
 
@@ -66,13 +69,42 @@ def run_chunk(jobs: Sequence[Job], experience: tuple[str, bytes] | None = None
     return [run_job(j) for j in jobs]
 
 
+#: the experience snapshots this worker process wrote, by digest (each in a private folder)
+_SNAPSHOTS: dict[str, Path] = {}
+
+
 def _local_snapshot(sha: str, content: bytes) -> str:
-    path = Path(tempfile.gettempdir()) / f"hecg-experience-{sha[:16]}.json"
-    if not path.exists():
-        tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
-        tmp.write_bytes(content)
-        tmp.replace(path)
+    """A local file holding ``content``, the experience snapshot of digest ``sha``.
+
+    The file lives in a folder of its own, made by this process (``mkdtemp``: unique name,
+    mode 0700), never at a name someone else could have put a file at first; it is reused
+    by the worker's later chunks only while its content still has that digest, and removed
+    at exit.
+    """
+    if hashlib.sha256(content).hexdigest() != sha:
+        raise ConfigError("the experience snapshot shipped to this worker does not match its "
+                          "digest")
+    path = _SNAPSHOTS.get(sha)
+    if path is not None and _digest(path) == sha:
+        return str(path)
+    folder = Path(tempfile.mkdtemp(prefix="hecg-experience-"))
+    atexit.register(shutil.rmtree, folder, True)
+    path = folder / "experience.json"
+    atomic_write(path, content, error=ConfigError)
+    _SNAPSHOTS[sha] = path
     return str(path)
+
+
+def _digest(path: Path) -> str | None:
+    """The SHA-256 of a file's content (``None`` when it cannot be read)."""
+    h = hashlib.sha256()
+    try:
+        with open(path, "rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                h.update(block)
+    except OSError:
+        return None
+    return h.hexdigest()
 
 
 def _snapshot_payload(jobs: Sequence[Job]) -> tuple[str, bytes] | None:

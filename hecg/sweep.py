@@ -10,7 +10,9 @@
 4. runs the others through the runner (:mod:`hecg.runners`), appending each row to the
    results file as it arrives;
 5. with ``learn``, adds the sweep's episodes (from their session files, in sweep order) to
-   the experience file afterwards.
+   the experience file afterwards, under the file's lock; the experience file records which
+   episodes of which results file it holds, so a sweep killed after the merge and resumed
+   does not merge them again.
 
 >>> from hecg.bench import episode_configs
 >>> from hecg.runners import LocalPool
@@ -27,6 +29,7 @@ import json
 import os
 import shutil
 import tempfile
+import uuid
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -35,6 +38,7 @@ from hecg.exceptions import ConfigError
 from hecg.results import ResultsWriter, episode_key, read_results
 from hecg.runner import EpisodeConfig
 from hecg.runners import LocalPool, Runner, job
+from hecg.safeio import atomic_write, read_bytes
 
 
 def session_path(folder: str | Path, key: str) -> Path:
@@ -103,13 +107,9 @@ def take_snapshot(source: Path | None, results: Path | None, recorded: dict | No
     want = ((recorded or {}).get("experience") or {}).get("sha256")
     if not (recorded is not None and path.exists()):
         if source.exists():
-            try:
-                tmp = path.with_name(path.name + ".tmp")
-                shutil.copyfile(source, tmp)
-                tmp.replace(path)
-            except OSError as exc:
-                raise ConfigError(f"cannot copy experience file {source} to {path}: "
-                                  f"{exc.strerror}") from None
+            content = read_bytes(source, kind="experience", error=ConfigError,
+                                 what=f"experience file {source}")
+            atomic_write(path, content, error=ConfigError)
         else:
             path.unlink(missing_ok=True)   # an absent file is an empty experience
     sha = _sha256(path) if path.exists() else None
@@ -200,7 +200,10 @@ def run_sweep(configs: Sequence[EpisodeConfig], runner: Runner | None = None, *,
             configs = [dataclasses.replace(c, experience=str(snap.path))
                        if c.retrieval != "none" else c for c in configs]
         header = {"experience": snap.header(), "episodes": len(keys),
-                  "sessions": str(session_dir) if session_dir else None}
+                  "sessions": str(session_dir) if session_dir else None,
+                  "sweep": uuid.uuid4().hex}
+        sweep_id = _sweep_id(recorded if recorded is not None else header) \
+            if results is not None else None
         writer = ResultsWriter(results, header, resume_at=resume_at, sync_s=sync_s) \
             if results is not None else None
         try:
@@ -225,9 +228,11 @@ def run_sweep(configs: Sequence[EpisodeConfig], runner: Runner | None = None, *,
             if merged_before:
                 notes.append(f"experience: this sweep was merged into {source} already")
             else:
-                n = merge_experience(rows, source)
-                notes.append(f"experience: {len(rows)} episodes merged into {source} "
-                             f"({n} failure cases)")
+                n, added = merge_experience(rows, source, sweep_id)
+                before = f", {len(rows) - added} of them there already" if added < len(rows) \
+                    else ""
+                notes.append(f"experience: {added} episodes merged into {source} "
+                             f"({n} failure cases{before})")
                 if writer is not None:
                     with open(results, "a", encoding="utf-8") as f:
                         f.write(json.dumps({"type": "merge", "sweep": _sweep_digest(keys),
@@ -244,20 +249,42 @@ def _sweep_digest(keys: Sequence[str]) -> str:
     return hashlib.sha1("\n".join(sorted(keys)).encode()).hexdigest()[:16]
 
 
-def merge_experience(rows: Sequence[dict], experience: Path) -> int:
+def _sweep_id(header: dict[str, Any]) -> str | None:
+    """What names a results file's sweep in the experience file's merge record: a digest of
+    the id its header got when it was created (a file from before such ids: of its creation
+    time)."""
+    found = header.get("sweep") or header.get("created")
+    return hashlib.sha256(str(found).encode()).hexdigest()[:16] if found else None
+
+
+def merge_experience(rows: Sequence[dict], experience: Path,
+                     sweep: str | None = None) -> tuple[int, int]:
     """Add the episodes of ``rows`` (read from their session files, in this order) to the
-    experience file; returns its number of failure cases."""
+    experience file; returns its number of failure cases and how many episodes were added.
+
+    The load -> add -> save holds the file's lock, so concurrent learners lose nothing.
+    With ``sweep`` (the id of the sweep's results file), each episode is recorded in the
+    file as merged (``<sweep>/<episode key>``) in the same atomic save, and one recorded
+    already is skipped: a merge interrupted before the results file noted it, then
+    resumed, adds nothing twice.
+    """
     from hecg.ccgr import ExperienceGraph
 
-    xg = ExperienceGraph.load(experience) if experience.exists() else ExperienceGraph()
-    for row in rows:
-        path = row.get("session")
-        if not path or not Path(path).is_file():
-            raise ConfigError(f"cannot merge episode {row.get('key')}: its session file "
-                              f"{path or '(none)'} is missing")
-        xg.add_session(path)
-    xg.save(experience)
-    return len(xg.cases)
+    added = 0
+    with ExperienceGraph.updating(experience) as xg:
+        for row in rows:
+            mark = f"{sweep}/{row.get('key')}" if sweep else None
+            if mark is not None and mark in xg.merged:
+                continue
+            path = row.get("session")
+            if not path or not Path(path).is_file():
+                raise ConfigError(f"cannot merge episode {row.get('key')}: its session file "
+                                  f"{path or '(none)'} is missing")
+            xg.add_session(path)
+            added += 1
+            if mark is not None:
+                xg.merged.add(mark)
+    return len(xg.cases), added
 
 
 __all__ = ["run_sweep", "check_options", "take_snapshot", "Snapshot", "session_path", "merge_experience",

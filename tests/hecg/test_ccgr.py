@@ -226,8 +226,8 @@ def test_save_load_round_trip(mixed, tmp_path):
 
 
 @pytest.mark.parametrize("content, words", [
-    (None, "does not exist"),
-    ("{", "not valid JSON"),
+    (None, "no such file"),
+    ("{", "invalid JSON"),
     ('{"format": "something else"}', "not a hecg experience graph"),
     ('{"format": "hecg-experience", "version": 99}', "version 99"),
     ('{"format": "hecg-experience", "version": 1, "nodes": [["x", {"type": "bogus"}]], '

@@ -168,14 +168,23 @@ def test_learn_merges_in_sweep_order_whatever_the_runner(experience, tmp_path):
                                experience=str(path))
         run_sweep(cfgs, runner, session_dir=tmp_path / path.stem, learn=True,
                   results=tmp_path / f"{path.stem}.jsonl")
-    assert a.read_bytes() == b.read_bytes() == experience.read_bytes()
+    assert graph_of(a) == graph_of(b) == graph_of(experience)
+    assert len(json.loads(a.read_text())["merged"]) == 6     # each episode, once
     # merged once per results file: a resumed, finished sweep does not merge again
+    merged = a.read_bytes()
     notes: list[str] = []
     cfgs = episode_configs(["27_2", "3_1"], ["full"], [0, 1, 2], [0.5], experience=str(a))
     run_sweep(cfgs, LocalPool(1), session_dir=tmp_path / "a", learn=True,
               results=tmp_path / "a.jsonl", resume=True, notes=notes)
-    assert a.read_bytes() == experience.read_bytes()
+    assert a.read_bytes() == merged
     assert any("merged into" in n and "already" in n for n in notes)
+
+
+def graph_of(path: Path) -> dict:
+    """An experience file's graph, without its record of what was merged from where."""
+    data = json.loads(path.read_text())
+    data.pop("merged", None)
+    return data
 
 
 def test_workers_read_the_snapshot_taken_at_sweep_start(experience, tmp_path):

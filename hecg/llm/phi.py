@@ -17,9 +17,11 @@ Examples
 
 from __future__ import annotations
 
-import json
+import math
 from typing import Any
 
+from hecg import safeio
+from hecg.exceptions import HECGError
 from hecg.graph import Edge, PlanGraph
 from hecg.llm.base import LLMBackend
 from hecg.policy import Context
@@ -117,21 +119,42 @@ class LLMPhi:
 def parse_ratings(text: str, names: list[str]) -> dict[str, float]:
     """``{option: Phi}`` from an answer; a missing or unreadable rating counts 0.
 
+    Any text is read in bounded time (at most one answer's worth of bytes, see
+    :data:`hecg.safeio.LIMITS`); ratings out of 0..10 (infinities, integers of hundreds of
+    digits) are clamped to it, and ``NaN`` counts 0.
+
     >>> parse_ratings('{"option1": 7, "option2": "x"}', ["option1", "option2"])
     {'option1': 0.7, 'option2': 0.0}
     >>> parse_ratings("nonsense", ["option1"])
     {'option1': 0.0}
+    >>> parse_ratings('{"option1": NaN, "option2": 1e999, "option3": -12}',
+    ...               ["option1", "option2", "option3"])
+    {'option1': 0.0, 'option2': 1.0, 'option3': 0.0}
     """
-    try:
-        d = json.loads(text)
-    except (json.JSONDecodeError, TypeError):
-        d = {}
+    d: Any = {}
+    if isinstance(text, str | bytes):
+        try:
+            d = safeio.loads(text, what="the ratings", limit=safeio.LIMITS["answer"])
+        except HECGError:
+            d = {}
     out = {}
     for n in names:
         v = d.get(n) if isinstance(d, dict) else None
-        ok = isinstance(v, int | float) and not isinstance(v, bool)
-        out[n] = min(max(float(v), 0.0), 10.0) / 10.0 if ok else 0.0
+        out[n] = _rating(v) / 10.0
     return out
+
+
+def _rating(value) -> float:
+    """A rating in 0..10 from a JSON value (0 when it is not a finite number)."""
+    if not isinstance(value, int | float) or isinstance(value, bool):
+        return 0.0
+    try:
+        x = float(value)
+    except OverflowError:             # an integer of hundreds of digits
+        x = math.inf if value > 0 else -math.inf
+    if math.isnan(x):
+        return 0.0
+    return min(max(x, 0.0), 10.0)
 
 
 class RecordedPhi:

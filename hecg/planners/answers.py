@@ -15,7 +15,9 @@ Every answer gets one of the error matrix's types:
   the environment cannot run, and ``problems`` says which.
 - ``None``: a clean plan.
 
-Reading never raises.
+Reading never raises, and is bounded: an answer over the caps of
+:mod:`hecg.planners.eai_format` (its size, steps, object names, name lengths) is a
+``ScriptParsingError`` whatever its form.
 
 Examples
 --------
@@ -33,12 +35,22 @@ Examples
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 
+from hecg import safeio
 from hecg.envs.base import Action, Environment
 from hecg.error_types import ErrorType
-from hecg.planners.eai_format import PromptInfo, parse_answer
+from hecg.exceptions import HECGError
+from hecg.planners.eai_format import (
+    MAX_ANSWER_BYTES,
+    MAX_ARGS,
+    MAX_NAME_CHARS,
+    MAX_NAMES,
+    MAX_STEPS,
+    PromptInfo,
+    answer_too_large,
+    parse_answer,
+)
 from hecg.planners.recorded import UNKNOWN_ID, Grounder
 
 PARSE = ErrorType.SCRIPT_PARSING.value
@@ -75,12 +87,25 @@ class AnswerReading:
         return f"Your answer {what}: " + "; ".join(self.problems[:6])
 
 
+class _OverCap(Exception):
+    """A plan in our schema over a cap of :mod:`hecg.planners.eai_format`; says which."""
+
+
 def _schema_steps(value) -> tuple[list, list[str], list[list[str]]] | None:
-    """Steps of our plan schema, or ``None`` when ``value`` is not in it."""
+    """Steps of our plan schema, or ``None`` when ``value`` is not in it.
+
+    Raises
+    ------
+    _OverCap
+        More steps, object names (alternatives included) or longer names than the caps.
+    """
     if not isinstance(value, dict) or set(value) - {"steps"} or not isinstance(
             value.get("steps"), list):
         return None
+    if len(value["steps"]) > MAX_STEPS:
+        raise _OverCap(f"the answer has more than {MAX_STEPS} steps")
     steps, expected, alts = [], [], []
+    names = 0
     for item in value["steps"]:
         if not isinstance(item, dict) or not isinstance(item.get("action"), str):
             return None
@@ -90,10 +115,25 @@ def _schema_steps(value) -> tuple[list, list[str], list[list[str]]] | None:
         if not isinstance(objs, list) or not all(isinstance(o, str) for o in objs):
             return None
         alt = item.get("alternatives") or []
+        alt = alt if isinstance(alt, list) else []
+        if len(objs) > MAX_ARGS or len(alt) > MAX_ARGS:
+            raise _OverCap(f"a step names more than {MAX_ARGS} objects")
+        alt = [a if isinstance(a, str) else _clip(str(a)) for a in alt]
+        names += len(objs) + len(alt)
+        if names > MAX_NAMES:
+            raise _OverCap(f"the answer names more than {MAX_NAMES} objects")
+        longest = max(map(len, [item["action"], *objs, *alt]))
+        if longest > MAX_NAME_CHARS:
+            raise _OverCap(f"a name of {longest:,} characters (at most {MAX_NAME_CHARS})")
         steps.append((item["action"], list(objs)))
-        expected.append(str(item.get("expected") or ""))
-        alts.append([str(a) for a in alt] if isinstance(alt, list) else [])
+        expected.append(_clip(str(item.get("expected") or "")))
+        alts.append(alt)
     return steps, expected, alts
+
+
+def _clip(text: str) -> str:
+    """``text`` cut to :data:`~hecg.planners.eai_format.MAX_NAME_CHARS` + 1 characters."""
+    return text[:MAX_NAME_CHARS + 1]
 
 
 def read_answer(text, env: Environment, prompt: PromptInfo | None = None) -> AnswerReading:
@@ -101,14 +141,21 @@ def read_answer(text, env: Environment, prompt: PromptInfo | None = None) -> Ans
     out = AnswerReading()
     if not isinstance(text, str):
         text = "" if text is None else str(text)
+    too_large = answer_too_large(text)
+    if too_large is not None:
+        out.error_type, out.problems = PARSE, [too_large]
+        return out
     if not text.strip():
         out.error_type, out.problems = PARSE, ["the answer is empty"]
         return out
     parsed = None
     try:
-        parsed = _schema_steps(json.loads(text))
-    except (json.JSONDecodeError, RecursionError):
+        parsed = _schema_steps(safeio.loads(text, what="the answer", limit=MAX_ANSWER_BYTES))
+    except HECGError:   # not JSON (or too large, too deep): the EAI reader says why below
         parsed = None
+    except _OverCap as e:
+        out.error_type, out.problems = PARSE, [str(e)]
+        return out
     if parsed is not None:
         steps, out.expected, out.alternatives = parsed
     else:

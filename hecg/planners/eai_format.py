@@ -16,7 +16,10 @@ never as a dict. :func:`parse_answer` reads one answer in one of two modes:
   one-key objects, a value listing several argument lists, ...); every repair is recorded.
 
 An answer that cannot be read gives a :class:`ParsedAnswer` with ``error`` set; reading
-never raises.
+never raises. Reading is linear in the answer's length and bounded: an answer larger than
+:data:`MAX_ANSWER_BYTES`, nested deeper than :data:`~hecg.safeio.MAX_DEPTH`, or standing for
+more steps, object names, combinations of alternatives or longer names than the caps below
+allow is unreadable (a ScriptParsingError when executed), never a crash or a huge allocation.
 
 Examples
 --------
@@ -40,9 +43,36 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from hecg import safeio
 from hecg.exceptions import ConfigError, PlanError
 
 Step = tuple[str, list[str]]
+
+# Caps on what one answer may stand for. The dataset's longest gold program has 54 steps and
+# 70 object names (task 826_1); the ten models' recorded answers reach 36 steps, 52 names, 24
+# names under one action key (claude-3-haiku, 826_1: "PUTIN": [24 names]), 7 combinations of
+# alternatives and names of 18 characters; the prompts list at most 31 objects, named in at
+# most 18 characters. The caps leave an order of magnitude of room above that, and keep the
+# work of grounding (a fuzzy match per distinct name) well under a second.
+
+#: The most bytes of one answer (UTF-8); a larger one is refused unread.
+MAX_ANSWER_BYTES = safeio.LIMITS["answer"]
+#: The most steps one answer may stand for (about 10x the longest gold program).
+MAX_STEPS = 500
+#: The most object names in all the steps of one answer (about 14x the longest gold program).
+MAX_NAMES = 1000
+#: The most object names under one action key, in one step (the answers reach 24).
+MAX_ARGS = 64
+#: The most steps one argument list of alternatives may stand for (the answers reach 7).
+MAX_COMBINATIONS = 64
+#: The longest action or object name, in characters (the dataset's longest has 18).
+MAX_NAME_CHARS = 256
+#: The most JSON values the lenient reader reads in one answer: an answer within the caps
+#: holds at most MAX_STEPS keys and MAX_NAMES names; the rest is room for what is set aside
+#: (numbers, nulls, empty names). The longest recorded answer holds about 100 values.
+MAX_VALUES = 10_000
+#: The most objects one prompt may list (the dataset's prompts list at most 31).
+MAX_PROMPT_OBJECTS = 2000
 
 
 @dataclass
@@ -123,9 +153,37 @@ def _strict_value(text: str, start: int, notes: list[str]):
         value, end = decoder.raw_decode(text, start)
     except json.JSONDecodeError as e:
         raise _Unreadable(f"not valid JSON: {e.msg} (line {e.lineno}, column {e.colno})") from None
-    if text[end:].strip():
+    except RecursionError:
+        raise _Unreadable(_TOO_DEEP) from None
+    except ValueError:   # an integer of more digits than int() converts
+        raise _Unreadable(f"not valid JSON: a number of more than {_MAX_DIGITS} digits") from None
+    if text.count("[", start, end) + text.count("{", start, end) > safeio.MAX_DEPTH and \
+            _deeper_than(value, safeio.MAX_DEPTH):
+        raise _Unreadable(_TOO_DEEP)
+    if _TEXT_AFTER.search(text, end):
         notes.append("text after the JSON")
     return value
+
+
+_TOO_DEEP = "the answer nests too deeply to read"
+_MAX_DIGITS = 4300     # Python's limit on converting decimal text to int
+_TEXT_AFTER = re.compile(r"\S")
+
+
+def _deeper_than(value, limit: int) -> bool:
+    """Whether lists and objects nest more than ``limit`` deep in ``value`` (no recursion)."""
+    stack = [(value, 1)]
+    while stack:
+        v, depth = stack.pop()
+        if isinstance(v, list):      # _Pairs too: its pairs are tuples of (key, value)
+            if depth > limit:
+                return True
+            for item in v:
+                if isinstance(item, tuple):
+                    item = item[1]
+                if isinstance(item, list):
+                    stack.append((item, depth + 1))
+    return False
 
 
 # Lenient reading
@@ -146,6 +204,11 @@ class _EOF(Exception):
 
 _WORD = re.compile(r"[A-Za-z_][A-Za-z0-9_\-]*")
 _NUMBER = re.compile(r"-?\d+(?:\.\d+)?(?:[eE][+-]?\d+)?")
+_SPACE = re.compile(r"\s+")
+_COMMAS = re.compile(r"[\s,]+")
+_HEX4 = re.compile(r"[0-9a-fA-F]{4}")
+# the plain characters of a string up to its closing quote or next backslash
+_PLAIN = {'"': re.compile(r'[^"\\]+'), "'": re.compile(r"[^'\\]+")}
 _ESCAPES = {'"': '"', "'": "'", "\\": "\\", "/": "/", "b": "\b", "f": "\f", "n": "\n",
             "r": "\r", "t": "\t"}
 _LITERALS = {"true": True, "false": False, "null": None}
@@ -153,20 +216,31 @@ _PY_LITERALS = {"True": True, "False": False, "None": None}
 
 
 class _Lenient:
-    """A forgiving reader of JSON-like text that records every liberty it takes."""
+    """A forgiving reader of JSON-like text that records every liberty it takes.
+
+    It reads in one pass (linear time) and refuses nesting deeper than
+    :data:`~hecg.safeio.MAX_DEPTH` and more than :data:`MAX_VALUES` values.
+    """
 
     def __init__(self, text: str, notes: list[str]):
         self.s, self.i, self.notes = text, 0, notes
+        self.depth = 0
+        self.values = 0
 
     def note(self, what: str) -> None:
         if what not in self.notes:
             self.notes.append(what)
 
+    def enter(self) -> None:
+        self.depth += 1
+        if self.depth > safeio.MAX_DEPTH:
+            raise _Unreadable(_TOO_DEEP)
+
     def ws(self) -> None:
         s, n = self.s, len(self.s)
         while self.i < n:
             if s[self.i].isspace():
-                self.i += 1
+                self.i = _SPACE.match(s, self.i).end()
             elif s.startswith("//", self.i) or s[self.i] == "#":
                 self.note("comments")
                 end = s.find("\n", self.i)
@@ -182,6 +256,9 @@ class _Lenient:
 
     def value(self):
         c = self.peek()
+        self.values += 1
+        if self.values > MAX_VALUES:
+            raise _Unreadable(f"more than {MAX_VALUES} values in the answer")
         if c == "{":
             return self.obj()
         if c in "[(":
@@ -191,7 +268,12 @@ class _Lenient:
         m = _NUMBER.match(self.s, self.i)
         if m:
             self.i = m.end()
-            return float(m.group()) if any(ch in m.group() for ch in ".eE") else int(m.group())
+            if any(ch in m.group() for ch in ".eE"):
+                return float(m.group())
+            if len(m.group()) > _MAX_DIGITS:
+                raise _Unreadable(f"a number of more than {_MAX_DIGITS} digits at character "
+                                  f"{m.start()}")
+            return int(m.group())
         m = _WORD.match(self.s, self.i)
         if m:
             self.i = m.end()
@@ -212,7 +294,12 @@ class _Lenient:
         self.i += 1
         out = []
         s, n = self.s, len(self.s)
+        plain = _PLAIN[quote]
         while True:
+            m = plain.match(s, self.i)
+            if m is not None:
+                out.append(m.group())
+                self.i = m.end()
             if self.i >= n:
                 raise _EOF()
             c = s[self.i]
@@ -226,7 +313,7 @@ class _Lenient:
                 if nxt in _ESCAPES:
                     out.append(_ESCAPES[nxt])
                     self.i += 2
-                elif nxt == "u" and re.fullmatch(r"[0-9a-fA-F]{4}", s[self.i + 2:self.i + 6]):
+                elif nxt == "u" and _HEX4.fullmatch(s, self.i + 2, self.i + 6):
                     out.append(chr(int(s[self.i + 2:self.i + 6], 16)))
                     self.i += 6
                 else:
@@ -238,6 +325,13 @@ class _Lenient:
             self.i += 1
 
     def obj(self) -> _Pairs:
+        self.enter()
+        try:
+            return self._obj()
+        finally:
+            self.depth -= 1
+
+    def _obj(self) -> _Pairs:
         self.i += 1
         pairs = _Pairs()
         while True:
@@ -250,7 +344,7 @@ class _Lenient:
                 return pairs
             if c == ",":
                 self.note("extra commas")
-                self.i += 1
+                self.i = _COMMAS.match(self.s, self.i).end()
                 continue
             try:
                 if c in "\"'":
@@ -263,7 +357,7 @@ class _Lenient:
                     self.i = m.end()
                     key = m.group()
                 if self.peek() != ":":
-                    raise _Unreadable(f"expected ':' after {key!r} at character {self.i}")
+                    raise _Unreadable(f"expected ':' after {_short(key)} at character {self.i}")
                 self.i += 1
                 val = self.value()
             except _EOF:
@@ -287,6 +381,13 @@ class _Lenient:
                     raise _Unreadable(f"unexpected {c!r} at character {self.i}")
 
     def arr(self) -> list:
+        self.enter()
+        try:
+            return self._arr()
+        finally:
+            self.depth -= 1
+
+    def _arr(self) -> list:
         close = "]" if self.s[self.i] == "[" else ")"
         if close == ")":
             self.note("Python tuples")
@@ -300,7 +401,7 @@ class _Lenient:
                     return items
                 if c == ",":
                     self.note("extra commas")
-                    self.i += 1
+                    self.i = _COMMAS.match(self.s, self.i).end()
                     continue
                 items.append(self.value())
                 c = self.peek()
@@ -317,6 +418,10 @@ class _Lenient:
                 raise _EOF(items) from None
 
 
+_JSON_START = re.compile(r"[\[{]")
+_AFTER_VALUE = re.compile(r"[ \t\r\n,]*")
+
+
 def _lenient_value(text: str, start: int, notes: list[str]):
     reader = _Lenient(text, notes)
     reader.i = start
@@ -331,17 +436,18 @@ def _lenient_value(text: str, start: int, notes: list[str]):
             if partial:
                 values.append(partial)
             break
-        rest = text[reader.i:]
-        nxt = min((i for i in (rest.find("{"), rest.find("[")) if i >= 0), default=-1)
-        if nxt < 0:
-            if rest.strip():
+        # what follows: another JSON value (after commas and blanks only), or text; found
+        # by scanning forward from here, so that many values are read in linear time
+        nxt = _JSON_START.search(text, reader.i)
+        if nxt is None:
+            if _TEXT_AFTER.search(text, reader.i):
                 reader.note("text after the JSON")
             break
-        if rest[:nxt].strip(" \t\r\n,"):
+        if _AFTER_VALUE.match(text, reader.i).end() < nxt.start():
             reader.note("text after the JSON")
             break
         reader.note("several JSON values")
-        reader.i += nxt
+        reader.i = nxt.start()
     if not values:
         raise _Unreadable("the answer ends before its first complete item")
     if len(values) == 1:
@@ -361,8 +467,47 @@ def _lenient_value(text: str, start: int, notes: list[str]):
 ###############################################################################
 
 
-def _names(action: str, value, strict: bool, notes: list[str]) -> list[list[str]]:
-    """The argument lists a value stands for (one per step)."""
+class _Tally:
+    """What the steps read so far stand for, against the caps (past one: unreadable)."""
+
+    def __init__(self):
+        self.steps = 0
+        self.names = 0
+
+    def room(self) -> int:
+        """How many more steps the answer may stand for."""
+        return MAX_STEPS - self.steps
+
+    def step(self, action: str, args: list[str]) -> Step:
+        """Count one step, refusing it past a cap."""
+        self.steps += 1
+        self.names += len(args)
+        if self.steps > MAX_STEPS:
+            raise _Unreadable(_too_many_steps())
+        if len(args) > MAX_ARGS:
+            raise _Unreadable(f"{action}: more than {MAX_ARGS} object names in one step")
+        if self.names > MAX_NAMES:
+            raise _Unreadable(f"the answer names more than {MAX_NAMES} objects")
+        for name in args:
+            _check_name(name)
+        return action, args
+
+
+def _too_many_steps() -> str:
+    return f"the answer stands for more than {MAX_STEPS} steps"
+
+
+def _check_name(name: str) -> None:
+    """Refuse a name longer than :data:`MAX_NAME_CHARS`."""
+    if len(name) > MAX_NAME_CHARS:
+        raise _Unreadable(f"a name of {len(name):,} characters (at most {MAX_NAME_CHARS}): "
+                          f"{_short(name)}")
+
+
+def _names(action: str, value, strict: bool, notes: list[str], room: int) -> list[list[str]]:
+    """The argument lists a value stands for (one per step, at most ``room`` of them)."""
+    if room < 1:
+        raise _Unreadable(_too_many_steps())
     if isinstance(value, list) and not isinstance(value, _Pairs) and \
             all(isinstance(v, str) for v in value):
         args = [v for v in value if v.strip()] if not strict else list(value)
@@ -379,44 +524,69 @@ def _names(action: str, value, strict: bool, notes: list[str]) -> list[list[str]
         _add(notes, "a single object name not in a list")
         return [[value]] if value.strip() else [[]]
     if isinstance(value, int | float) and not isinstance(value, bool):
-        raise _Unreadable(f"the arguments of {action} are a number: {value!r}")
+        raise _Unreadable(f"the arguments of {action} are a number: {_short(value)}")
     if isinstance(value, _Pairs):
         _add(notes, "an object as arguments (its values read as the object names)")
-        return _names(action, [v for _, v in value], strict, notes)
+        return _names(action, [v for _, v in value], strict, notes, room)
     if isinstance(value, list):
         if all(isinstance(v, list) and not isinstance(v, _Pairs) for v in value):
             _add(notes, "several argument lists under one action (one step each)")
-            out = []
+            out: list[list[str]] = []
             for v in value:
-                out.extend(_names(action, v, strict, notes))
+                out.extend(_names(action, v, strict, notes, room - len(out)))
             return out
-        options = []
-        for v in value:
-            if isinstance(v, list) and not isinstance(v, _Pairs) and \
-                    all(isinstance(x, str) for x in v):
-                options.append([x for x in v if x.strip()])
-            elif isinstance(v, str):
-                options.append([v] if v.strip() else [])
-            elif isinstance(v, int | float) and not isinstance(v, bool):
-                _add(notes, "numbers in argument lists dropped")
-                continue
-            else:
-                raise _Unreadable(f"the arguments of {action} cannot be read: {_short(value)}")
-        options = [o for o in options if o]
-        if not options:
-            return [[]]
-        _add(notes, "alternatives in an argument list (one step per combination)")
-        return [list(c) for c in itertools.product(*options)]
+        return _combinations(action, value, notes, room)
     raise _Unreadable(f"the arguments of {action} cannot be read: {_short(value)}")
 
 
-def _steps(value, strict: bool, notes: list[str]) -> list[Step]:
+def _combinations(action: str, value: list, notes: list[str], room: int) -> list[list[str]]:
+    """An argument list of names and lists of alternative names: one step per combination.
+
+    The number of combinations is counted before any is made, and refused past
+    :data:`MAX_COMBINATIONS` (or past ``room`` steps).
+    """
+    options = []
+    for v in value:
+        if isinstance(v, list) and not isinstance(v, _Pairs) and \
+                all(isinstance(x, str) for x in v):
+            options.append([x for x in v if x.strip()])
+        elif isinstance(v, str):
+            options.append([v] if v.strip() else [])
+        elif isinstance(v, int | float) and not isinstance(v, bool):
+            _add(notes, "numbers in argument lists dropped")
+            continue
+        else:
+            raise _Unreadable(f"the arguments of {action} cannot be read: {_short(value)}")
+    options = [o for o in options if o]
+    if not options:
+        return [[]]
+    if len(options) > MAX_ARGS:
+        raise _Unreadable(f"{action}: more than {MAX_ARGS} object names in one step")
+    count = 1
+    for o in options:
+        count *= len(o)
+        if count > MAX_COMBINATIONS:
+            raise _Unreadable(f"the alternatives of {action} stand for more than "
+                              f"{MAX_COMBINATIONS} steps")
+    if count > room:
+        raise _Unreadable(_too_many_steps())
+    _add(notes, "alternatives in an argument list (one step per combination)")
+    return [list(c) for c in itertools.product(*options)]
+
+
+def _action(key: str, strict: bool) -> str:
+    _check_name(key)
+    return key if strict else key.strip()
+
+
+def _steps(value, strict: bool, notes: list[str], tally: _Tally | None = None) -> list[Step]:
+    tally = _Tally() if tally is None else tally
     if isinstance(value, _Pairs):
         out: list[Step] = []
         for key, val in value:
-            name = key if strict else key.strip()
-            for args in _names(name, val, strict, notes):
-                out.append((name, args))
+            name = _action(key, strict)
+            for args in _names(name, val, strict, notes, tally.room()):
+                out.append(tally.step(name, args))
         return out
     if strict:
         raise _Unreadable(f"not a JSON object of actions: {_short(value)}")
@@ -425,14 +595,15 @@ def _steps(value, strict: bool, notes: list[str]) -> list[Step]:
         for item in value:
             if isinstance(item, _Pairs):
                 _add(notes, "a list of one-key objects")
-                out.extend(_steps(item, strict, notes))
+                out.extend(_steps(item, strict, notes, tally))
             elif isinstance(item, list) and item and isinstance(item[0], str):
                 _add(notes, "a list of [action, objects...] lists")
+                name = _action(item[0], strict=False)
                 rest = item[1:]
                 if len(rest) == 1 and isinstance(rest[0], list):
                     rest = rest[0]
-                for args in _names(item[0], rest, strict, notes):
-                    out.append((item[0].strip(), args))
+                for args in _names(item[0], rest, strict, notes, tally.room()):
+                    out.append(tally.step(name, args))
             else:
                 raise _Unreadable(f"a list item is not an action: {_short(item)}")
         return out
@@ -444,17 +615,58 @@ def _add(notes: list[str], what: str) -> None:
         notes.append(what)
 
 
-def _plain(value):
-    """``value`` with its objects as dicts, for messages."""
-    if isinstance(value, _Pairs):
-        return {k: _plain(v) for k, v in value}
-    if isinstance(value, list):
-        return [_plain(v) for v in value]
-    return value
+class _Full(Exception):
+    """The short text of a value is long enough."""
 
 
 def _short(value, n: int = 60) -> str:
-    text = repr(_plain(value))
+    """``repr`` of ``value`` (objects as dicts) cut to ``n`` characters, in ``O(n)`` time.
+
+    Only the first ``n`` characters are ever made, however large or deep the value.
+
+    Examples
+    --------
+    >>> _short(_Pairs([("WALK", ["tv"])]))
+    "{'WALK': ['tv']}"
+    >>> _short(["x" * 1000, 1])
+    "['xxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxx..."
+    """
+    out: list[str] = []
+    room = [n + 1]
+
+    def put(text: str) -> None:
+        out.append(text)
+        room[0] -= len(text)
+        if room[0] <= 0:
+            raise _Full
+
+    def walk(v) -> None:
+        if isinstance(v, _Pairs):
+            put("{")
+            for k, (key, item) in enumerate(v):
+                put(", " if k else "")
+                walk(key)
+                put(": ")
+                walk(item)
+            put("}")
+        elif isinstance(v, list):
+            put("[")
+            for k, item in enumerate(v):
+                put(", " if k else "")
+                walk(item)
+            put("]")
+        elif isinstance(v, str):
+            put(repr(v[: n + 1]) if len(v) > n else repr(v))
+        elif isinstance(v, int) and not isinstance(v, bool) and abs(v) >= 10 ** (n + 1):
+            put(str(v)[: n + 2])
+        else:
+            put(repr(v))
+
+    try:
+        walk(value)
+    except _Full:
+        pass
+    text = "".join(out)
     return text if len(text) <= n else text[: n - 3] + "..."
 
 
@@ -487,6 +699,9 @@ def parse_answer(text: str, strict: bool) -> ParsedAnswer:
     notes: list[str] = []
     if not isinstance(text, str):
         return ParsedAnswer(error=f"the answer is not text: {type(text).__name__}")
+    too_large = answer_too_large(text)
+    if too_large is not None:
+        return ParsedAnswer(error=too_large)
     if not text.strip():
         return ParsedAnswer(error="empty answer")
     found = _unwrap(text, notes)
@@ -505,8 +720,24 @@ def parse_answer(text: str, strict: bool) -> ParsedAnswer:
     except _Unreadable as e:
         return ParsedAnswer(error=str(e), repairs=notes)
     except RecursionError:
-        return ParsedAnswer(error="the answer nests too deeply to read", repairs=notes)
+        return ParsedAnswer(error=_TOO_DEEP, repairs=notes)
     return ParsedAnswer(steps, None, notes)
+
+
+def answer_too_large(text: str) -> str | None:
+    """Why an answer is too large to read (``None`` when it is not), in linear time.
+
+    Examples
+    --------
+    >>> answer_too_large("{}") is None, answer_too_large("x" * (MAX_ANSWER_BYTES + 1))
+    (True, 'the answer is too large (more than 1,048,576 bytes)')
+    """
+    if len(text) <= MAX_ANSWER_BYTES // 4:      # 4 bytes per character at most
+        return None
+    if len(text) <= MAX_ANSWER_BYTES and \
+            len(text.encode("utf-8", "surrogatepass")) <= MAX_ANSWER_BYTES:
+        return None
+    return f"the answer is too large (more than {MAX_ANSWER_BYTES:,} bytes)"
 
 
 # Files
@@ -517,21 +748,14 @@ _OBJECTS_START = "Objects in the scene:"
 
 
 def _read_json(path: str | Path, what: str):
+    """The JSON value of a prompts or outputs file (at most ``LIMITS["answers"]`` bytes)."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{what} file {p} not found") from None
-    except IsADirectoryError:
-        raise ConfigError(f"{what} file {p} is a folder") from None
-    except UnicodeDecodeError:
-        raise PlanError(f"{what} file {p} is not UTF-8 text") from None
-    except OSError as e:
-        raise ConfigError(f"cannot read {what} file {p}: {e.strerror}") from None
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as e:
-        raise PlanError(f"{what} file {p} is not JSON: {e.msg} (line {e.lineno})") from None
+    if not p.exists():
+        raise ConfigError(f"{what} file {p} not found")
+    if p.is_dir():
+        raise ConfigError(f"{what} file {p} is a folder")
+    data = safeio.read_bytes(p, kind="answers", error=PlanError, what=f"{what} file {p}")
+    return safeio.loads(data, error=PlanError, what=f"{what} file {p} is not JSON")
 
 
 def _records(data, path, what: str, field_name: str) -> list[dict]:
@@ -559,14 +783,23 @@ def prompt_objects(text: str) -> tuple[tuple[str, int, tuple[str, ...]], ...]:
         if line.startswith("---"):
             break
         m = _OBJECT_LINE.match(line)
-        if not m:
-            continue
-        try:
-            props = tuple(str(p) for p in ast.literal_eval(m.group(3)))
-        except (ValueError, SyntaxError, TypeError):
-            props = ()
-        out.append((m.group(1), int(m.group(2)), props))
+        if not m or len(m.group(1)) > MAX_NAME_CHARS or len(m.group(2)) > 18:
+            continue     # not an object line, or a name or id no object has
+        out.append((m.group(1), int(m.group(2)), _properties(m.group(3))))
     return tuple(out)
+
+
+def _properties(text: str) -> tuple[str, ...]:
+    """The property names of a prompt's ``[...]`` list (none when it is not one)."""
+    if len(text) > 64 * MAX_NAME_CHARS:
+        return ()
+    try:
+        props = ast.literal_eval(text)
+    except (ValueError, SyntaxError, TypeError, MemoryError, RecursionError):
+        return ()
+    if not isinstance(props, list | tuple):
+        return ()
+    return tuple(str(p) for p in props)
 
 
 def load_prompts(path: str | Path) -> dict[str, PromptInfo]:
@@ -589,10 +822,25 @@ def load_prompts(path: str | Path) -> dict[str, PromptInfo]:
     out: dict[str, PromptInfo] = {}
     for rec in data:
         text = rec["llm_prompt"]
+        task = _identifier(rec["identifier"], path, "prompts")
         if not isinstance(text, str):
-            raise PlanError(f"prompts file {path}: the prompt of {rec['identifier']} is not text")
-        out.setdefault(str(rec["identifier"]), PromptInfo(prompt_objects(text), text))
+            raise PlanError(f"prompts file {path}: the prompt of {task} is not text")
+        if task in out:
+            continue
+        objects = prompt_objects(text)
+        if len(objects) > MAX_PROMPT_OBJECTS:
+            raise PlanError(f"prompts file {path}: the prompt of {task} lists more than "
+                            f"{MAX_PROMPT_OBJECTS} objects")
+        out[task] = PromptInfo(objects, text)
     return out
+
+
+def _identifier(value, path, what: str) -> str:
+    """A task id of a prompts or outputs file, as text (a short string or a number)."""
+    if isinstance(value, bool) or not isinstance(value, str | int | float) or \
+            len(str(value)) > MAX_NAME_CHARS:
+        raise PlanError(f"{what} file {path}: an identifier is not a task id: {_short(value)}")
+    return str(value)
 
 
 def load_outputs(path: str | Path) -> dict[str, str]:
@@ -616,12 +864,15 @@ def load_outputs(path: str | Path) -> dict[str, str]:
     data = _records(_read_json(path, "outputs"), path, "outputs", "llm_output")
     out: dict[str, str] = {}
     for rec in data:
+        task = _identifier(rec["identifier"], path, "outputs")
+        if task in out:
+            continue
         raw = rec["llm_output"]
         if raw is None:
             raw = ""
         elif not isinstance(raw, str):
             raw = json.dumps(raw)
-        out.setdefault(str(rec["identifier"]), raw)
+        out[task] = raw
     return out
 
 

@@ -48,6 +48,7 @@ from hecg.envs.base import Action, Condition, Environment, SceneObject
 from hecg.events import LLMExchange
 from hecg.grounding import correct_action_name
 from hecg.planners.eai_format import (
+    MAX_NAME_CHARS,
     PromptInfo,
     load_outputs,
     load_prompts,
@@ -228,7 +229,36 @@ def _norm_name(name: str) -> str:
     return s
 
 
-_ID_HINT = re.compile(r"^(.*?)[\s_]*[(\[#]?\s*(\d+)\s*[)\]]?$")
+def _id_hint(key: str) -> tuple[str, int] | None:
+    """A name with an id after it (``cup_(7)``, ``cup [7]``, ``cup#7``, ``cup7``): name and id.
+
+    One backward scan (linear time, where a backtracking regular expression is quadratic on
+    runs of underscores): an optional ``)`` or ``]``, blanks, the digits, blanks, an optional
+    ``(``, ``[`` or ``#``, then blanks and underscores; the name is what comes before.
+
+    Examples
+    --------
+    >>> _id_hint("cup_(7)"), _id_hint("cup #12"), _id_hint("cup"), _id_hint("42")
+    (('cup', 7), ('cup', 12), None, None)
+    """
+    i = len(key)
+    if i and key[i - 1] in ")]":
+        i -= 1
+    while i and key[i - 1].isspace():
+        i -= 1
+    end = i
+    while i and key[i - 1].isdecimal():
+        i -= 1
+    if i == end or end - i > 18:      # no id, or more digits than any object id has
+        return None
+    digits = key[i:end]
+    while i and key[i - 1].isspace():
+        i -= 1
+    if i and key[i - 1] in "([#":
+        i -= 1
+    while i and (key[i - 1] == "_" or key[i - 1].isspace()):
+        i -= 1
+    return (key[:i], int(digits)) if i else None
 
 
 @lru_cache(maxsize=1)
@@ -324,11 +354,13 @@ class Grounder:
         return self._loose(name)
 
     def _loose(self, name: str) -> tuple[str, list[int]] | None:
+        if len(name) > MAX_NAME_CHARS:   # no object is called that (and fuzzy matching a
+            return None                  # long name is quadratic)
         key = _norm_name(name)
         hinted = None
-        m = _ID_HINT.match(key)
-        if m and m.group(1):
-            key, hinted = _norm_name(m.group(1)), int(m.group(2))
+        found = _id_hint(key)
+        if found is not None:
+            key, hinted = _norm_name(found[0]), found[1]
         tried = [(key, "spelling")]
         for suffix in ("es", "s"):
             if key.endswith(suffix) and len(key) > len(suffix) + 2:
@@ -365,7 +397,7 @@ class Grounder:
     # steps -----------------------------------------------------------------------
 
     def _action_name(self, name: str) -> str:
-        if self.strict or name in self.vocab:
+        if self.strict or name in self.vocab or len(name) > MAX_NAME_CHARS:
             return name
         key = re.sub(r"[\s\-]+", "_", name.strip().upper())
         fixed = RELATION_ACTIONS.get(key)

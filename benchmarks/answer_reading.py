@@ -16,8 +16,9 @@ as a real caller uses it:
 
 Each shape runs in a fresh subprocess (so that no shape hides another's memory), which
 loads the task's scene first, then times every reader ``--repeats`` times; a figure is the
-median. The peak RSS is the child's whole peak (interpreter, scene and reading). The script
-exits non-zero when any reader takes 2 s or more, or any child peaks at 200 MB or more.
+median. The peak RSS is the child's whole peak (interpreter, scene and reading); "before" is
+its peak before the first reading (scene loaded, answer made). The script exits non-zero
+when any reader's median is 2 s or more, or any child peaks at 200 MB or more.
 
 Run: ``python benchmarks/answer_reading.py [--repeats 5] [--shapes a,b] [--task 826_1]``.
 """
@@ -99,7 +100,7 @@ def shapes(task: str) -> dict[str, Callable[[], str]]:
     """Every shape, by name: a function making its answer text (at most 1 MiB)."""
     gold = _gold_steps
     return {
-        "bomb (299 B)": lambda: '{"WALK": ["x"' + ', ["a","b"]' * 24 + "]}",
+        "bomb (299 B)": lambda: '{"WALK": ["' + "x" * 21 + '"' + ', ["a","b"]' * 24 + "]}",
         "alternatives 1 MB": lambda: _fill('{"WALK": ["x"', ', ["a","b"]', "]}"),
         "several lists 1 MB": lambda: _fill('{"WALK": [', '["a"], ', '["a"]]}'),
         **{shape: (lambda n=name: _eai([("WALK", [n])])) for shape, name in LONG_NAMES.items()},
@@ -112,7 +113,8 @@ def shapes(task: str) -> dict[str, Callable[[], str]]:
         "deep objects 1 MB": lambda: _fill("", '{"a":', ""),
         "many steps 1 MB": lambda: _fill("{", '"WALK": ["sink"], ', '"WALK": ["sink"]}'),
         "many steps lenient 1 MB": lambda: _fill("{", "'WALK': ['sink'] ", ""),
-        "many values 1 MB": lambda: _fill("", "{} ", ""),
+        "many values 1 MB": lambda: _fill("[", "a,", ""),
+        "numbers set aside 1 MB": lambda: _fill('{"WALK": ["sink"', ", 1", "]}"),
         "long number 1 MB": lambda: _fill('{"WALK": [', "1", "]}"),
         "whitespace 1 MB": lambda: _fill("{", " ", "}"),
         "comments 1 MB": lambda: _fill("{", "# a comment\n", '"WALK": ["sink"]}'),
@@ -252,8 +254,8 @@ def main() -> int:
             if r["median_s"] >= LIMIT_S:
                 slow.append(f"{shape} / {reader}: {r['median_s']:.2f} s")
         row["ground"] = fig["readers"].get("ground", {}).get("median_s")
-        row["peak RSS MB"] = round(fig["peak_rss_mb"], 1)
-        row["before MB"] = round(fig["rss_before_mb"], 1)
+        row["peak RSS MB"] = f"{fig['peak_rss_mb']:.0f}"
+        row["before MB"] = f"{fig['rss_before_mb']:.0f}"
         if fig["peak_rss_mb"] >= LIMIT_RSS_MB:
             slow.append(f"{shape}: peak RSS {fig['peak_rss_mb']:.0f} MB")
         rows[shape] = row

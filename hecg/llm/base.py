@@ -2,6 +2,10 @@
 
 A backend answers a chat (a list of ``{"role", "content"}`` messages) with text that follows
 a JSON schema, under a timeout, and says what the call cost: latency and tokens in and out.
+The timeout is one deadline for the whole call (every attempt, read and wait between
+attempts within it), and an answer is at most ``hecg.safeio.LIMITS["answer"]`` characters;
+past either, and for anything the backend cannot read, the call raises an
+:class:`~hecg.exceptions.LLMError`, never another exception.
 Embeddings are optional. Planners and the Phi scorer only ever talk to this protocol, and
 record each call as an :class:`~hecg.events.LLMExchange`, so replay needs no backend.
 
@@ -43,7 +47,7 @@ class LLMBackend(Protocol):
     """What planners and the Phi scorer need of a model."""
 
     name: str           # e.g. "ollama:qwen2.5:0.5b", "embedded:smollm2"
-    timeout_s: float
+    timeout_s: float    # seconds one call may take in all
 
     def chat(self, messages: list[Message], schema: dict[str, Any] | None = None,
              max_tokens: int = 512, temperature: float = 0.0) -> ChatResult:

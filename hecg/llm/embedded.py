@@ -44,6 +44,7 @@ from typing import Any
 
 from hecg.exceptions import ConfigError, LLMError, LLMTimeoutError, LLMUnavailableError
 from hecg.llm.base import ChatResult, Message
+from hecg.safeio import LIMITS
 
 
 @dataclass(frozen=True)
@@ -72,7 +73,9 @@ _LOADED: dict[tuple[str, int], Any] = {}
 # asked again (the same task's plan in another seed or variant) gets the answer it got, with
 # the latency and tokens it cost then.
 _MEMO: dict[tuple, ChatResult] = {}
-_LOCK = threading.Lock()
+_LOCK = threading.RLock()     # loading and generating: one at a time per process
+#: the most characters of answer text one call returns (generation stops there)
+MAX_ANSWER_CHARS = LIMITS["answer"]
 
 
 def model_path(name: str) -> Path:
@@ -163,7 +166,9 @@ class EmbeddedBackend:
     Parameters
     ----------
     model : a key of :data:`MODELS`.
-    timeout : seconds one answer may take; generation stops there and the call fails.
+    timeout : seconds one call may take in all (waiting for another call of this process
+        to finish, loading the model the first time, generating); generation stops there
+        and the call fails.
     n_ctx : context window in tokens.
     """
 
@@ -185,20 +190,28 @@ class EmbeddedBackend:
                    json.dumps(schema, sort_keys=True), max_tokens)
             if key in _MEMO:
                 return replace(_MEMO[key])
-        res = self._generate(messages, schema, max_tokens, temperature)
+        res = self._generate(messages, schema, max_tokens, temperature,
+                             time.monotonic() + self.timeout_s)
         if key is not None:
             _MEMO[key] = res
         return replace(res)
 
-    def _generate(self, messages, schema, max_tokens, temperature) -> ChatResult:
-        llm = load(self.model, self.n_ctx)
+    def _generate(self, messages, schema, max_tokens, temperature,
+                  deadline: float) -> ChatResult:
         fmt = {"type": "json_object", "schema": schema} if schema is not None else None
         parts: list[str] = []
-        n_out, reason, late = 0, "", False
-        with _LOCK:   # one generation at a time per process: llama.cpp state is not shared-safe
+        n_out, n_chars, reason = 0, 0, ""
+        # one generation at a time per process (llama.cpp state is not shared-safe); the
+        # wait for the lock is part of the call's time
+        if not _LOCK.acquire(timeout=max(0.0, deadline - time.monotonic())):
+            raise self._late()
+        try:
+            llm = load(self.model, self.n_ctx)
             t0 = time.perf_counter()
+            if time.monotonic() > deadline:
+                raise self._late()
             try:
-                # streamed, so that the timeout can stop generation between two tokens
+                # streamed, so that the deadline can stop generation between two tokens
                 for chunk in llm.create_chat_completion(
                         messages=messages, response_format=fmt, max_tokens=max_tokens,
                         temperature=temperature, seed=0, stream=True,
@@ -208,18 +221,24 @@ class EmbeddedBackend:
                     if piece:
                         parts.append(piece)
                         n_out += 1
+                        n_chars += len(piece)
                     reason = choice.get("finish_reason") or reason
-                    if time.perf_counter() - t0 > self.timeout_s:
-                        late = True
-                        break
-            except ValueError as exc:   # e.g. the prompt does not fit the context window
+                    if n_chars > MAX_ANSWER_CHARS:
+                        raise LLMError(f"embedded model {self.model} answered more than "
+                                       f"{MAX_ANSWER_CHARS:,} characters")
+                    if time.monotonic() > deadline:
+                        raise self._late()
+            except (ValueError, RuntimeError) as exc:   # e.g. the prompt does not fit
                 raise LLMError(f"embedded model {self.model}: {exc}") from None
             latency = time.perf_counter() - t0
             n_in = max(0, int(getattr(llm, "n_tokens", 0)) - n_out)
-        if late:
-            raise LLMTimeoutError(f"embedded model {self.model} did not answer within "
-                                  f"{self.timeout_s:g} s (raise --llm-timeout)")
+        finally:
+            _LOCK.release()
         return ChatResult("".join(parts), self.name, latency, n_in, n_out, str(reason))
+
+    def _late(self) -> LLMTimeoutError:
+        return LLMTimeoutError(f"embedded model {self.model} did not answer within "
+                               f"{self.timeout_s:g} s (raise --llm-timeout)")
 
     def embed(self, texts: list[str]) -> list[list[float]]:
         raise LLMError(f"embedded model {self.model} gives no embeddings")

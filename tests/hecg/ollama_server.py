@@ -20,7 +20,10 @@ model. Misbehaviour switches: ``missing`` (404 for every model), ``status`` (an 
 code for chat, e.g. 500), ``slow`` (seconds to wait before answering), ``cut`` (stop a
 stream after this many chunks and close the connection; a whole answer is cut in half),
 ``fail_first`` (answer the first N chat requests with ``status``, then normally),
-``ok_first`` (answer the first N chat requests normally, then misbehave).
+``ok_first`` (answer the first N chat requests normally, then misbehave); and for hostile
+servers ``body`` (answer every chat with these bytes, HTTP 200, whatever they are),
+``chunked`` (send ``body`` chunked, without a Content-Length), ``drip`` (seconds between
+the bytes of ``body``), ``encoding`` (a Content-Encoding header for ``body``).
 """
 
 from __future__ import annotations
@@ -53,6 +56,10 @@ class OllamaTestServer:
         self.ok_first = 0
         self.slow = 0.0
         self.cut: int | None = None
+        self.body: bytes | None = None
+        self.chunked = False
+        self.drip = 0.0
+        self.encoding: str | None = None
         self.requests: list[tuple[str, dict[str, Any]]] = []
         self._lock = threading.Lock()
         self._httpd = ThreadingHTTPServer(("127.0.0.1", 0), self._handler())
@@ -163,6 +170,8 @@ class OllamaTestServer:
             def _chat(self, body: dict[str, Any], model: str) -> None:
                 if not server._known(model):
                     return self._not_found(model)
+                if server.body is not None:
+                    return self._raw(server.body)
                 with server._lock:
                     n = len(server.chat_requests())
                 if n <= server.ok_first:
@@ -202,6 +211,28 @@ class OllamaTestServer:
                                             "message": {"role": "assistant", "content": text},
                                             "done": True, **stats})
                 self._stream(model, text, stats, cut)
+
+            def _raw(self, data: bytes) -> None:
+                self.send_response(200)
+                self.send_header("Content-Type", "application/json; charset=utf-8")
+                if server.encoding:
+                    self.send_header("Content-Encoding", server.encoding)
+                if server.chunked:
+                    self.send_header("Transfer-Encoding", "chunked")
+                else:
+                    self.send_header("Content-Length", str(len(data)))
+                self.end_headers()
+                step = 1 if server.drip else 1 << 16
+                for i in range(0, len(data), step):
+                    piece = data[i:i + step]
+                    if server.chunked:
+                        piece = f"{len(piece):x}\r\n".encode() + piece + b"\r\n"
+                    self.wfile.write(piece)
+                    self.wfile.flush()
+                    if server.drip:
+                        time.sleep(server.drip)
+                if server.chunked:
+                    self.wfile.write(b"0\r\n\r\n")
 
             def _stream(self, model: str, text: str, stats: dict[str, Any],
                         cut: int | None) -> None:

@@ -120,7 +120,7 @@ def test_cli_runs_on_the_test_server(server, tmp_path):
 @pytest.mark.parametrize("setup,words", [
     ("dead", "no Ollama server at 127.0.0.1:9: start it with `ollama serve`"),
     ("missing", "run `ollama pull m`"),
-    ("500", "answered HTTP 500 after 3 attempts"),
+    ("500", "answered HTTP 500 after 2 attempts"),      # a third would pass the 1 s deadline
     ("slow", "did not answer within 1 s"),
     ("cut", "cut its answer short"),
 ])

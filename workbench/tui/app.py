@@ -19,7 +19,7 @@ from textual.screen import Screen
 from hecg.exceptions import HECGError
 from hecg.runner import EpisodeConfig
 from workbench.tui.driver import LiveDriver, ReplayDriver
-from workbench.tui.text import PlainNotify
+from workbench.tui.text import PlainNotify, content_markup, visible
 
 
 class HecgApp(PlainNotify, App):
@@ -97,7 +97,9 @@ class HecgApp(PlainNotify, App):
                 seen.add(b.action)
                 target = self if b.action.startswith("app.") else screen
                 action = b.action.removeprefix("app.")
-                yield SystemCommand(b.description.capitalize(), f"key: {b.key}",
+                # the palette reads titles and help as markup
+                yield SystemCommand(content_markup(b.description.capitalize()),
+                                    content_markup(f"key: {b.key}"),
                                     partial(self.call_later, target.run_action, action))
 
     def on_unmount(self) -> None:
@@ -191,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         app = make_app(argv)
     except HECGError as exc:
-        sys.stderr.write(f"hecg-tui: error: {exc}\n")
+        sys.stderr.write(f"hecg-tui: error: {visible(exc)}\n")
         return exc.exit_code
     try:
         app.run()
@@ -200,9 +202,9 @@ def main(argv: list[str] | None = None) -> int:
     for d in app._live_drivers():
         d.close("interrupted")
         if d.close_problem:
-            sys.stderr.write(f"hecg-tui: error: {d.close_problem}\n")
+            sys.stderr.write(f"hecg-tui: error: {visible(d.close_problem)}\n")
     if app.driver is not None and app.driver.session_path is not None:
-        print(f"session: {app.driver.session_path}")
+        print(visible(f"session: {app.driver.session_path}"))
     return app.return_code or 0
 
 

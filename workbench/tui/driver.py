@@ -32,6 +32,7 @@ from hecg.exceptions import ConfigError, HECGError
 from hecg.graph import PlanGraph
 from hecg.runner import Episode, EpisodeConfig, start_episode
 from hecg.session import read_session
+from hecg.termtext import visible
 from workbench import panels
 
 LEVELS = ("L1", "L2", "L3", "L4")
@@ -82,7 +83,8 @@ class Breakpoints:
             return f"breakpoint: error {ev.report.type} at {ev.node}"
         if ev.correction in self.levels:
             return f"breakpoint: level {ev.correction} at {ev.node}"
-        if next_node in self.nodes:
+        # a node is named as the workbench shows it (its control characters as escapes)
+        if next_node is not None and (next_node in self.nodes or visible(next_node) in self.nodes):
             return f"breakpoint: node {next_node} reached"
         return None
 

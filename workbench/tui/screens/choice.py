@@ -8,7 +8,7 @@ from textual.screen import ModalScreen
 from textual.widgets import Input, Label, OptionList
 from textual.widgets.option_list import Option
 
-from workbench.tui.text import esc
+from workbench.tui.text import text
 
 
 class ChoiceScreen(ModalScreen[str | None]):
@@ -22,10 +22,10 @@ class ChoiceScreen(ModalScreen[str | None]):
 
     def compose(self):
         with Vertical(id="dialog", classes="small"):
-            yield Label(f"[b]{esc(self.title_text)}[/]")
+            yield Label(text(self.title_text, "b"))
             if self.note:
-                yield Label(esc(self.note), classes="note")
-            yield OptionList(*[Option(esc(label), id=key) for key, label in self.choices])
+                yield Label(text(self.note), classes="note")
+            yield OptionList(*[Option(text(label), id=key) for key, label in self.choices])
 
     def on_mount(self) -> None:
         self.query_one(OptionList).focus()
@@ -46,9 +46,9 @@ class PromptScreen(ModalScreen[str | None]):
 
     def compose(self):
         with Vertical(id="dialog", classes="small"):
-            yield Label(f"[b]{esc(self.title_text)}[/]")
+            yield Label(text(self.title_text, "b"))
             if self.note:
-                yield Label(esc(self.note), classes="note")
+                yield Label(text(self.note), classes="note")
             yield Input(value=self.value, placeholder=self.placeholder)
 
     def on_mount(self) -> None:

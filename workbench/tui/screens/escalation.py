@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from rich.text import Text
 from textual.binding import Binding
 from textual.containers import Vertical, VerticalScroll
 from textual.screen import ModalScreen
@@ -9,7 +10,7 @@ from textual.widgets import Input, Label, OptionList, Static
 from textual.widgets.option_list import Option
 
 from hecg.events import HumanAnswer
-from workbench.tui.text import PlainNotify, esc
+from workbench.tui.text import PlainNotify, line, text
 
 ANSWER_KEYS = {"retry": "r", "skip": "s", "alternative": "a", "replan": "p", "abort": "x"}
 
@@ -42,11 +43,11 @@ class EscalationScreen(PlainNotify, ModalScreen[HumanAnswer]):
                                    ("failure history", "history"),
                                    ("retrieved cases", "retrieved")):
                     body = self.lines.get(key) or ["-"]
-                    yield Static(f"[b]{title}[/]\n" + "\n".join(esc(b) for b in body),
+                    yield Static(Text("\n").join([text(title, "b"), *map(text, body)]),
                                  classes="esc-section")
-            yield Static("answer: " + "  ".join(f"[b]{ANSWER_KEYS[o]}[/] {o}" for o in opts
-                                                if o in ANSWER_KEYS), id="esc-keys")
-            yield OptionList(*[Option(esc(label), id=key) for key, label in self.alternatives],
+            keys = [line((ANSWER_KEYS[o], "b"), f" {o}") for o in opts if o in ANSWER_KEYS]
+            yield Static(Text("answer: ").append_text(Text("  ").join(keys)), id="esc-keys")
+            yield OptionList(*[Option(text(label), id=key) for key, label in self.alternatives],
                              id="esc-alternatives")
             yield Input(placeholder="hint for the replanner (Enter to send, Esc to go back)",
                         id="esc-hint")

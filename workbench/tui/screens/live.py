@@ -16,7 +16,7 @@ from hecg.exceptions import HECGError
 from workbench.tui.driver import Frame, LiveDriver
 from workbench.tui.screens.choice import ChoiceScreen, PromptScreen
 from workbench.tui.screens.escalation import EscalationScreen
-from workbench.tui.text import PlainNotify
+from workbench.tui.text import PlainNotify, line, text, visible
 from workbench.tui.widgets.panel import LinePanel
 from workbench.tui.widgets.step_view import StepView
 
@@ -77,7 +77,7 @@ class LiveScreen(PlainNotify, Screen):
 
     def _where(self) -> str:
         p = self.driver.session_path
-        return f"{self.driver.task}  |  session {p if p else '(not recorded)'}"
+        return visible(f"{self.driver.task}  |  session {p if p else '(not recorded)'}")
 
     # -- painting ---------------------------------------------------------------------------
     def paint(self, frame: Frame) -> None:
@@ -90,7 +90,7 @@ class LiveScreen(PlainNotify, Screen):
 
     def _status(self, note: str = "") -> None:
         f = self.last_frame
-        parts = [Text.assemble("state ", (f.state if f else "?", "bold"))]
+        parts = [line("state ", (f.state if f else "?", "bold"))]
         if f and f.index >= 0:
             parts.append(Text(f"step {f.index}"))
         if self.busy_since is not None:
@@ -99,9 +99,9 @@ class LiveScreen(PlainNotify, Screen):
                  "reverse yellow"), " (keys still answer; p pauses a run)"))
         bp = self.driver.breakpoints.describe()
         if bp:
-            parts.append(Text("breaks: " + ", ".join(bp)))
+            parts.append(text("breaks: " + ", ".join(bp)))
         if note:
-            parts.append(Text(note))
+            parts.append(text(note))
         self.query_one("#status", LinePanel).set_rows([Text("  |  ").join(parts)])
 
     def _busy(self) -> bool:
@@ -168,7 +168,8 @@ class LiveScreen(PlainNotify, Screen):
         note = ("toggle: node ID | error TYPE | level L1..L4;  now: "
                 + (", ".join(self.driver.breakpoints.describe()) or "none"))
         self.app.push_screen(PromptScreen("Breakpoint", "node n3 / error Timeout / level L3",
-                                          note, f"node {cur}" if cur else ""), self._breakpoint)
+                                          note, visible(f"node {cur}") if cur else ""),
+                             self._breakpoint)
 
     def _breakpoint(self, spec: str | None) -> None:
         if not spec:

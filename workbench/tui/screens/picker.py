@@ -8,6 +8,8 @@ from textual.screen import Screen
 from textual.widgets import Footer, Header, Input, Label, OptionList
 from textual.widgets.option_list import Option
 
+from workbench.tui.text import line, text
+
 
 def task_options(query: str = "", env: str = "virtualhome") -> list[tuple[str, str]]:
     from hecg.envs.registry import get_env
@@ -36,8 +38,8 @@ class TaskPickerScreen(Screen[str]):
         yield Header()
         with Vertical(id="picker"):
             what = "VirtualHome" if self.env_name == "virtualhome" else self.env_name
-            yield Label(f"[b]Choose a {what} task[/] (type to search by id or name, "
-                        "Enter to start)")
+            yield Label(line((f"Choose a {what} task", "b"),
+                             " (type to search by id or name, Enter to start)"))
             yield Input(placeholder="search, e.g. 'laundry' or '27_'", id="task-search")
             yield OptionList(id="task-list")
             yield Label("", id="task-count")
@@ -51,7 +53,7 @@ class TaskPickerScreen(Screen[str]):
         opts = task_options(query, self.env_name)
         ol = self.query_one("#task-list", OptionList)
         ol.clear_options()
-        ol.add_options([Option(label, id=tid) for tid, label in opts])
+        ol.add_options([Option(text(label), id=tid) for tid, label in opts])
         if opts:
             ol.highlighted = 0
         self.query_one("#task-count", Label).update(f"{len(opts)} tasks")

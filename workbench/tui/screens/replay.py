@@ -12,7 +12,7 @@ from hecg.error_types import ErrorType
 from hecg.exceptions import HECGError
 from workbench.tui.driver import ReplayDriver
 from workbench.tui.screens.choice import ChoiceScreen, PromptScreen
-from workbench.tui.text import PlainNotify
+from workbench.tui.text import PlainNotify, text, visible
 from workbench.tui.widgets.panel import LinePanel
 from workbench.tui.widgets.step_view import StepView
 
@@ -53,7 +53,7 @@ class ReplayScreen(PlainNotify, Screen):
         yield Footer()
 
     def on_mount(self) -> None:
-        self.sub_title = f"replay {self.driver.path.name}  |  {self.driver.task}"
+        self.sub_title = visible(f"replay {self.driver.path.name}  |  {self.driver.task}")
         try:
             self.driver.annotations()
         except HECGError as exc:
@@ -68,18 +68,18 @@ class ReplayScreen(PlainNotify, Screen):
         self.query_one(StepView).show(f)
         n = len(self.driver)
         parts = [Text.assemble("replay step ", (str(self.driver.position), "bold"),
-                               f" of {n} (0..{n - 1})"), Text(f"state {f.state}")]
+                               f" of {n} (0..{n - 1})"), text(f"state {f.state}")]
         try:
             anns = [a for a in self.driver.annotations() if a.step == f.index]
             if anns:
-                parts.append(Text("annotated: " + ", ".join(
+                parts.append(text("annotated: " + ", ".join(
                     a.label + (f"={a.right_class}" if a.right_class else "") for a in anns)))
         except HECGError:
             parts.append(Text("annotation file unreadable", style="red"))
         if not self.driver.session.complete:
             parts.append(Text("no footer: the run was interrupted", style="yellow"))
         if self.driver.problem:
-            parts.append(Text(self.driver.problem, style="yellow"))
+            parts.append(text(self.driver.problem, style="yellow"))
         self.query_one("#status", LinePanel).set_rows([Text("  |  ").join(parts)])
         self.painted += 1
 

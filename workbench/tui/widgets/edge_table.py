@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from rich.text import Text
 
+from hecg.termtext import visible
 from workbench.panels import EdgeRow
 from workbench.tui.widgets.panel import LinePanel
 
@@ -13,8 +14,10 @@ RIGHT = {"p", "Q", "C", "R", "Phi", "logit"}
 
 
 def cells(r: EdgeRow) -> list[str]:
-    return ["*" if r.chosen else "", r.p, f"{r.glyph} {r.kind}/{r.handler or '-'}", r.target,
-            r.Q, r.C, r.R, r.Phi, r.logit, ("" if r.admissible else "guarded: ") + r.guard]
+    """The row's cells in :data:`COLUMNS` order, as shown (control characters visible)."""
+    return [visible(c) for c in (
+        "*" if r.chosen else "", r.p, f"{r.glyph} {r.kind}/{r.handler or '-'}", r.target,
+        r.Q, r.C, r.R, r.Phi, r.logit, ("" if r.admissible else "guarded: ") + r.guard)]
 
 
 class EdgeTable(LinePanel):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from rich.text import Text
 
+from hecg.termtext import visible
 from workbench.panels import EmcFields
 from workbench.tui.widgets.panel import LinePanel
 
@@ -23,6 +24,6 @@ class EmcPanel(LinePanel):
                 v = f"{f.e} vs eps {f.eps} / max {f.eps_max}"
             t = Text()
             t.append(f"{k:<9}", style="dim")
-            t.append(v, style=VERDICT_STYLE.get(v, "") if k == "guard" else "")
+            t.append(visible(v), style=VERDICT_STYLE.get(v, "") if k == "guard" else "")
             rows.append(t)
         self.set_rows(rows)

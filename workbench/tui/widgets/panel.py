@@ -13,6 +13,8 @@ from textual.geometry import Region
 from textual.strip import Strip
 from textual.widget import Widget
 
+from hecg.termtext import visible_text
+
 
 class Panel(Widget):
     DEFAULT_CSS = "Panel { height: 1fr; }"
@@ -88,7 +90,7 @@ class LinePanel(Widget):
         if strip is None:
             if len(self._strips) > 4096:
                 self._strips.clear()
-            t = rows[y]
+            t = visible_text(rows[y])   # logged text: no control character reaches the screen
             if t.cell_len > width:
                 t = t.copy()
                 t.truncate(width, overflow="ellipsis")

@@ -7,6 +7,7 @@ from itertools import groupby
 
 from rich.text import Text
 
+from hecg.termtext import pad, visible
 from workbench.panels import EDGE_COLOUR, EDGE_GLYPH, NodeRow
 from workbench.tui.widgets.panel import LinePanel
 
@@ -40,8 +41,8 @@ def node_line(r: NodeRow) -> Text:
     t.append(f"{r.glyph} ", style=style)
     if r.replanned:
         t.append("R ", style="bold blue")
-    t.append(f"{r.id:<6}", style=style)
-    t.append(f" {short_action(r.label)}", style="bold" if r.current else "")
+    t.append(pad(r.id, 6), style=style)
+    t.append(f" {visible(short_action(r.label))}", style="bold" if r.current else "")
     for glyph, group in groupby(out[0] for out in r.out_edges):
         t.append(" " + glyph * len(list(group)), style=EDGE_COLOUR.get(KIND_OF_GLYPH.get(glyph,
                                                                                         ""), ""))

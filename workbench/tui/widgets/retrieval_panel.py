@@ -5,7 +5,7 @@ from __future__ import annotations
 from textual.widgets import Tree
 
 from workbench.panels import RetrievalItem
-from workbench.tui.text import esc
+from workbench.tui.text import line, text
 
 
 class RetrievalPanel(Tree):
@@ -25,12 +25,13 @@ class RetrievalPanel(Tree):
             self.root.add_leaf("nothing retrieved (no failure yet, or --retrieval none)")
             return
         for it in items:
-            node = self.root.add(f"{esc(it.title)}  [dim]{esc(it.task)}[/]", expand=False)
-            node.add_leaf(f"reason: {esc(it.reason)}")
-            node.add_leaf(f"semantic {it.semantic}, structural {it.structural}")
-            ns = node.add(f"nodes ({len(it.nodes)})")
+            # every label a Text: a string would be read as Rich markup
+            node = self.root.add(line(it.title, "  ", (it.task, "dim")), expand=False)
+            node.add_leaf(line(f"reason: {it.reason}"))
+            node.add_leaf(line(f"semantic {it.semantic}, structural {it.structural}"))
+            ns = node.add(line(f"nodes ({len(it.nodes)})"))
             for n in it.nodes:
-                ns.add_leaf(esc(n))
-            es = node.add(f"edges ({len(it.edges)})")
+                ns.add_leaf(text(n))
+            es = node.add(line(f"edges ({len(it.edges)})"))
             for e in it.edges:
-                es.add_leaf(esc(e))
+                es.add_leaf(text(e))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from rich.text import Text
 
+from hecg.termtext import text, visible
 from workbench.panels import GoalProgress
 from workbench.tui.widgets.panel import LinePanel
 
@@ -12,7 +13,7 @@ class DiffPanel(LinePanel):
     BORDER_TITLE = "world-state diff"
 
     def show(self, lines: list[str]) -> None:
-        self.set_rows([Text(ln, style={"+": "green", "-": "red"}.get(ln[:1], "dim"))
+        self.set_rows([text(ln, style={"+": "green", "-": "red"}.get(ln[:1], "dim"))
                        for ln in lines or ["(no change in the world state)"]])
 
 
@@ -27,8 +28,8 @@ class GoalPanel(LinePanel):
         filled = round(width * g.met / g.total) if g.total else width
         t = Text()
         t.append("█" * filled + "░" * (width - filled), style="green" if g.success else "yellow")
-        t.append(f" {g.text}")
-        self.set_rows([t] + [Text(f"unmet {u}", style="dim") for u in g.unmet[:4]])
+        t.append(f" {visible(g.text)}")
+        self.set_rows([t] + [text(f"unmet {u}", style="dim") for u in g.unmet[:4]])
 
 
 class EventLog(LinePanel):
@@ -45,4 +46,4 @@ class EventLog(LinePanel):
         self.changed()
 
     def window(self, height: int) -> list[Text]:
-        return [Text(ln) for ln in self.lines[-height:]] if height else []
+        return [text(ln) for ln in self.lines[-height:]] if height else []

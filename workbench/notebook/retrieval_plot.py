@@ -1,7 +1,9 @@
 """The retrieval panel's picture: each retrieved experience subgraph drawn with networkx.
 
 Drawn on a bare :class:`matplotlib.figure.Figure` (no pyplot state, safe from a worker
-thread) and returned as PNG bytes for an ``ipywidgets.Image``.
+thread) and returned as PNG bytes for an ``ipywidgets.Image``. Every label is logged text:
+drawn as it is, never read as mathtext (a handler named ``$x^$`` is those characters), its
+control characters made visible.
 
 Examples
 --------
@@ -23,6 +25,7 @@ import networkx as nx
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from hecg.termtext import visible
 from workbench import panels
 
 #: node colour by the experience graph's node kind
@@ -57,7 +60,7 @@ def _label(node: str, data: dict[str, Any]) -> str:
     keys = {"state": ("action", "error"), "action": ("name",), "outcome": ("error",),
             "recovery": ("kind", "handler"), "task": ("task",)}.get(kind, ("name", "error"))
     words = [str(data[k]) for k in keys if data.get(k) not in (None, "")]
-    return "\n".join([node.rsplit("/", 1)[-1], " ".join(words)[:18]])
+    return "\n".join([visible(node.rsplit("/", 1)[-1]), visible(" ".join(words))[:18]])
 
 
 def layout(g: nx.MultiDiGraph) -> dict[str, Any]:
@@ -78,6 +81,15 @@ def retrieval_png(retrieved: list[dict[str, Any]], width: float = 5.0,
 
     An empty list gives a small picture saying nothing was retrieved.
     """
+    fig = retrieval_figure(retrieved, width, height, dpi)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    return buf.getvalue()
+
+
+def retrieval_figure(retrieved: list[dict[str, Any]], width: float = 5.0,
+                     height: float = 3.2, dpi: int = 80) -> Figure:
+    """The figure :func:`retrieval_png` draws (see there)."""
     n = max(1, len(retrieved))
     fig = Figure(figsize=(width * n, height), dpi=dpi)
     FigureCanvasAgg(fig)
@@ -93,17 +105,17 @@ def retrieval_png(retrieved: list[dict[str, Any]], width: float = 5.0,
         pos = layout(g)
         colours = [NODE_COLOUR.get(_kind(d), "#dddddd") for _, d in g.nodes(data=True)]
         nx.draw_networkx_nodes(g, pos, ax=ax, node_color=colours, node_size=900)
-        nx.draw_networkx_labels(g, pos, ax=ax, font_size=6,
-                                labels={v: _label(v, d) for v, d in g.nodes(data=True)})
+        drawn = nx.draw_networkx_labels(g, pos, ax=ax, font_size=6,
+                                        labels={v: _label(v, d) for v, d in g.nodes(data=True)})
+        for label in drawn.values():
+            label.set_parse_math(False)      # a "$" in a name is a dollar sign
         edges = [(u, v) for u, v in g.edges()]
         colours = [EDGE_COLOUR.get(d.get("type"), "#999999") for _, _, d in g.edges(data=True)]
         if edges:
             nx.draw_networkx_edges(g, pos, ax=ax, edgelist=edges, edge_color=colours,
                                    arrows=True, node_size=900)
-        ax.set_title(shown.title, fontsize=8)
+        ax.set_title(visible(shown.title), fontsize=8, parse_math=False)
         ax.margins(0.18)
         ax.set_axis_off()
-    buf = io.BytesIO()
     fig.subplots_adjust(left=0.01, right=0.99, bottom=0.01, top=0.9, wspace=0.05)
-    fig.savefig(buf, format="png")
-    return buf.getvalue()
+    return fig

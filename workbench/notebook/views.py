@@ -2,7 +2,8 @@
 
 Every value shown comes from :mod:`workbench.panels` (the one number format of every UI);
 this module only lays the rows out as HTML tables. Cells carry ``data-col`` attributes so a
-test (or a reader of the saved notebook) can read the numbers back.
+test (or a reader of the saved notebook) can read the numbers back. Every text is escaped
+for HTML, its control characters made visible (:func:`hecg.termtext.visible`).
 
 Examples
 --------
@@ -18,12 +19,18 @@ from html import escape
 from typing import Any
 
 from hecg.events import StepEvent
+from hecg.termtext import visible
 from workbench import panels
 
 TABLE_STYLE = ("border-collapse:collapse;font-family:monospace;font-size:12px;"
                "margin:2px 0")
 CELL_STYLE = "padding:1px 6px;border-bottom:1px solid #ddd;text-align:left"
 NOWRAP = ";white-space:nowrap"
+
+
+def _h(value: object) -> str:
+    """Logged text as HTML: shown as it is, no control character."""
+    return escape(visible(value))
 
 
 def table_html(headers: list[str], rows: list[list[str]], row_styles: list[str] | None = None,
@@ -34,7 +41,7 @@ def table_html(headers: list[str], rows: list[list[str]], row_styles: list[str] 
     body = []
     for i, row in enumerate(rows):
         style = f' style="{row_styles[i]}"' if row_styles and row_styles[i] else ""
-        cells = "".join(f'<td data-col="{escape(h)}" style="{cell}">{escape(str(c))}</td>'
+        cells = "".join(f'<td data-col="{escape(h)}" style="{cell}">{_h(c)}</td>'
                         for h, c in zip(headers, row, strict=True))
         body.append(f"<tr{style}>{cells}</tr>")
     return (f'<table class="hecg-{escape(name)}" style="{TABLE_STYLE}"><tr>{head}</tr>'
@@ -44,19 +51,19 @@ def table_html(headers: list[str], rows: list[list[str]], row_styles: list[str] 
 def fields_html(pairs: list[tuple[str, str]], name: str = "fields") -> str:
     """A two-column table of ``(label, value)`` pairs; the value cell is tagged by label."""
     rows = "".join(f'<tr><th style="{CELL_STYLE}">{escape(k)}</th>'
-                   f'<td data-col="{escape(k)}">{escape(str(v))}</td></tr>' for k, v in pairs)
+                   f'<td data-col="{escape(k)}">{_h(v)}</td></tr>' for k, v in pairs)
     return f'<table class="hecg-{escape(name)}" style="{TABLE_STYLE}">{rows}</table>'
 
 
 def lines_html(lines: list[str], name: str = "lines", empty: str = "-") -> str:
     """Preformatted lines (the event log, a world-state diff)."""
-    text = "\n".join(lines) if lines else empty
+    text = "\n".join(map(visible, lines)) if lines else empty
     return (f'<pre class="hecg-{escape(name)}" style="font-size:12px;margin:2px 0">'
             f"{escape(text)}</pre>")
 
 
 def title_html(text: str) -> str:
-    return f"<b>{escape(text)}</b>"
+    return f"<b>{_h(text)}</b>"
 
 
 def edge_table_html(ev: StepEvent | dict[str, Any] | None) -> str:

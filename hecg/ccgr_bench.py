@@ -235,7 +235,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return _main(args)
     except HECGError as exc:
-        sys.stderr.write(f"hecg: error: {exc}\n")
+        from hecg.termtext import visible
+
+        sys.stderr.write(f"hecg: error: {visible(exc)}\n")
         return exc.exit_code
 
 
@@ -286,7 +288,9 @@ def _main(args) -> int:
         from hecg.safeio import atomic_write  # renamed into place; never over a session
 
         atomic_write(args.json, json.dumps(res, indent=1) + "\n", error=ConfigError)
-        out.print(f"figures: {args.json}")
+        from hecg.termtext import line
+
+        out.print(line(f"figures: {args.json}"))   # a file name is not markup
     return 0
 
 

@@ -15,7 +15,9 @@ from hecg.exceptions import ConfigError, HECGError
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one line, exit 2
-        sys.stderr.write(f"hecg: error: {message} (see {self.prog} --help)\n")
+        from hecg.termtext import visible  # the arguments may hold anything
+
+        sys.stderr.write(f"hecg: error: {visible(message)} (see {self.prog} --help)\n")
         raise SystemExit(2)
 
 

@@ -195,6 +195,22 @@ def test_validate_problems_with_hostile_names_are_one_line(tmp_path):
     assert path.read_bytes() == before
 
 
+# -- errors ---------------------------------------------------------------------------------
+def test_bad_argument_is_one_line_without_controls(tmp_path):
+    proc = hecg("run", "--task", TASK, "\x1b]0;pwn\x07[/x]", cwd=tmp_path)
+    err = one_error_line(proc)
+    assert proc.returncode == 2
+    assert_no_control(proc.stderr)
+    assert "unrecognized arguments: \\x1b]0;pwn\\x07[/x]" in err
+
+
+def test_missing_session_named_with_controls_is_one_line(tmp_path):
+    proc = hecg("replay", "gone\x1b]0;t\x07\x9b2J.jsonl", cwd=tmp_path)
+    err = one_error_line(proc)
+    assert_no_control(proc.stderr)
+    assert "gone\\x1b]0;t\\x07\\x9b2J.jsonl" in err
+
+
 # -- the functions ---------------------------------------------------------------------------
 def render(renderable, color: bool = False) -> str:
     console = Console(file=None, record=True, width=400, color_system="truecolor" if color

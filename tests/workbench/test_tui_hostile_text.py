@@ -302,6 +302,16 @@ def test_command_palette_titles_are_shown_as_they_are(hostile_graph_json):
     run(go())
 
 
+def test_tui_error_line_has_no_control(tmp_path, capsys):
+    from workbench.tui.app import main
+
+    assert main(["replay", str(tmp_path / "gone\x1b]0;t\x07[/x].jsonl")]) != 0
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and err.startswith("hecg-tui: error:")
+    assert_no_control(err)
+    assert "gone\\x1b]0;t\\x07[/x].jsonl" in err
+
+
 # -- Textual markup -------------------------------------------------------------------------
 @settings(max_examples=300, deadline=None)
 @given(st.text(st.characters(exclude_categories=()), max_size=30))

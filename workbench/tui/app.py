@@ -121,7 +121,7 @@ class HecgApp(PlainNotify, App):
 # -- the command ----------------------------------------------------------------------------
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):
-        sys.stderr.write(f"hecg-tui: error: {message} (see {self.prog} --help)\n")
+        sys.stderr.write(f"hecg-tui: error: {visible(message)} (see {self.prog} --help)\n")
         raise SystemExit(2)
 
 

@@ -313,18 +313,19 @@ class PlanGraph:
             a field of the wrong kind (the message names the node or the edge and the field).
         """
         if not isinstance(d, dict) or d.get("format") != GRAPH_FORMAT:
-            raise PlanError(f"not a plan graph (expected format {GRAPH_FORMAT!r})")
+            raise PlanError(f"{where}: not a plan graph (expected format {GRAPH_FORMAT!r})")
         version = d.get("version", 0)
         if not isinstance(version, int) or isinstance(version, bool):
-            raise PlanError(f"plan graph version must be an integer, got "
+            raise PlanError(f"{where}: plan graph version must be an integer, got "
                             f"{short(repr(version))}")
         if version > GRAPH_VERSION:
             shown = version if version < 10**6 else "(a huge number)"
-            raise PlanError(f"plan graph version {shown} is newer than this hecg reads")
+            raise PlanError(f"{where}: plan graph version {shown} is newer than this hecg "
+                            "reads")
         for key in ("nodes", "edges"):
             if not isinstance(d.get(key, []), list) or not all(
                     isinstance(x, dict) for x in d.get(key, [])):
-                raise PlanError(f"plan graph {key!r} must be a list of objects")
+                raise PlanError(f"{where}: plan graph {key!r} must be a list of objects")
         check_fields(d, {"task": "str", "root": "str?"}, where=where, error=PlanError,
                      what="plan graph")
         g = cls(d.get("task", ""), None)

@@ -239,9 +239,9 @@ def session_graph(s: Session) -> PlanGraph:
     if "plan_graph" not in s.header:
         raise SessionCorruptError(f"{where}: header lacks 'plan_graph'")
     try:
-        graph = PlanGraph.from_json(s.header["plan_graph"])
+        graph = PlanGraph.from_json(s.header["plan_graph"], where=f"{where}: plan_graph")
     except PlanError as exc:
-        raise SessionCorruptError(f"{where}: plan_graph: {exc}") from None
+        raise SessionCorruptError(str(exc)) from None
     problems = validate(graph)
     if problems:
         raise SessionCorruptError(f"{where}: plan_graph: invalid plan graph: "

@@ -168,8 +168,9 @@ def load(path: str | os.PathLike[str], *, kind: str, error: type[HECGError] = HE
 # ---------------------------------------------------------------------------------------------
 # writing
 
+# (an annotation line says "hecg-annotation"; the prefix also matches "hecg-annotations")
 _RECORDED_FORMATS = (b'"format":"hecg-session"', b'"format": "hecg-session"',
-                     b'"format":"hecg-annotations"', b'"format": "hecg-annotations"')
+                     b'"format":"hecg-annotation', b'"format": "hecg-annotation')
 
 
 def is_recorded_file(path: str | os.PathLike[str]) -> bool:

@@ -275,7 +275,7 @@ class LiveDriver:
             if self.ex.done:
                 self.episode.close()
             elif w is not None and not w.closed:
-                w.close({"status": status or "interrupted", "steps": len(self.ex.events)})
+                w.close({"status": status or "interrupted"})   # steps: those written
         except HECGError as exc:
             self.close_problem = str(exc)
 

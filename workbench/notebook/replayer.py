@@ -71,7 +71,9 @@ class Replayer:
         self.author = author
         self.fork_dir = fork_dir
         self.forked: Stepper | None = None
-        self.events = [panels.as_event(rec) for rec in self.session.steps]
+        from hecg.replay import step_events
+
+        self.events = step_events(self.session)   # every step record checked (one error)
         self.goals: list[Any] = [None] * len(self.events)
         self.replay_error: str | None = None
         self._name_of = None

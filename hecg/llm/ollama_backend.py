@@ -165,6 +165,14 @@ def _within(call: Callable[[], T], deadline: float) -> T:
     return box["value"]
 
 
+def list_models(host: str | None, timeout: float) -> list[str]:
+    """The names of the models the server at ``host`` lists, within ``timeout`` seconds in
+    all (raises on any failure)."""
+    client = _client(resolve_host(host), timeout)
+    listed = _within(client.list, time.monotonic() + timeout)
+    return [m.model for m in listed.models if m.model]
+
+
 def probe(host: str | None = None, timeout: float = 0.5) -> bool:
     """Whether an Ollama server answers at ``host`` within ``timeout`` seconds.
 
@@ -172,7 +180,7 @@ def probe(host: str | None = None, timeout: float = 0.5) -> bool:
     False
     """
     try:
-        _client(resolve_host(host), timeout).list()
+        list_models(host, timeout)
     except Exception:  # noqa: BLE001 - any failure means "no usable server"
         return False
     return True

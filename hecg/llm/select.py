@@ -101,10 +101,10 @@ def _select(kind: str, model: str | None, host: str, timeout: float | None, chec
 
 def _first_model(host: str, timeout: float) -> str | None:
     try:
-        models = ollama_backend._client(host, timeout).list().models
+        models = ollama_backend.list_models(host, timeout)
     except Exception:  # noqa: BLE001 - the probe answered; a failure here means "none"
         return None
-    return next((m.model for m in models if m.model), None)
+    return models[0] if models else None
 
 
 def clear_cache() -> None:

@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 from hecg.cli import main
 from hecg.exceptions import LLMError, LLMTimeoutError
 from hecg.llm import embedded
-from hecg.llm.ollama_backend import MAX_RESPONSE_BYTES, OllamaBackend
+from hecg.llm.ollama_backend import MAX_RESPONSE_BYTES, OllamaBackend, probe
 from hecg.llm.select import clear_cache
 from tests.hecg.llm_answers import Recorded
 from tests.hecg.ollama_server import OllamaTestServer
@@ -117,6 +117,35 @@ def test_embedded_waits_for_the_model_within_its_deadline():
         t.join(5)
     assert isinstance(err, LLMTimeoutError) and "within 0.5 s" in str(err), err
     assert took < 0.5 + SLACK
+
+
+def test_a_server_dripping_its_model_list_fails_the_probe_in_time():
+    import socket
+
+    listener = socket.create_server(("127.0.0.1", 0))
+    stop = threading.Event()
+
+    def drip():                      # headers, then one byte of the body every 0.1 s
+        conn, _ = listener.accept()
+        with conn:
+            conn.sendall(b"HTTP/1.1 200 OK\r\nContent-Type: application/json\r\n"
+                         b"Content-Length: 1000\r\n\r\n")
+            while not stop.wait(0.1):
+                try:
+                    conn.sendall(b" ")
+                except OSError:
+                    return
+
+    t = threading.Thread(target=drip, daemon=True)
+    t.start()
+    try:
+        t0 = time.monotonic()
+        answered = probe(f"127.0.0.1:{listener.getsockname()[1]}", timeout=0.5)
+        took = time.monotonic() - t0
+    finally:
+        stop.set()
+        listener.close()
+    assert not answered and took < 0.5 + SLACK
 
 
 def test_the_cli_gives_up_at_the_timeout_in_one_line(server, tmp_path, capsys):

@@ -70,7 +70,7 @@ class LiveScreen(PlainNotify, Screen):
     def on_mount(self) -> None:
         self.sub_title = self._where()
         for i, (key, desc, _) in enumerate(self._env_actions):
-            self._bindings.bind(key, f"env_action({i})", desc)
+            self._bindings.bind(key, f"env_action({i})", visible(desc))   # footer, palette
         if self._env_actions:
             self.refresh_bindings()
         self.paint(self.driver.frame("ready: s step, r run to a breakpoint"))

@@ -25,6 +25,7 @@ True
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import os
@@ -202,6 +203,10 @@ class ResultsWriter:
     resume_at : continue an existing file instead, from this byte on: the ``good_size``
         of :func:`read_results` (a torn tail is cut off; 0 starts the file afresh).
     sync_s : fsync at most this often (0: after every row); always at :meth:`close`.
+
+    A write that fails (a full disk) is a :class:`ConfigError` in one line: the part of the
+    row that reached the file is cut off again where possible, and every later row is
+    refused, so the file stays one that ``--resume`` continues.
     """
 
     def __init__(self, path: str | os.PathLike[str], header: dict[str, Any] | None = None, *,
@@ -209,19 +214,21 @@ class ResultsWriter:
         self.path = Path(path)
         self.sync_s = sync_s
         self.written = 0
+        self._failed: str | None = None
+        self._fd = -1
         try:
             if resume_at is None:
-                self._file = open(self.path, "x", encoding="utf-8", newline="\n")
+                self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+                self._size = 0
             else:
-                self._file = open(self.path, "r+", encoding="utf-8", newline="\n")
-                self._file.seek(resume_at)
-                self._file.truncate()
+                self._fd = os.open(self.path, os.O_WRONLY)
+                os.ftruncate(self._fd, resume_at)
+                self._size = resume_at
             if not resume_at:
                 first = {**(header or {}), "type": "header", "format": FORMAT,
                          "version": VERSION, "created": datetime.now(UTC).isoformat()}
-                self._file.write(json.dumps(first, sort_keys=True) + "\n")
-            self._file.flush()
-            os.fsync(self._file.fileno())
+                self._append((json.dumps(first, sort_keys=True) + "\n").encode())
+            os.fsync(self._fd)
         except FileExistsError:
             raise ConfigError(f"results file {self.path} exists; pass --resume to "
                               "continue it, or name another file") from None
@@ -230,34 +237,81 @@ class ResultsWriter:
         except IsADirectoryError:
             raise ConfigError(f"results file {self.path} is a folder") from None
         except OSError as exc:
-            raise ConfigError(f"cannot write results file {self.path}: {exc.strerror}") from None
+            self._abandon()
+            if resume_at is None:   # a new file that never got its header: not left behind
+                self.path.unlink(missing_ok=True)
+            raise ConfigError(f"cannot write results file {self.path}: "
+                              f"{_strerror(exc)}") from None
         self._synced = time.monotonic()
 
+    def _append(self, data: bytes) -> None:
+        os.lseek(self._fd, self._size, os.SEEK_SET)
+        view = memoryview(data)
+        while view:
+            view = view[os.write(self._fd, view):]
+        self._size += len(data)
+
+    def _abandon(self) -> None:
+        if self._fd >= 0:
+            try:
+                os.close(self._fd)
+            except OSError:
+                pass
+            self._fd = -1
+
     def write(self, row: dict[str, Any]) -> None:
-        """Append one row (one line, flushed; fsync'd when ``sync_s`` has passed)."""
+        """Append one row (one line, on its way to the disk; fsync'd when ``sync_s`` has
+        passed)."""
         self.write_line(json.dumps(row, sort_keys=True))
 
     def write_line(self, line: str) -> None:
         """Append one row already encoded as a JSON line (without its newline)."""
-        self._file.write(line + "\n")
-        self._file.flush()
+        if self._failed is not None:
+            raise ConfigError(f"results file {self.path}: closed after a failed write "
+                              f"({self._failed})")
+        if self._fd < 0:
+            raise ConfigError(f"results file {self.path} is closed")
+        good = self._size
+        try:
+            self._append((line + "\n").encode("utf-8", "surrogatepass"))
+            now = time.monotonic()
+            if now - self._synced >= self.sync_s:
+                os.fsync(self._fd)
+                self._synced = now
+        except OSError as exc:
+            self._fail(exc, good)
         self.written += 1
-        now = time.monotonic()
-        if now - self._synced >= self.sync_s:
-            os.fsync(self._file.fileno())
-            self._synced = now
+
+    def _fail(self, exc: OSError, good: int) -> None:
+        try:
+            os.ftruncate(self._fd, good)   # no torn row left where it can be helped
+        except OSError:
+            pass
+        self._size = good
+        self._failed = _strerror(exc)
+        self._abandon()
+        raise ConfigError(f"cannot write results file {self.path}: {self._failed}; the rows "
+                          "before are kept (--resume continues from them)") from None
 
     def close(self) -> None:
-        if not self._file.closed:
-            self._file.flush()
-            os.fsync(self._file.fileno())
-            self._file.close()
+        if self._fd >= 0:
+            try:
+                os.fsync(self._fd)
+            except OSError as exc:
+                self._fail(exc, self._size)
+            self._abandon()
 
     def __enter__(self) -> ResultsWriter:
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _strerror(exc: OSError) -> str:
+    if exc.errno == errno.ENOSPC:
+        return "no space left on the device"
+    return exc.strerror or str(exc)
 
 
 __all__ = ["episode_key", "comparable", "read_results", "Results", "ResultsWriter", "FORMAT",

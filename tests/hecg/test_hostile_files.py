@@ -57,7 +57,8 @@ def one_error(rc: int, err: str, *needles: str) -> str:
     """The one error line of a failed command, holding every needle."""
     assert rc == 2, f"exit status {rc}, stderr {err!r}"
     assert "Traceback" not in err
-    lines = [ln for ln in err.splitlines() if ln.strip()]
+    # (bench's progress bar goes to stderr too: it is no error line)
+    lines = [ln for ln in err.splitlines() if ln.strip() and not ln.startswith("bench ━")]
     assert len(lines) == 1, f"expected one error line, got:\n{err}"
     assert lines[0].startswith("hecg: error:"), lines[0]
     for needle in needles:
@@ -464,6 +465,32 @@ def test_hecg_run_on_a_full_disk(capsys, tmp_path, monkeypatch):
     s = read_session(path)             # readable: the cut-off line is gone
     assert len(s.steps) == 3 and not s.complete and not s.torn
     assert check_session(path) == 3
+    no_temporary_files(tmp_path)
+
+
+def test_bench_results_on_a_full_disk_then_resume(capsys, tmp_path, monkeypatch):
+    from hecg.results import read_results
+
+    monkeypatch.chdir(tmp_path)
+    real, calls = ResultsWriter._append, [0]
+
+    def append(self, data):          # the header and one row go through, then half a row
+        calls[0] += 1
+        if calls[0] <= 2:
+            return real(self, data)
+        os.write(self._fd, data[: len(data) // 2])
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(ResultsWriter, "_append", append)
+    args = ["bench", "--limit", "1", "--variants", "flat,full", "--seeds", "1",
+            "--no-sessions", "--no-tables", "--results", "r.jsonl"]
+    one_error(*cli(capsys, *args)[::2], "r.jsonl", "no space left on the device")
+    monkeypatch.setattr(ResultsWriter, "_append", real)
+    r = read_results(tmp_path / "r.jsonl")
+    assert len(r.rows) == 1 and not r.torn
+    rc, out, err = cli(capsys, *args, "--resume")
+    assert rc == 0 and "error" not in err and "resumed: 1 of 2" in out
+    assert len(read_results(tmp_path / "r.jsonl").rows) == 2
     no_temporary_files(tmp_path)
 
 

@@ -13,6 +13,8 @@ import asyncio
 import threading
 import time
 
+import pytest
+
 from hecg.replay import Replayer
 from hecg.session import read_session
 from robots.env import TabletopEnv
@@ -62,6 +64,7 @@ class WatchedClient:
         return self._detector.watch(f"pybullet.{name}", attr) if callable(attr) else attr
 
 
+@pytest.mark.slow      # a real tabletop run with a live 3D view, then its replay: ~6 s
 def test_3d_keys_during_a_run_are_serialised_with_the_steps(tmp_path, monkeypatch):
     det = Detector()
     app = make_app(["--env", "tabletop", "--task", "multi_object", "--seed", "1",

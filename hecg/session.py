@@ -552,7 +552,8 @@ def read_session(path: str | os.PathLike[str]) -> Session:
                 torn = True  # damaged last line: dropped like a torn one
                 break
             raise
-        if not isinstance(rec, dict) or not isinstance(rec.get("type"), str):
+        if not isinstance(rec, dict) or not isinstance(rec.get("type"), str) \
+                or not rec["type"]:
             raise SessionCorruptError(f"{path}: line {n}: not a session record (no 'type')")
         parsed.append((n, rec))
 

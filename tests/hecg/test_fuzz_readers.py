@@ -157,9 +157,9 @@ def test_mutated_session_lines(data):
           suppress_health_check=[HealthCheck.too_slow])
 @given(st.data())
 def test_mutated_session_steps_replay_or_fail_in_one_error(data):
-    """``--check`` re-executes the mutated log: a mismatch or a damaged record is an error of
-    the project, never another exception."""
-    from hecg.replay import check_session
+    """``--check`` re-executes the mutated log and a fork continues it: a mismatch or a
+    damaged record is an error of the project, never another exception."""
+    from hecg.replay import check_session, fork
 
     lines = EXAMPLE.read_bytes().split(b"\n")[:-1]
     k = data.draw(st.integers(1, len(lines) - 2))
@@ -169,6 +169,12 @@ def test_mutated_session_steps_replay_or_fail_in_one_error(data):
         (tmp / "s.jsonl").write_bytes(b"\n".join(lines) + b"\n")
         try:
             check_session(tmp / "s.jsonl")
+        except HECGError:
+            pass
+        try:
+            _, writer = fork(tmp / "s.jsonl", data.draw(st.integers(0, 4)), tmp / "forks")
+            writer.close()
+            read_session(writer.path)
         except HECGError:
             pass
     finally:

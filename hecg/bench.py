@@ -22,11 +22,12 @@ from hecg.runner import EpisodeConfig
 
 
 def read_task_file(path: Path) -> list[str]:
-    """Task ids, one per line (blank lines and ``#`` comments ignored)."""
-    try:
-        lines = path.read_text().splitlines()
-    except OSError as exc:
-        raise ConfigError(f"cannot read task file {path}: {exc.strerror}") from None
+    """Task ids, one per line (blank lines and ``#`` comments ignored); a file that is
+    missing, over 16 MiB or not UTF-8 is a :class:`ConfigError`."""
+    from hecg import safeio
+
+    lines = safeio.read_text(path, kind="tasks", error=ConfigError,
+                             what=f"task file {path}").splitlines()
     ids = [ln.split("#", 1)[0].strip() for ln in lines]
     ids = [i for i in ids if i]
     if not ids:

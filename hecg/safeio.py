@@ -43,6 +43,7 @@ LIMITS: dict[str, int] = {
     "answer": 1 * 2**20,      # one answer of a language model
     "profile": 1 * 2**20,
     "policy": 16 * 2**20,
+    "tasks": 16 * 2**20,      # a list of task ids (bench --tasks)
 }
 
 #: JSON nesting deeper than this is refused before the parser recurses into it.

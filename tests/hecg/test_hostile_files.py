@@ -145,6 +145,16 @@ def test_bench_resume_of_a_damaged_results_file(capsys, tmp_path, monkeypatch, d
     assert listing(tmp_path) == {"r.jsonl": data}
 
 
+@pytest.mark.parametrize("body", [b"\xff\xfe27_2\n", b"27_2\n" + b"x" * (17 * 2**20)],
+                         ids=["not-utf8", "too-large"])
+def test_bench_with_an_unreadable_task_file(capsys, tmp_path, monkeypatch, body):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "tasks.txt").write_bytes(body)
+    one_error(*cli(capsys, "bench", "--tasks", "tasks.txt", "--variants", "full",
+                   "--no-sessions")[::2], "task file tasks.txt")
+    assert listing(tmp_path) == {"tasks.txt": body}
+
+
 @pytest.mark.parametrize("what", ["annotations", "mcap"])
 def test_export_with_a_damaged_annotation_file(capsys, session_copy, what):
     pytest.importorskip("mcap")

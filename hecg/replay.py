@@ -137,7 +137,11 @@ class Replayer:
             human = RecordedHuman(s.steps)
         except (KeyError, TypeError, HECGError) as exc:
             raise SessionCorruptError(f"{s.path}: unreadable escalation answer ({exc})") from None
-        env = make_env(cfg)
+        try:
+            env = make_env(cfg)
+        except (ValueError, TypeError, OverflowError) as exc:   # values no run would have
+            raise SessionCorruptError(f"{s.path}: line 1: config: cannot set the environment "
+                                      f"up ({type(exc).__name__}: {short(str(exc))})") from None
         retriever = RecordedRetriever(s.steps) if cfg.retrieval != "none" else None
         from hecg.llm.phi import RecordedPhi  # Phi as the log holds it: no model needed
 
@@ -213,8 +217,6 @@ def session_config(s: Session) -> EpisodeConfig:
         raise bad("retrieval", "is not one of none, ccgr, flat")
     if d.get("planner") not in (None, "gold", "recorded", "llm"):
         raise bad("planner", "is not one of gold, recorded, llm")
-    if not 0 <= d.get("seed", 0) < 2**63:
-        raise bad("seed", "is not a seed (0 <= seed < 2**63)")
     for name in ("fault_rate", "hardware_rate"):
         if not 0.0 <= d.get(name, 0.0) <= 1.0:
             raise bad(name, "is not a rate in [0, 1]")

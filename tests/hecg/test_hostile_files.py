@@ -636,3 +636,14 @@ def test_a_session_whose_header_is_damaged_is_named_by_line(session_copy):
     with pytest.raises(SessionCorruptError, match="line 1"):
         read_session(session_copy)
     assert session_copy.read_bytes() == data
+
+
+def test_a_session_of_a_negative_seed_still_replays(capsys, tmp_path, monkeypatch):
+    """The checks of a header's config refuse what no run writes, nothing a run may write."""
+    monkeypatch.chdir(tmp_path)
+    rc, out, err = cli(capsys, "run", "--task", TASK, "--fault-rate", "0.3", "--seed", "-1",
+                       "-q", "--sessions", "s")
+    assert rc in (0, 1) and err == ""
+    (path,) = (tmp_path / "s").iterdir()
+    rc, out, err = cli(capsys, "replay", path, "--check", "-q")
+    assert rc == 0 and err == "" and "replay check passed" in out

@@ -223,9 +223,6 @@ def session_config(s: Session) -> EpisodeConfig:
     for kind, rate in d.get("faults", {}).items():
         if kind not in FAULT_KINDS or not 0.0 <= rate <= 1.0:
             raise bad("faults", "holds an unknown fault kind or a rate outside [0, 1]")
-    for name in ("threshold_scale", "temperature"):
-        if not d.get(name, 1.0) > 0:
-            raise bad(name, "is not a positive number")
     return EpisodeConfig.from_json(d)
 
 

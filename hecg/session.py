@@ -656,7 +656,12 @@ def step_event(session: Session, step: int, *, required: tuple[str, ...] = ("kin
     SessionCorruptError
         Naming the file, the line, the step and the field.
     """
+    from hecg.events import Escalation, HumanAnswer, LLMExchange
+    from hecg.policy import EdgeScore
     from hecg.records import check
+
+    def every(cls, spec):   # the record is built with cls(**d): no other field may be there
+        return {**dict.fromkeys(cls.__dataclass_fields__, "any"), **spec}
 
     rec = session.steps[step]
     where = session.where(step)
@@ -673,17 +678,17 @@ def step_event(session: Session, step: int, *, required: tuple[str, ...] = ("kin
     if ev.get("report") is not None:
         part(ev["report"], REPORT_FIELDS, "event.report", "report")
     for n, x in enumerate(ev.get("scores") or []):
-        part(x, SCORE_FIELDS, f"event.scores[{n}]", "edge score", closed=True,
+        part(x, every(EdgeScore, SCORE_FIELDS), f"event.scores[{n}]", "edge score", closed=True,
              required=("key", "kind", "target", "handler", "admissible", "guard"))
     for n, x in enumerate(ev.get("llm_calls") or []):
-        part(x, LLM_CALL_FIELDS, f"event.llm_calls[{n}]", "LLM call", closed=True,
-             required=("purpose", "prompt", "response"))
+        part(x, every(LLMExchange, LLM_CALL_FIELDS), f"event.llm_calls[{n}]", "LLM call",
+             closed=True, required=("purpose", "prompt", "response"))
     if ev.get("answer"):
-        part(ev["answer"], ANSWER_FIELDS, "event.answer", "answer", closed=True,
-             required=("kind",))
+        part(ev["answer"], every(HumanAnswer, ANSWER_FIELDS), "event.answer", "answer",
+             closed=True, required=("kind",))
     if ev.get("escalation"):
-        esc = part(ev["escalation"], ESCALATION_FIELDS, "event.escalation", "escalation",
-                   closed=True, required=tuple(ESCALATION_FIELDS))
+        esc = part(ev["escalation"], every(Escalation, ESCALATION_FIELDS), "event.escalation",
+                   "escalation", closed=True, required=tuple(ESCALATION_FIELDS))
         part(esc["report"], REPORT_FIELDS, "event.escalation.report", "report")
     for n, x in enumerate(ev.get("retrieved") or []):
         part(x, RETRIEVED_FIELDS, f"event.retrieved[{n}]", "retrieved case")

@@ -47,7 +47,7 @@ from hecg.exceptions import ConfigError
 from robots.belief import Belief
 from robots.kinematics import capture_mask, grasp_offsets
 from robots.scene import CUBE_SIZE, MUG_HEIGHT, MUG_RADIUS, TABLE_TOP, TabletopScene
-from robots.tasks import TabletopTask, get_task, layout_for
+from robots.tasks import TabletopTask, get_task, layout_for, seed_word
 
 GRIPPER = ("gripper", 1)
 IDS = {"mug": 10, "cube": 30, "occluder0": 20, "target0": 40, "target1": 41, "table": 2}
@@ -120,7 +120,7 @@ class TabletopEnv:
     def reset(self) -> None:
         self.scene.restore(self._initial)
         self.scene.reset_friction()
-        self.rng = np.random.default_rng([self.seed, 7919])   # (7919: this stream's id)
+        self.rng = np.random.default_rng([seed_word(self.seed), 7919])   # (7919: this stream's id)
         self.st = _State()
         for name in self._movable():
             self._observe(name)

@@ -56,11 +56,20 @@ def get_task(task_id: str) -> TabletopTask:
                                f"(tabletop tasks: {', '.join(TASKS)})") from None
 
 
+def seed_word(seed: int) -> int:
+    """A seed as numpy's generators take it: any integer, negative ones folded into 64 bits.
+
+    >>> seed_word(3), seed_word(-1) == 2**64 - 1
+    (3, True)
+    """
+    return seed if seed >= 0 else seed % 2**64
+
+
 def layout_for(task: TabletopTask, seed: int):
     """The scene layout of a task under a seed (positions jittered within the workspace)."""
     from robots.scene import SceneLayout
 
-    rng = np.random.default_rng([seed, sum(map(ord, task.id))])
+    rng = np.random.default_rng([seed_word(seed), sum(map(ord, task.id))])
     mug = (float(rng.uniform(0.50, 0.60)), float(rng.uniform(-0.10, 0.10)))
     layout = SceneLayout(mug=mug)
     if task.occluded:

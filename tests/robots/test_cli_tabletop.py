@@ -29,6 +29,17 @@ def test_run_records_a_session_that_replays_exactly(tmp_path):
     assert frames > 50 and "MeshCat.Viewer" in (tmp_path / "run.html").read_text()
 
 
+def test_a_negative_seed_runs_and_replays(tmp_path):
+    # `hecg run` takes any integer seed; numpy's generators take only non-negative ones
+    proc = hecg("run", "--env", "tabletop", "--task", "pick_place", "--seed", "-1",
+                "--sessions", tmp_path / "s", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stderr
+    session = next((tmp_path / "s").glob("*.jsonl"))
+    check = hecg("replay", "--check", "-q", session, cwd=tmp_path)
+    assert check.returncode == 0, check.stderr
+
+
 def test_graph_exports_the_tabletop_plan_graph(tmp_path):
     proc = hecg("graph", "--env", "tabletop", "--task", "occluded_mug", "--format", "dot",
                 cwd=tmp_path)

@@ -279,7 +279,7 @@ class SessionWriter:
             raise SessionError(f"{self._path}: session file exists; refusing to overwrite it")
         self._fd = self._create(line)
         self._size = len(line)
-        _fsync_dir(self._path.parent)
+        safeio.fsync_dir(self._path.parent)
 
     def _create(self, line: bytes) -> int:
         """Create the file holding only ``line``; its descriptor, open for appending."""
@@ -443,20 +443,6 @@ class SessionWriter:
 
     def __repr__(self) -> str:
         return f"SessionWriter({str(self._path)!r}, steps={self._steps}, closed={self._closed})"
-
-
-def _fsync_dir(folder: Path) -> None:
-    """Make the new file's directory entry durable too (POSIX only)."""
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
 
 
 # ---------------------------------------------------------------------------------------------

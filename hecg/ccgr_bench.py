@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from hecg.ccgr import CCGR, ExperienceGraph, _PrevTracker, brute_force_retrieve, tokens
+from hecg.ccgr import CCGR, ExperienceGraph, PrevTracker, brute_force_retrieve, tokens
 from hecg.exceptions import ConfigError, HECGError
 
 _CLASS = re.compile(r"<([^>]+)>")
@@ -61,7 +61,7 @@ def memory_mb() -> dict[str, float]:
     return out
 
 
-class _ContextRecorder(_PrevTracker):
+class _ContextRecorder(PrevTracker):
     """A retriever that keeps every failure context it is asked about and returns nothing."""
 
     def __init__(self):

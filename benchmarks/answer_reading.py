@@ -170,7 +170,7 @@ def _readers(task: str) -> dict[str, Callable[[str], str]]:
 def _ground(task: str, name: str) -> Callable[[str], str]:
     """The grounder fed ``name`` directly, as the LLM planner's alternatives reach it."""
     from hecg.envs.virtualhome import VirtualHomeEnv
-    from hecg.planners.recorded import Grounder
+    from hecg.planners.grounder import Grounder
 
     env = VirtualHomeEnv(task)
     env.objects()

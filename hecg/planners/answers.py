@@ -51,7 +51,7 @@ from hecg.planners.eai_format import (
     answer_too_large,
     parse_answer,
 )
-from hecg.planners.recorded import UNKNOWN_ID, Grounder
+from hecg.planners.grounder import UNKNOWN_ID, Grounder
 
 PARSE = ErrorType.SCRIPT_PARSING.value
 NAMES = ErrorType.ACTION_NAME_MISMATCH.value

@@ -45,6 +45,15 @@ from pathlib import Path
 
 from hecg import safeio
 from hecg.exceptions import ConfigError, PlanError
+from hecg.planners.answer_json import (
+    TOO_DEEP,
+    Pairs,
+    Unreadable,
+    lenient_value,
+    locate_json,
+    short,
+    strict_value,
+)
 
 Step = tuple[str, list[str]]
 
@@ -67,10 +76,7 @@ MAX_ARGS = 64
 MAX_COMBINATIONS = 64
 #: The longest action or object name, in characters (the dataset's longest has 18).
 MAX_NAME_CHARS = 256
-#: The most JSON values the lenient reader reads in one answer: an answer within the caps
-#: holds at most MAX_STEPS keys and MAX_NAMES names; the rest is room for what is set aside
-#: (numbers, nulls, empty names). The longest recorded answer holds about 100 values.
-MAX_VALUES = 10_000
+# (The lenient reader's cap on JSON values, MAX_VALUES, is in hecg.planners.answer_json.)
 #: The most objects one prompt may list (the dataset's prompts list at most 31).
 MAX_PROMPT_OBJECTS = 2000
 
@@ -118,351 +124,6 @@ class PromptInfo:
         return [i for n, i, _ in self.objects if n == name]
 
 
-# Locating the JSON in an answer
-###############################################################################
-
-_FENCE = re.compile(r"```[ \t]*([A-Za-z0-9_+-]*)[ \t]*\n?(.*?)(?:```|\Z)", re.S)
-
-
-def _unwrap(text: str, notes: list[str]) -> tuple[str, int] | None:
-    """The text holding the JSON and the index where the JSON starts (``None``: no JSON)."""
-    m = _FENCE.search(text)
-    if m is not None:
-        notes.append("markdown fence")
-        text = m.group(2)
-    starts = [i for i in (text.find("{"), text.find("[")) if i >= 0]
-    if not starts:
-        return None
-    start = min(starts)
-    if text[:start].strip():
-        notes.append("text before the JSON")
-    return text, start
-
-
-# Strict reading
-###############################################################################
-
-
-class _Pairs(list):
-    """A JSON object as its list of ``(key, value)`` pairs (order and duplicates kept)."""
-
-
-def _strict_value(text: str, start: int, notes: list[str]):
-    decoder = json.JSONDecoder(object_pairs_hook=_Pairs)
-    try:
-        value, end = decoder.raw_decode(text, start)
-    except json.JSONDecodeError as e:
-        raise _Unreadable(f"not valid JSON: {e.msg} (line {e.lineno}, column {e.colno})") from None
-    except RecursionError:
-        raise _Unreadable(_TOO_DEEP) from None
-    except ValueError:   # an integer of more digits than int() converts
-        raise _Unreadable(f"not valid JSON: a number of more than {_MAX_DIGITS} digits") from None
-    if text.count("[", start, end) + text.count("{", start, end) > safeio.MAX_DEPTH and \
-            _deeper_than(value, safeio.MAX_DEPTH):
-        raise _Unreadable(_TOO_DEEP)
-    if _TEXT_AFTER.search(text, end):
-        notes.append("text after the JSON")
-    return value
-
-
-_TOO_DEEP = "the answer nests too deeply to read"
-_MAX_DIGITS = 4300     # Python's limit on converting decimal text to int
-_TEXT_AFTER = re.compile(r"\S")
-
-
-def _deeper_than(value, limit: int) -> bool:
-    """Whether lists and objects nest more than ``limit`` deep in ``value`` (no recursion)."""
-    stack = [(value, 1)]
-    while stack:
-        v, depth = stack.pop()
-        if isinstance(v, list):      # _Pairs too: its pairs are tuples of (key, value)
-            if depth > limit:
-                return True
-            for item in v:
-                if isinstance(item, tuple):
-                    item = item[1]
-                if isinstance(item, list):
-                    stack.append((item, depth + 1))
-    return False
-
-
-# Lenient reading
-###############################################################################
-
-
-class _Unreadable(Exception):
-    """The answer cannot be read; the message says why."""
-
-
-class _EOF(Exception):
-    """The text ended inside a value; ``partial`` holds the complete items read so far."""
-
-    def __init__(self, partial=None):
-        super().__init__("unexpected end")
-        self.partial = partial
-
-
-_WORD = re.compile(r"[A-Za-z_][A-Za-z0-9_\-]*")
-_NUMBER = re.compile(r"-?\d+(?:\.\d+)?(?:[eE][+-]?\d+)?")
-_SPACE = re.compile(r"\s+")
-_COMMAS = re.compile(r"[\s,]+")
-_HEX4 = re.compile(r"[0-9a-fA-F]{4}")
-# the plain characters of a string up to its closing quote or next backslash
-_PLAIN = {'"': re.compile(r'[^"\\]+'), "'": re.compile(r"[^'\\]+")}
-_ESCAPES = {'"': '"', "'": "'", "\\": "\\", "/": "/", "b": "\b", "f": "\f", "n": "\n",
-            "r": "\r", "t": "\t"}
-_LITERALS = {"true": True, "false": False, "null": None}
-_PY_LITERALS = {"True": True, "False": False, "None": None}
-
-
-class _Lenient:
-    """A forgiving reader of JSON-like text that records every liberty it takes.
-
-    It reads in one pass (linear time) and refuses nesting deeper than
-    :data:`~hecg.safeio.MAX_DEPTH` and more than :data:`MAX_VALUES` values.
-    """
-
-    def __init__(self, text: str, notes: list[str]):
-        self.s, self.i, self.notes = text, 0, notes
-        self.depth = 0
-        self.values = 0
-
-    def note(self, what: str) -> None:
-        if what not in self.notes:
-            self.notes.append(what)
-
-    def enter(self) -> None:
-        self.depth += 1
-        if self.depth > safeio.MAX_DEPTH:
-            raise _Unreadable(_TOO_DEEP)
-
-    def ws(self) -> None:
-        s, n = self.s, len(self.s)
-        while self.i < n:
-            if s[self.i].isspace():
-                self.i = _SPACE.match(s, self.i).end()
-            elif s.startswith("//", self.i) or s[self.i] == "#":
-                self.note("comments")
-                end = s.find("\n", self.i)
-                self.i = n if end < 0 else end
-            else:
-                break
-
-    def peek(self) -> str:
-        self.ws()
-        if self.i >= len(self.s):
-            raise _EOF()
-        return self.s[self.i]
-
-    def value(self):
-        c = self.peek()
-        self.values += 1
-        if self.values > MAX_VALUES:
-            raise _Unreadable(f"more than {MAX_VALUES} values in the answer")
-        if c == "{":
-            return self.obj()
-        if c in "[(":
-            return self.arr()
-        if c in "\"'":
-            return self.string()
-        m = _NUMBER.match(self.s, self.i)
-        if m:
-            self.i = m.end()
-            if any(ch in m.group() for ch in ".eE"):
-                return float(m.group())
-            if len(m.group()) > _MAX_DIGITS:
-                raise _Unreadable(f"a number of more than {_MAX_DIGITS} digits at character "
-                                  f"{m.start()}")
-            return int(m.group())
-        m = _WORD.match(self.s, self.i)
-        if m:
-            self.i = m.end()
-            word = m.group()
-            if word in _LITERALS:
-                return _LITERALS[word]
-            if word in _PY_LITERALS:
-                self.note("Python literals")
-                return _PY_LITERALS[word]
-            self.note("unquoted names")
-            return word
-        raise _Unreadable(f"unexpected {c!r} at character {self.i}")
-
-    def string(self) -> str:
-        quote = self.s[self.i]
-        if quote == "'":
-            self.note("single-quoted strings")
-        self.i += 1
-        out = []
-        s, n = self.s, len(self.s)
-        plain = _PLAIN[quote]
-        while True:
-            m = plain.match(s, self.i)
-            if m is not None:
-                out.append(m.group())
-                self.i = m.end()
-            if self.i >= n:
-                raise _EOF()
-            c = s[self.i]
-            if c == quote:
-                self.i += 1
-                return "".join(out)
-            if c == "\\":
-                if self.i + 1 >= n:
-                    raise _EOF()
-                nxt = s[self.i + 1]
-                if nxt in _ESCAPES:
-                    out.append(_ESCAPES[nxt])
-                    self.i += 2
-                elif nxt == "u" and _HEX4.fullmatch(s, self.i + 2, self.i + 6):
-                    out.append(chr(int(s[self.i + 2:self.i + 6], 16)))
-                    self.i += 6
-                else:
-                    self.note("invalid escapes")
-                    out.append(nxt)
-                    self.i += 2
-                continue
-            out.append(c)
-            self.i += 1
-
-    def obj(self) -> _Pairs:
-        self.enter()
-        try:
-            return self._obj()
-        finally:
-            self.depth -= 1
-
-    def _obj(self) -> _Pairs:
-        self.i += 1
-        pairs = _Pairs()
-        while True:
-            try:
-                c = self.peek()
-            except _EOF:
-                raise _EOF(pairs) from None
-            if c == "}":
-                self.i += 1
-                return pairs
-            if c == ",":
-                self.note("extra commas")
-                self.i = _COMMAS.match(self.s, self.i).end()
-                continue
-            try:
-                if c in "\"'":
-                    key = self.string()
-                else:
-                    m = _WORD.match(self.s, self.i)
-                    if not m:
-                        raise _Unreadable(f"unexpected {c!r} at character {self.i}")
-                    self.note("unquoted names")
-                    self.i = m.end()
-                    key = m.group()
-                if self.peek() != ":":
-                    raise _Unreadable(f"expected ':' after {_short(key)} at character {self.i}")
-                self.i += 1
-                val = self.value()
-            except _EOF:
-                raise _EOF(pairs) from None
-            pairs.append((key, val))
-            try:
-                c = self.peek()
-            except _EOF:
-                raise _EOF(pairs) from None
-            if c == ",":
-                self.i += 1
-                try:
-                    if self.peek() == "}":
-                        self.note("trailing comma")
-                except _EOF:
-                    raise _EOF(pairs) from None
-            elif c != "}":
-                if c in "\"'" or _WORD.match(c):
-                    self.note("missing commas")
-                else:
-                    raise _Unreadable(f"unexpected {c!r} at character {self.i}")
-
-    def arr(self) -> list:
-        self.enter()
-        try:
-            return self._arr()
-        finally:
-            self.depth -= 1
-
-    def _arr(self) -> list:
-        close = "]" if self.s[self.i] == "[" else ")"
-        if close == ")":
-            self.note("Python tuples")
-        self.i += 1
-        items: list = []
-        while True:
-            try:
-                c = self.peek()
-                if c in "])":
-                    self.i += 1
-                    return items
-                if c == ",":
-                    self.note("extra commas")
-                    self.i = _COMMAS.match(self.s, self.i).end()
-                    continue
-                items.append(self.value())
-                c = self.peek()
-                if c == ",":
-                    self.i += 1
-                    if self.peek() in "])":
-                        self.note("trailing comma")
-                elif c not in "])":
-                    if c in "\"'{[(" or _WORD.match(c):
-                        self.note("missing commas")
-                    else:
-                        raise _Unreadable(f"unexpected {c!r} at character {self.i}")
-            except _EOF:
-                raise _EOF(items) from None
-
-
-_JSON_START = re.compile(r"[\[{]")
-_AFTER_VALUE = re.compile(r"[ \t\r\n,]*")
-
-
-def _lenient_value(text: str, start: int, notes: list[str]):
-    reader = _Lenient(text, notes)
-    reader.i = start
-    values = []
-    while True:
-        try:
-            values.append(reader.value())
-        except _EOF as e:
-            partial = e.partial if e.partial is not None else []
-            kept = len(partial)
-            reader.note(f"truncated tail (kept {kept} complete item{'s' if kept != 1 else ''})")
-            if partial:
-                values.append(partial)
-            break
-        # what follows: another JSON value (after commas and blanks only), or text; found
-        # by scanning forward from here, so that many values are read in linear time
-        nxt = _JSON_START.search(text, reader.i)
-        if nxt is None:
-            if _TEXT_AFTER.search(text, reader.i):
-                reader.note("text after the JSON")
-            break
-        if _AFTER_VALUE.match(text, reader.i).end() < nxt.start():
-            reader.note("text after the JSON")
-            break
-        reader.note("several JSON values")
-        reader.i = nxt.start()
-    if not values:
-        raise _Unreadable("the answer ends before its first complete item")
-    if len(values) == 1:
-        return values[0]
-    merged: list = []
-    for v in values:
-        if isinstance(v, _Pairs):
-            merged.append(v)
-        elif isinstance(v, list):
-            merged.extend(v)
-        else:
-            merged.append(v)
-    return merged
-
-
 # From JSON values to steps
 ###############################################################################
 
@@ -483,11 +144,11 @@ class _Tally:
         self.steps += 1
         self.names += len(args)
         if self.steps > MAX_STEPS:
-            raise _Unreadable(_too_many_steps())
+            raise Unreadable(_too_many_steps())
         if len(args) > MAX_ARGS:
-            raise _Unreadable(f"{action}: more than {MAX_ARGS} object names in one step")
+            raise Unreadable(f"{action}: more than {MAX_ARGS} object names in one step")
         if self.names > MAX_NAMES:
-            raise _Unreadable(f"the answer names more than {MAX_NAMES} objects")
+            raise Unreadable(f"the answer names more than {MAX_NAMES} objects")
         for name in args:
             _check_name(name)
         return action, args
@@ -500,23 +161,23 @@ def _too_many_steps() -> str:
 def _check_name(name: str) -> None:
     """Refuse a name longer than :data:`MAX_NAME_CHARS`."""
     if len(name) > MAX_NAME_CHARS:
-        raise _Unreadable(f"a name of {len(name):,} characters (at most {MAX_NAME_CHARS}): "
-                          f"{_short(name)}")
+        raise Unreadable(f"a name of {len(name):,} characters (at most {MAX_NAME_CHARS}): "
+                          f"{short(name)}")
 
 
 def _names(action: str, value, strict: bool, notes: list[str], room: int) -> list[list[str]]:
     """The argument lists a value stands for (one per step, at most ``room`` of them)."""
     if room < 1:
-        raise _Unreadable(_too_many_steps())
-    if isinstance(value, list) and not isinstance(value, _Pairs) and \
+        raise Unreadable(_too_many_steps())
+    if isinstance(value, list) and not isinstance(value, Pairs) and \
             all(isinstance(v, str) for v in value):
         args = [v for v in value if v.strip()] if not strict else list(value)
         if len(args) != len(value):
             _add(notes, "empty object names dropped")
         return [args]
     if strict:
-        raise _Unreadable(f"the arguments of {action} are not a list of object names: "
-                          f"{_short(value)}")
+        raise Unreadable(f"the arguments of {action} are not a list of object names: "
+                          f"{short(value)}")
     if value is None:
         _add(notes, "null arguments read as none")
         return [[]]
@@ -524,19 +185,19 @@ def _names(action: str, value, strict: bool, notes: list[str], room: int) -> lis
         _add(notes, "a single object name not in a list")
         return [[value]] if value.strip() else [[]]
     if isinstance(value, int | float) and not isinstance(value, bool):
-        raise _Unreadable(f"the arguments of {action} are a number: {_short(value)}")
-    if isinstance(value, _Pairs):
+        raise Unreadable(f"the arguments of {action} are a number: {short(value)}")
+    if isinstance(value, Pairs):
         _add(notes, "an object as arguments (its values read as the object names)")
         return _names(action, [v for _, v in value], strict, notes, room)
     if isinstance(value, list):
-        if all(isinstance(v, list) and not isinstance(v, _Pairs) for v in value):
+        if all(isinstance(v, list) and not isinstance(v, Pairs) for v in value):
             _add(notes, "several argument lists under one action (one step each)")
             out: list[list[str]] = []
             for v in value:
                 out.extend(_names(action, v, strict, notes, room - len(out)))
             return out
         return _combinations(action, value, notes, room)
-    raise _Unreadable(f"the arguments of {action} cannot be read: {_short(value)}")
+    raise Unreadable(f"the arguments of {action} cannot be read: {short(value)}")
 
 
 def _combinations(action: str, value: list, notes: list[str], room: int) -> list[list[str]]:
@@ -547,7 +208,7 @@ def _combinations(action: str, value: list, notes: list[str], room: int) -> list
     """
     options = []
     for v in value:
-        if isinstance(v, list) and not isinstance(v, _Pairs) and \
+        if isinstance(v, list) and not isinstance(v, Pairs) and \
                 all(isinstance(x, str) for x in v):
             options.append([x for x in v if x.strip()])
         elif isinstance(v, str):
@@ -556,20 +217,20 @@ def _combinations(action: str, value: list, notes: list[str], room: int) -> list
             _add(notes, "numbers in argument lists dropped")
             continue
         else:
-            raise _Unreadable(f"the arguments of {action} cannot be read: {_short(value)}")
+            raise Unreadable(f"the arguments of {action} cannot be read: {short(value)}")
     options = [o for o in options if o]
     if not options:
         return [[]]
     if len(options) > MAX_ARGS:
-        raise _Unreadable(f"{action}: more than {MAX_ARGS} object names in one step")
+        raise Unreadable(f"{action}: more than {MAX_ARGS} object names in one step")
     count = 1
     for o in options:
         count *= len(o)
         if count > MAX_COMBINATIONS:
-            raise _Unreadable(f"the alternatives of {action} stand for more than "
+            raise Unreadable(f"the alternatives of {action} stand for more than "
                               f"{MAX_COMBINATIONS} steps")
     if count > room:
-        raise _Unreadable(_too_many_steps())
+        raise Unreadable(_too_many_steps())
     _add(notes, "alternatives in an argument list (one step per combination)")
     return [list(c) for c in itertools.product(*options)]
 
@@ -581,7 +242,7 @@ def _action(key: str, strict: bool) -> str:
 
 def _steps(value, strict: bool, notes: list[str], tally: _Tally | None = None) -> list[Step]:
     tally = _Tally() if tally is None else tally
-    if isinstance(value, _Pairs):
+    if isinstance(value, Pairs):
         out: list[Step] = []
         for key, val in value:
             name = _action(key, strict)
@@ -589,11 +250,11 @@ def _steps(value, strict: bool, notes: list[str], tally: _Tally | None = None) -
                 out.append(tally.step(name, args))
         return out
     if strict:
-        raise _Unreadable(f"not a JSON object of actions: {_short(value)}")
+        raise Unreadable(f"not a JSON object of actions: {short(value)}")
     if isinstance(value, list):
         out = []
         for item in value:
-            if isinstance(item, _Pairs):
+            if isinstance(item, Pairs):
                 _add(notes, "a list of one-key objects")
                 out.extend(_steps(item, strict, notes, tally))
             elif isinstance(item, list) and item and isinstance(item[0], str):
@@ -605,69 +266,14 @@ def _steps(value, strict: bool, notes: list[str], tally: _Tally | None = None) -
                 for args in _names(item[0], rest, strict, notes, tally.room()):
                     out.append(tally.step(name, args))
             else:
-                raise _Unreadable(f"a list item is not an action: {_short(item)}")
+                raise Unreadable(f"a list item is not an action: {short(item)}")
         return out
-    raise _Unreadable(f"not a JSON object of actions: {_short(value)}")
+    raise Unreadable(f"not a JSON object of actions: {short(value)}")
 
 
 def _add(notes: list[str], what: str) -> None:
     if what not in notes:
         notes.append(what)
-
-
-class _Full(Exception):
-    """The short text of a value is long enough."""
-
-
-def _short(value, n: int = 60) -> str:
-    """``repr`` of ``value`` (objects as dicts) cut to ``n`` characters, in ``O(n)`` time.
-
-    Only the first ``n`` characters are ever made, however large or deep the value.
-
-    Examples
-    --------
-    >>> _short(_Pairs([("WALK", ["tv"])]))
-    "{'WALK': ['tv']}"
-    >>> _short(["x" * 1000, 1])
-    "['xxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxx..."
-    """
-    out: list[str] = []
-    room = [n + 1]
-
-    def put(text: str) -> None:
-        out.append(text)
-        room[0] -= len(text)
-        if room[0] <= 0:
-            raise _Full
-
-    def walk(v) -> None:
-        if isinstance(v, _Pairs):
-            put("{")
-            for k, (key, item) in enumerate(v):
-                put(", " if k else "")
-                walk(key)
-                put(": ")
-                walk(item)
-            put("}")
-        elif isinstance(v, list):
-            put("[")
-            for k, item in enumerate(v):
-                put(", " if k else "")
-                walk(item)
-            put("]")
-        elif isinstance(v, str):
-            put(repr(v[: n + 1]) if len(v) > n else repr(v))
-        elif isinstance(v, int) and not isinstance(v, bool) and abs(v) >= 10 ** (n + 1):
-            put(str(v)[: n + 2])
-        else:
-            put(repr(v))
-
-    try:
-        walk(value)
-    except _Full:
-        pass
-    text = "".join(out)
-    return text if len(text) <= n else text[: n - 3] + "..."
 
 
 def parse_answer(text: str, strict: bool) -> ParsedAnswer:
@@ -704,23 +310,23 @@ def parse_answer(text: str, strict: bool) -> ParsedAnswer:
         return ParsedAnswer(error=too_large)
     if not text.strip():
         return ParsedAnswer(error="empty answer")
-    found = _unwrap(text, notes)
+    found = locate_json(text, notes)
     if found is None:
         return ParsedAnswer(error="no JSON object in the answer", repairs=notes)
     body, start = found
     try:
         if strict:
-            value = _strict_value(body, start, notes)
+            value = strict_value(body, start, notes)
         else:
             try:
-                value = _strict_value(body, start, notes)
-            except _Unreadable:
-                value = _lenient_value(body, start, notes)
+                value = strict_value(body, start, notes)
+            except Unreadable:
+                value = lenient_value(body, start, notes)
         steps = _steps(value, strict, notes)
-    except _Unreadable as e:
+    except Unreadable as e:
         return ParsedAnswer(error=str(e), repairs=notes)
     except RecursionError:
-        return ParsedAnswer(error=_TOO_DEEP, repairs=notes)
+        return ParsedAnswer(error=TOO_DEEP, repairs=notes)
     return ParsedAnswer(steps, None, notes)
 
 
@@ -839,7 +445,7 @@ def _identifier(value, path, what: str) -> str:
     """A task id of a prompts or outputs file, as text (a short string or a number)."""
     if isinstance(value, bool) or not isinstance(value, str | int | float) or \
             len(str(value)) > MAX_NAME_CHARS:
-        raise PlanError(f"{what} file {path}: an identifier is not a task id: {_short(value)}")
+        raise PlanError(f"{what} file {path}: an identifier is not a task id: {short(value)}")
     return str(value)
 
 

@@ -32,6 +32,7 @@ from hecg.graph import CORR, MAIN, OPT, PlanGraph
 from hecg.llm.base import LLMBackend, Message
 from hecg.planners.answers import AnswerReading, read_answer
 from hecg.planners.eai_format import PromptInfo, load_prompts
+from hecg.planners.grounder import Grounder
 from hecg.planners.recorded import PLANNING_SOURCES
 
 MAX_STEPS = 10
@@ -340,8 +341,6 @@ def add_alternatives(g: PlanGraph, env: Environment, reading: AnswerReading,
     with the framework's own ``alternative`` edges); names that do not ground, or that name
     the step's own object or the framework's alternative, add nothing.
     """
-    from hecg.planners.recorded import Grounder
-
     grounder = Grounder(env, prompt, strict=False)
     added = []
     for k, (action, alts) in enumerate(zip(reading.actions, reading.alternatives, strict=False)):

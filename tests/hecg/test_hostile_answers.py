@@ -38,7 +38,8 @@ from hecg.planners.eai_format import (
     load_prompts,
     parse_answer,
 )
-from hecg.planners.recorded import Grounder, _id_hint, load_recorded_plan, plan_from_answer
+from hecg.planners.grounder import Grounder, id_hint
+from hecg.planners.recorded import load_recorded_plan, plan_from_answer
 from hecg.runner import EpisodeConfig, start_episode
 from tests.hecg.cli_helpers import hecg
 
@@ -187,9 +188,9 @@ def test_a_name_of_kilobytes_of_underscores_is_refused(size, env, prompts):
 @pytest.mark.timeout(60)
 def test_the_id_hint_scan_is_linear_on_runs_of_underscores():
     # the regular expression it replaces needed hours for this
-    assert _id_hint("a" + "_" * MB + "x") is None
-    assert _id_hint("cup" + "_" * MB + "(12)") == ("cup", 12)
-    assert _id_hint("_" * MB + "7") is None
+    assert id_hint("a" + "_" * MB + "x") is None
+    assert id_hint("cup" + "_" * MB + "(12)") == ("cup", 12)
+    assert id_hint("_" * MB + "7") is None
 
 
 def test_names_with_an_id_still_ground_to_that_instance(env):

@@ -16,12 +16,8 @@ from hecg.envs.base import UNKNOWN_ACTION, Action
 from hecg.envs.virtualhome import VirtualHomeEnv
 from hecg.exceptions import ConfigError, PlanError
 from hecg.planners.eai_format import load_outputs, load_prompts, parse_answer
-from hecg.planners.recorded import (
-    UNKNOWN_ID,
-    RecordedPlan,
-    RecordedPlanner,
-    load_recorded_plan,
-)
+from hecg.planners.grounder import UNKNOWN_ID
+from hecg.planners.recorded import RecordedPlan, RecordedPlanner, load_recorded_plan
 from hecg.runner import EpisodeConfig, run_episode, start_episode
 
 DATA = Path(os.environ.get("HECG_EAI_DATA", "/work/shared/data/eai-action-sequencing"))

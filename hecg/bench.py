@@ -15,10 +15,12 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from hecg.exceptions import ConfigError, UnknownTaskError
+from hecg.envs.registry import check_tasks as check_env_tasks
+from hecg.episodes import EpisodeConfig
+from hecg.exceptions import ConfigError
 from hecg.metrics import EpisodeResult, summarize
+from hecg.params import PolicyParams, resolve
 from hecg.policy import VARIANTS
-from hecg.runner import EpisodeConfig
 
 
 def read_task_file(path: Path) -> list[str]:
@@ -35,16 +37,9 @@ def read_task_file(path: Path) -> list[str]:
     return ids
 
 
-def check_tasks(ids: Iterable[str]) -> list[str]:
-    from hecg.envs.virtualhome import task_ids
-
-    known = set(task_ids())
-    ids = list(ids)
-    bad = [i for i in ids if i not in known]
-    if bad:
-        raise UnknownTaskError(f"unknown task id(s): {', '.join(bad[:5])}"
-                               + (f" and {len(bad) - 5} more" if len(bad) > 5 else ""))
-    return ids
+def check_tasks(ids: Iterable[str], env: str = "virtualhome") -> list[str]:
+    """``ids`` when each is a task of ``env`` (see :func:`hecg.envs.registry.check_tasks`)."""
+    return check_env_tasks(env, list(ids))
 
 
 def parse_variants(text: str) -> list[str]:
@@ -59,11 +54,15 @@ def parse_variants(text: str) -> list[str]:
 def episode_configs(tasks, variants, seeds, fault_rates, threshold_scales=(1.0,), faults=None,
                     hardware_rate=0.0, plans="gold", prompts=None, retrieval="none",
                     experience=None, llm: dict | None = None,
-                    env: str = "virtualhome") -> list[EpisodeConfig]:
+                    env: str = "virtualhome",
+                    policy: PolicyParams | str | None = None) -> list[EpisodeConfig]:
+    """The sweep's episodes; ``policy`` (parameters or a policy file, read once) is each
+    episode's base parameters, which every variant derives its own from."""
+    policy = resolve(policy) if policy is not None else None
     # a task's episodes stay together: its scene is loaded once per worker
     return [EpisodeConfig(t, v, s, fr, dict(faults or {}), hardware_rate, plans, ts,
                           prompts=prompts, retrieval=retrieval, experience=experience,
-                          **(llm or {}), env=env)
+                          **(llm or {}), env=env, policy=policy)
             for t in tasks for fr in fault_rates for ts in threshold_scales for v in variants
             for s in seeds]
 
@@ -92,7 +91,7 @@ def sweep_session_dir(sessions: Path | None, no_sessions: bool, results: Path | 
 def run_jobs(configs: list[EpisodeConfig], session_dir: Path | None, workers: int = 1,
              on_result: Callable[[dict], None] | None = None) -> list[dict]:
     """Run every episode (in a process pool when ``workers > 1``); rows in config order."""
-    from hecg.runners import LocalPool
+    from hecg.pool import LocalPool
     from hecg.sweep import run_sweep
 
     return run_sweep(configs, LocalPool(workers), session_dir=session_dir, on_result=on_result)
@@ -127,18 +126,20 @@ def bench(tasks: list[str], variants: list[str], seeds: list[int], fault_rates: 
           experience: str | None = None, runner=None, results: Path | None = None,
           resume: bool = False, learn: bool = False,
           notes: list[str] | None = None, llm: dict | None = None,
-          env: str = "virtualhome") -> dict[str, Any]:
+          env: str = "virtualhome", policy: PolicyParams | str | None = None) -> dict[str, Any]:
     """Run the sweep and summarise it.
 
-    ``runner`` (:mod:`hecg.runners`; default a local pool of ``workers``), ``results``,
-    ``resume`` and ``learn`` are those of :func:`hecg.sweep.run_sweep`.
+    ``runner`` (:mod:`hecg.pool`; default a local pool of ``workers``), ``results``,
+    ``resume`` and ``learn`` are those of :func:`hecg.sweep.run_sweep`; ``policy`` the
+    base parameters of every episode (default :class:`~hecg.params.PolicyParams`).
     """
-    from hecg.runners import LocalPool
+    from hecg.pool import LocalPool
     from hecg.sweep import run_sweep
 
+    policy = resolve(policy)
     configs = episode_configs(tasks, variants, seeds, fault_rates, threshold_scales, faults,
                               hardware_rate, plans, prompts, retrieval, experience, llm=llm,
-                              env=env)
+                              env=env, policy=None if policy.default else policy)
     runner = runner or LocalPool(workers)
     rows = run_sweep(configs, runner, results=results, resume=resume, session_dir=session_dir,
                      learn=learn, on_result=on_result, notes=notes)
@@ -147,6 +148,7 @@ def bench(tasks: list[str], variants: list[str], seeds: list[int], fault_rates: 
                      "fault_rates": fault_rates, "threshold_scales": list(threshold_scales),
                      "faults": faults or {}, "hardware_rate": hardware_rate,
                      "plans": plans, "prompts": prompts, "retrieval": retrieval,
+                     "policy": policy.to_json(),
                      "episodes": len(rows), "sessions": str(session_dir) if session_dir else None,
                      "runner": runner.describe() if hasattr(runner, "describe") else runner.name,
                      "results": str(results) if results else None}

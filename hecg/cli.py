@@ -75,7 +75,8 @@ def _faults(text: str) -> dict[str, float]:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def _episode_options(p: argparse.ArgumentParser) -> None:
+def episode_options(p: argparse.ArgumentParser) -> None:
+    """Add the options that configure an episode (``hecg run``, ``hecg bench``, ``hecg-tui``)."""
     p.add_argument("--env", default="virtualhome", metavar="NAME",
                    help="environment: virtualhome (default) or a registered one, e.g. tabletop "
                         "(see `hecg tasks --env NAME`)")
@@ -107,6 +108,10 @@ def _episode_options(p: argparse.ArgumentParser) -> None:
                    help="Ollama server (default $OLLAMA_HOST or 127.0.0.1:11434)")
     p.add_argument("--llm-timeout", type=float, default=None, metavar="S",
                    help="seconds each LLM call may take (default: Ollama 60, embedded 600)")
+    p.add_argument("--policy", default=None, metavar="PATH.json",
+                   help="policy parameters (weights, temperature, handler costs, value and risk "
+                        "constants, budgets, retrieval weights, EMC tables) from this file; "
+                        "keys left out keep their defaults (see the README)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -119,7 +124,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("run", help="run one episode headless, printing each step")
     r.add_argument("--task", required=True, help="task id (see `hecg tasks`)")
-    _episode_options(r)
+    episode_options(r)
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--variant", default="full", choices=VARIANTS)
     r.add_argument("--threshold-scale", type=float, default=1.0)
@@ -142,7 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--variants", default=",".join(VARIANTS),
                    help=f"comma list from {', '.join(VARIANTS)}")
     b.add_argument("--seeds", type=seed_list, default=[0], help="comma list or range, e.g. 1-5")
-    _episode_options(b)
+    episode_options(b)
     b.set_defaults(fault_rate=None)
     b.add_argument("--fault-rates", type=_rates, default=None, metavar="R,...",
                    help="several fault rates (a sweep)")
@@ -221,11 +226,4 @@ def main(argv: list[str] | None = None) -> int:
         return 1
 
 
-def _dump(path: Path | None, text: str) -> None:
-    if path is None:
-        sys.stdout.write(text)
-    else:
-        path.write_text(text)
-
-
-__all__ = ["main", "build_parser", "json"]
+__all__ = ["main", "build_parser", "episode_options", "json"]

@@ -12,6 +12,7 @@ from rich.table import Table
 
 from hecg.events import StepEvent
 from hecg.exceptions import ConfigError, HECGError
+from hecg.formatting import step_report
 from hecg.termtext import line, pad, text, visible
 
 # wide enough for the tables when the output is not a terminal (a file, a pipe); no emoji
@@ -21,43 +22,15 @@ err = Console(stderr=True, highlight=False, emoji=False)
 
 
 # -- printing steps -------------------------------------------------------------------------
-def _num(x: float) -> str:
-    return "inf" if x == float("inf") else f"{x:.2f}"
-
-
 def print_step(ev: StepEvent, console: Console = out) -> None:
-    """One line per step, then the edge probabilities of a decision.
+    """One line per step, then the edge probabilities of a decision
+    (:func:`hecg.formatting.step_report`: the numbers as every front end shows them).
 
     The names in it come from plan graphs, sessions and the answers of models: each is
     shown as it is (never read as markup, control characters made visible).
     """
-    head = (("#" + pad(ev.index, 3), "bold"), f" {pad(ev.kind, 8)} {pad(ev.node, 16)}")
-    if ev.kind == "action":
-        ok = ("ok", "green") if not ev.failed else ("FAIL", "red")
-        parts = [*head, f" {ev.action}  e={_num(ev.e)} (eps {_num(ev.eps)}, "
-                        f"max {_num(ev.eps_max)}) ", ok]
-        r = ev.report
-        if r.type != "None":
-            parts.append(f"  EMC {r.type} / {r.source} / {r.severity} -> {r.level} {r.handler}")
+    for parts in step_report(ev):
         console.print(line(*parts))
-        shown = [s for s in ev.scores if s.admissible]
-        if ev.failed and shown:
-            edges = []
-            for s in sorted(shown, key=lambda s: -s.p):
-                mark = "*" if s.key == ev.chosen else " "
-                edges.append(f"{mark}{s.kind}/{s.handler or '-'}->{s.target} p={s.p:.2f}")
-            console.print(line("      edges: " + "  ".join(edges)))
-    elif ev.kind == "replan":
-        console.print(line(*head, " ", ("L3", "yellow"), f" {ev.note}"))
-    elif ev.kind == "escalate":
-        ans = f" answered {ev.answer.kind} ({ev.answer.by})" if ev.answer else ""
-        reason = ev.escalation.reason if ev.escalation else ""
-        console.print(line(*head, " ", ("L4", "magenta"), f" {reason}{ans}"))
-    elif ev.kind in ("human", "override"):
-        what = ev.answer.kind if ev.answer else ev.chosen
-        console.print(line(*head, f" human: {what} {ev.note}"))
-    else:
-        console.print(line(*head, f" {ev.note}"))
 
 
 def print_result(res, console: Console = out) -> None:
@@ -103,10 +76,8 @@ def terminal_human(esc):
 
 # -- commands -------------------------------------------------------------------------------
 def cmd_run(args) -> int:
-    from hecg.executor import AutoHuman, Executor
-    from hecg.graph import PlanGraph, check
-    from hecg.llm.episode import llm_options
-    from hecg.runner import (
+    from hecg.envs.registry import check_task
+    from hecg.episodes import (
         EpisodeConfig,
         SessionRecorder,
         make_env,
@@ -114,15 +85,20 @@ def cmd_run(args) -> int:
         session_header,
         start_episode,
     )
+    from hecg.executor import Executor
+    from hecg.graph import PlanGraph, check
+    from hecg.human import AutoHuman, run_answered
+    from hecg.llm.episode import llm_options
     from hecg.session import SessionWriter, new_session_path
 
     cfg = EpisodeConfig(args.task, args.variant, args.seed, args.fault_rate, args.faults,
                         args.hardware_rate, args.plans, args.threshold_scale,
                         prompts=args.prompts, retrieval=args.retrieval,
-                        experience=args.experience, **llm_options(args), env=args.env)
+                        experience=args.experience, **llm_options(args), env=args.env,
+                        policy=args.policy)
     if args.learn and not args.experience:
         raise ConfigError("--learn needs --experience PATH (the file to add the episode to)")
-    _check_task(args.task, args.env)
+    check_task(args.env, args.task)
     human = terminal_human if sys.stdin.isatty() else AutoHuman()
     ep = start_episode(cfg, args.sessions, record=args.graph is None and not args.no_session,
                        human=human)
@@ -137,12 +113,11 @@ def cmd_run(args) -> int:
                                                     cfg.seed), session_header(cfg, graph, env))
             observers.append(SessionRecorder(writer))
         ep.executor = Executor(graph, env, make_policy(cfg), planner=ep.executor.planner,
-                               observers=observers, human=human)
+                               observers=observers)
         ep.writer = writer
     ex = ep.executor
     try:
-        while not ex.done:
-            ev = ex.step()
+        for ev in run_answered(ex, human):     # escalate, then the answer through resume
             if not args.quiet:
                 print_step(ev)
     except BaseException:
@@ -162,7 +137,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_replay(args) -> int:
-    from hecg.replay import Replayer, step_events
+    from hecg.replay import SessionReplayer, step_events
     from hecg.session import read_session
 
     s = read_session(args.session)
@@ -173,7 +148,7 @@ def cmd_replay(args) -> int:
         out.print(line(f"{len(s.steps)} steps; {status}"
                        + ("; torn last line dropped" if s.torn else "")))
         return 0
-    r = Replayer.from_session(s)
+    r = SessionReplayer.from_session(s)
     n = 0
     for ev in r.events(check=True):
         n += 1
@@ -184,53 +159,24 @@ def cmd_replay(args) -> int:
     return 0
 
 
-def llm_options(args) -> dict:
-    """The LLM options of ``args``, the backend resolved once (``hecg-tui`` starts with it)."""
-    return _bench_llm(args)
-
-
-def _bench_llm(args) -> dict:
-    """The bench's LLM options; the backend is chosen (and checked) once, before any episode."""
-    from hecg.llm.episode import backend_of, llm_options
-    from hecg.runner import EpisodeConfig
-
-    opts = llm_options(args)
-    probe = EpisodeConfig("27_2", plans=args.plans, prompts=args.prompts, **opts)
-    backend = backend_of(probe)    # a missing server or model fails here, in one line
-    if backend is not None and opts["llm"] is None:
-        opts["llm"] = backend.name  # auto resolved once: every episode uses the same model
-    return opts
-
-
 def cmd_bench(args) -> int:
-    from hecg.bench import (
-        bench,
-        check_tasks,
-        fmt,
-        parse_variants,
-        read_task_file,
-        sweep_session_dir,
-    )
-    from hecg.envs.virtualhome import task_ids
+    from hecg.bench import bench, fmt, parse_variants, read_task_file, sweep_session_dir
+    from hecg.envs.registry import check_tasks, get_env
+    from hecg.llm.episode import llm_options
+    from hecg.params import PolicyParams
+    from hecg.pool import make_runner
+    from hecg.sweep import check_options
 
     if args.workers < 1:
         raise ConfigError("--workers must be at least 1")
     if args.limit is not None and args.limit < 1:
         raise ConfigError("--limit must be at least 1")
-    if args.env != "virtualhome":
-        from hecg.envs.registry import check_task, get_env
-
-        tasks = read_task_file(args.tasks) if args.tasks else get_env(args.env).task_ids()
-        for tid in tasks:
-            check_task(args.env, tid)
-        tasks = tasks[: args.limit] if args.limit else tasks
-    else:
-        tasks = read_task_file(args.tasks) if args.tasks else task_ids()
-        tasks = check_tasks(tasks)[: args.limit] if args.limit else check_tasks(tasks)
+    tasks = check_tasks(args.env, read_task_file(args.tasks) if args.tasks
+                        else get_env(args.env).task_ids())
+    tasks = tasks[: args.limit] if args.limit else tasks
     variants = parse_variants(args.variants)
     rates = args.fault_rates or [args.fault_rate if args.fault_rate is not None else 0.0]
-    from hecg.runners import make_runner
-    from hecg.sweep import check_options
+    policy = PolicyParams.load(args.policy) if args.policy else None   # read once
 
     check_options(args.results, args.resume, args.learn, args.experience, not args.no_sessions)
     session_dir = sweep_session_dir(args.sessions, args.no_sessions, args.results, args.resume)
@@ -267,7 +213,7 @@ def cmd_bench(args) -> int:
                            prompts=args.prompts, retrieval=args.retrieval,
                            experience=args.experience, runner=runner, results=args.results,
                            resume=args.resume, learn=args.learn, notes=notes,
-                           llm=_bench_llm(args), env=args.env)
+                           llm=llm_options(args, resolve=True), env=args.env, policy=policy)
     finally:
         runner.close()
     for note in notes:
@@ -320,7 +266,7 @@ def cmd_bench_ccgr(args) -> int:
 def cmd_tasks(args) -> int:
     from hecg.envs.registry import get_env
 
-    family = get_env(getattr(args, "env", "virtualhome"))
+    family = get_env(args.env)
     q = args.search.lower()
     for tid in family.task_ids():
         name = family.task_name(tid)
@@ -337,15 +283,15 @@ def cmd_emc(args) -> int:
 
 
 def cmd_graph(args) -> int:
+    from hecg.envs.registry import check_task
+    from hecg.episodes import EpisodeConfig, build_plan, make_env
     from hecg.graph import to_dot, to_mermaid
-    from hecg.runner import EpisodeConfig, build_plan, make_env
 
-    env_name = getattr(args, "env", "virtualhome")
     _refuse_recorded("--out", args.out)
     if args.out is not None and not args.out.absolute().parent.is_dir():
         raise ConfigError(f"cannot write --out {args.out}: its folder does not exist")
-    cfg = EpisodeConfig(args.task, env=env_name)
-    _check_task(args.task, env_name)
+    cfg = EpisodeConfig(args.task, env=args.env)
+    check_task(args.env, args.task)
     graph, _ = build_plan(cfg, make_env(cfg))
     text = {"json": graph.dumps, "dot": lambda: to_dot(graph),
             "mermaid": lambda: to_mermaid(graph)}[args.format]()
@@ -392,22 +338,6 @@ def _refuse_recorded(option: str, path: Path | None) -> None:
         raise ConfigError(f"{option} {path} is a recorded session or annotation file; "
                           "choose another file")
 
-
-def _check_task(task_id: str, env: str = "virtualhome") -> None:
-    if env != "virtualhome":
-        from hecg.envs.registry import check_task
-
-        return check_task(env, task_id)
-    from hecg.envs.virtualhome import task_ids
-
-    if task_id not in set(task_ids()):
-        import difflib
-
-        close = difflib.get_close_matches(task_id, task_ids(), n=3)
-        hint = f"; did you mean {', '.join(close)}?" if close else "; see `hecg tasks`"
-        from hecg.exceptions import UnknownTaskError
-
-        raise UnknownTaskError(f"unknown task id {task_id!r}{hint}")
 
 
 __all__ = ["cmd_run", "cmd_replay", "cmd_bench", "HECGError"]

@@ -11,8 +11,10 @@ files of one's own):
   correction, L2 option switch, L3 replanning, L4 human) and a *handler*.
 
 Repeated failures at one node raise the severity to ``repeated`` (L3) and ``persistent``
-(L4). Classification reads the observation only; an injected fault's label
-(``Observation.injected``) is never looked at.
+(L4), after ``repeated_after`` and ``persistent_after`` failures
+(:class:`~hecg.params.PolicyParams`, which also names the table files). Classification
+reads the observation only; an injected fault's label (``Observation.injected``) is never
+looked at.
 
 Examples
 --------
@@ -34,10 +36,9 @@ from typing import Any
 
 from hecg.envs.base import Observation
 from hecg.exceptions import ConfigError
+from hecg.params import PolicyParams
 
 LEVELS = ("L1", "L2", "L3", "L4")
-REPEATED_AFTER = 3      # failures at the same node before the severity becomes 'repeated'
-PERSISTENT_AFTER = 6    # ... and 'persistent'
 MOTION_RELATIONS = frozenset({"CLOSE", "INSIDE"})
 
 
@@ -76,8 +77,9 @@ def _read_tsv(path_or_text: str | Path, required: list[str]) -> list[dict[str, s
     if isinstance(path_or_text, Path):
         try:
             text = path_or_text.read_text()
-        except OSError as exc:
-            raise ConfigError(f"cannot read table {path_or_text}: {exc.strerror}") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            why = exc.strerror if isinstance(exc, OSError) else "not UTF-8 text"
+            raise ConfigError(f"cannot read table {path_or_text}: {why}") from None
     else:
         text = path_or_text
     lines = [ln for ln in text.splitlines() if ln.strip() and not ln.startswith("#")]
@@ -96,11 +98,23 @@ MATRIX_COLUMNS = ["type", "source", "severity", "category", "level", "handler", 
 
 
 class ErrorMatrix:
-    """The signature table and the error matrix, and classification over them."""
+    """The signature table and the error matrix, and classification over them.
 
-    def __init__(self, signatures: list[dict[str, str]], matrix: list[dict[str, str]]):
+    Parameters
+    ----------
+    signatures, matrix : the rows of the two tables.
+    repeated_after, persistent_after : failures at one node at which the severity becomes
+        ``repeated`` and ``persistent`` (default those of :class:`PolicyParams`).
+    """
+
+    def __init__(self, signatures: list[dict[str, str]], matrix: list[dict[str, str]],
+                 repeated_after: int | None = None, persistent_after: int | None = None):
         self.signatures = signatures
         self.matrix = matrix
+        p = PolicyParams()
+        self.repeated_after = p.repeated_after if repeated_after is None else repeated_after
+        self.persistent_after = p.persistent_after if persistent_after is None \
+            else persistent_after
         for row in matrix:
             if row["level"] not in LEVELS + ("-", "*"):
                 raise ConfigError(f"error matrix: unknown level {row['level']!r}")
@@ -117,10 +131,28 @@ class ErrorMatrix:
                    _read_tsv((data / "error_matrix.tsv").read_text(), MATRIX_COLUMNS))
 
     @classmethod
-    def from_files(cls, signatures: Path | None = None, matrix: Path | None = None) -> ErrorMatrix:
+    def from_files(cls, signatures: Path | None = None, matrix: Path | None = None,
+                   repeated_after: int | None = None,
+                   persistent_after: int | None = None) -> ErrorMatrix:
         base = _default_matrix()
-        return cls(_read_tsv(signatures, SIGNATURE_COLUMNS) if signatures else base.signatures,
-                   _read_tsv(matrix, MATRIX_COLUMNS) if matrix else base.matrix)
+        return cls(_read_tsv(Path(signatures), SIGNATURE_COLUMNS) if signatures
+                   else base.signatures,
+                   _read_tsv(Path(matrix), MATRIX_COLUMNS) if matrix else base.matrix,
+                   repeated_after, persistent_after)
+
+    @classmethod
+    def for_params(cls, params: PolicyParams) -> ErrorMatrix:
+        """The error matrix ``params`` names: its table files and its severity thresholds
+        (the packaged tables, read once, when it names none).
+
+        >>> ErrorMatrix.for_params(PolicyParams()) is ErrorMatrix.default()
+        True
+        >>> ErrorMatrix.for_params(PolicyParams(repeated_after=2)).repeated_after
+        2
+        """
+        return _matrix_for(params.signatures, _stamp(params.signatures), params.error_matrix,
+                           _stamp(params.error_matrix), params.repeated_after,
+                           params.persistent_after)
 
     # -- features ---------------------------------------------------------------------------
     @staticmethod
@@ -181,8 +213,8 @@ class ErrorMatrix:
         category, level, handler, ev = row["category"], row["level"], row["handler"], row["eval"]
         if type_ != "None" and severity != "critical":
             n = failures_at_node + 1
-            escalated = ("persistent" if n >= PERSISTENT_AFTER else
-                         "repeated" if n >= REPEATED_AFTER else None)
+            escalated = ("persistent" if n >= self.persistent_after else
+                         "repeated" if n >= self.repeated_after else None)
             if escalated:
                 severity = escalated
                 esc = self.lookup(type_, source, escalated)
@@ -208,3 +240,24 @@ class ErrorMatrix:
 @lru_cache(maxsize=1)
 def _default_matrix() -> ErrorMatrix:
     return ErrorMatrix._read_default()
+
+
+def _stamp(path: str | None) -> int | None:
+    """When a table file last changed (``None``: no file, or none that can be read)."""
+    try:
+        return Path(path).stat().st_mtime_ns if path else None
+    except OSError:
+        return None
+
+
+@lru_cache(maxsize=8)
+def _matrix_for(signatures: str | None, sig_stamp: int | None, matrix: str | None,
+                matrix_stamp: int | None, repeated_after: int,
+                persistent_after: int) -> ErrorMatrix:
+    """The error matrix of some parameters, read once per process while its files are
+    unchanged (a bench runs thousands of episodes over them)."""
+    default = PolicyParams()
+    if signatures is None and matrix is None and repeated_after == default.repeated_after \
+            and persistent_after == default.persistent_after:
+        return _default_matrix()
+    return ErrorMatrix.from_files(signatures, matrix, repeated_after, persistent_after)

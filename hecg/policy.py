@@ -20,6 +20,8 @@ Among admissible edges the policy is
 ``softmax((alpha Q - beta C - gamma R + lambda Phi) / T)``; every term is kept per edge.
 ``Q`` and ``R`` come from pluggable models (:class:`ValueModel`, :class:`RiskModel`) so that
 experience retrieval can inform them; ``Phi`` from an LLM scorer when one is configured.
+Every number here (weights, temperature, costs, the value and risk constants) comes from a
+:class:`~hecg.params.PolicyParams`.
 """
 
 from __future__ import annotations
@@ -33,13 +35,8 @@ from typing import Any, Protocol
 from hecg.emc import ErrorReport
 from hecg.exceptions import ConfigError
 from hecg.graph import CORR, FB, MAIN, OPT, Edge, Node
+from hecg.params import PolicyParams
 
-# Execution cost C of an edge by handler (main edges: one nominal step).
-HANDLER_COST = {
-    "": 0.1, "retry": 0.2, "wait_retry": 0.25, "reinit_sensors": 0.2, "recalibrate": 0.3,
-    "reposition": 0.4, "refind": 0.4, "repair_precondition": 0.4, "reroute": 0.6, "alternative": 0.7, "repair_name": 0.2,
-    "replan": 1.5, "human": 3.0,
-}
 # Handlers that a retry edge carries out (local rules applied before re-executing).
 RETRY_FAMILY = frozenset({"retry", "wait_retry", "reinit_sensors", "recalibrate", "repair_name"})
 
@@ -106,28 +103,33 @@ class RiskModel(Protocol):
 class ProgressValue:
     """Q from progress and from how well an edge's handler fits the EMC class.
 
-    A main edge moves progress forward (Q = 1). A correction or option edge is worth what it
-    is likely to recover: 1 when its handler is the one the error matrix names, 0.6 for a
-    plain retry of a local (L1) error, 0.3 otherwise. Fallbacks are worth more as the
-    correction level rises (replanning at L3, a human at L4).
+    A main edge moves progress forward (``q_main``, 1). A correction or option edge is worth
+    what it is likely to recover: ``q_fit`` (1) when its handler is the one the error matrix
+    names, ``q_local_retry`` (0.6) for a plain retry of a local (L1) error, ``q_other`` (0.3)
+    otherwise. Fallbacks are worth more as the correction level rises (replanning at L3, a
+    human at L4). The numbers are those of ``params`` (default :class:`PolicyParams`).
     """
 
+    def __init__(self, params: PolicyParams | None = None):
+        self.params = params or PolicyParams()
+
     def q(self, edge: Edge, ctx: Context) -> float:
-        rep = ctx.report
+        rep, p = ctx.report, self.params
         if edge.kind == MAIN:
-            return 1.0
+            return p.q_main
         wanted = rep.handler
         if edge.kind == FB:
             if edge.handler == "human":
-                return {"L4": 1.0, "L3": 0.3}.get(rep.level, 0.2)
-            return {"L3": 1.0, "L4": 0.0, "L2": 0.4}.get(rep.level, 0.3)
+                return {"L4": p.q_human_l4, "L3": p.q_human_l3}.get(rep.level, p.q_human_other)
+            return {"L3": p.q_replan_l3, "L4": p.q_replan_l4,
+                    "L2": p.q_replan_l2}.get(rep.level, p.q_replan_other)
         if edge.handler == wanted or (edge.handler == "retry" and wanted in RETRY_FAMILY):
-            return 1.0
+            return p.q_fit
         if edge.handler == "retry" and wanted == "reposition" and _repositions(ctx.node):
-            return 1.0  # the node's own action brings the agent close: retrying repositions
+            return p.q_fit  # the node's own action brings the agent close: retrying repositions
         if edge.handler == "retry" and rep.level == "L1":
-            return 0.6
-        return 0.3
+            return p.q_local_retry
+        return p.q_other
 
 
 def _repositions(node: Node) -> bool:
@@ -139,11 +141,16 @@ class FailureRisk:
     """R from repeated failures at this node and edge, and from the observed severity.
 
     ``R = rho * failures after taking this edge here + sigma * failures at the node
-    + severity penalty`` (local edges are risky under a critical error).
+    + severity penalty`` (local edges are risky under a critical error): ``risk_edge``,
+    ``risk_node`` and ``risk_critical`` of :class:`PolicyParams` (0.8, 0.2, 3).
     """
 
-    def __init__(self, rho: float = 0.8, sigma: float = 0.2):
-        self.rho, self.sigma = rho, sigma
+    def __init__(self, rho: float | None = None, sigma: float | None = None,
+                 critical: float | None = None, params: PolicyParams | None = None):
+        p = params or PolicyParams()
+        self.rho = p.risk_edge if rho is None else rho
+        self.sigma = p.risk_node if sigma is None else sigma
+        self.critical = p.risk_critical if critical is None else critical
 
     def r(self, edge: Edge, ctx: Context) -> float:
         if edge.kind == MAIN:
@@ -152,17 +159,8 @@ class FailureRisk:
         if edge.kind != FB:
             r += self.sigma * max(ctx.node_failures - 1, 0)
             if ctx.report.severity == "critical":
-                r += 3.0
+                r += self.critical
         return r
-
-
-@dataclass
-class Weights:
-    alpha: float = 2.0
-    beta: float = 1.0
-    gamma: float = 1.0
-    lam: float = 1.0
-    temperature: float = 1.0
 
 
 VARIANTS = ("flat", "no_transition", "no_value", "no_cost", "no_risk", "no_llm", "full")
@@ -190,10 +188,6 @@ def guard(kind: str, e: float, eps: float, eps_max: float) -> tuple[bool, str]:
     if kind == FB:
         return (True, "e > eps") if e > eps else (False, "e <= eps")
     return False, f"unknown kind {kind}"
-
-
-def _f(x: float) -> str:
-    return "inf" if math.isinf(x) else f"{x:.2f}"
 
 
 def softmax(logits: list[float], temperature: float = 1.0) -> list[float]:
@@ -224,13 +218,17 @@ class TransitionPolicy:
         ``no_llm`` zero one weight; ``no_transition`` replaces the softmax with a fixed
         edge priority (corr before opt before fb, the EMC's handler first) under the same
         guards; ``flat`` admits main edges only.
+    params : the numbers of the policy (default :class:`PolicyParams`); the variant's own
+        are ``params.for_variant(variant)`` (:attr:`params`, also :attr:`weights`).
+    value, risk : the Q and R models (default :class:`ProgressValue` and
+        :class:`FailureRisk` over ``params``).
     threshold_scale : multiplies every node's ``eps`` and ``eps_max`` (sensitivity sweep).
     sample : draw the edge from the softmax (seeded ``rng``) instead of taking its argmax;
         for exploration when experience is being collected.
     phi : an LLM scorer returning ``{edge key: Phi}``; without one Phi = 0.
     """
 
-    def __init__(self, variant: str = "full", weights: Weights | None = None,
+    def __init__(self, variant: str = "full", params: PolicyParams | None = None,
                  value: ValueModel | None = None, risk: RiskModel | None = None,
                  phi: PhiScorer | None = None, threshold_scale: float = 1.0,
                  sample: bool = False, rng: random.Random | None = None):
@@ -239,16 +237,9 @@ class TransitionPolicy:
         if threshold_scale <= 0:
             raise ConfigError("threshold scale must be positive")
         self.variant = variant
-        w = weights or Weights()
-        self.weights = Weights(
-            alpha=0.0 if variant == "no_value" else w.alpha,
-            beta=0.0 if variant == "no_cost" else w.beta,
-            gamma=0.0 if variant == "no_risk" else w.gamma,
-            lam=0.0 if variant == "no_llm" else w.lam,
-            temperature=w.temperature,
-        )
-        self.value = value or ProgressValue()
-        self.risk = risk or FailureRisk()
+        self.params = self.weights = (params or PolicyParams()).for_variant(variant)
+        self.value = value or ProgressValue(self.params)
+        self.risk = risk or FailureRisk(params=self.params)
         self.phi = None if variant in ("no_llm", "flat", "no_transition") else phi
         self.threshold_scale = threshold_scale
         self.sample = sample
@@ -282,7 +273,7 @@ class TransitionPolicy:
         w = self.weights
         for s, e in admissible:
             s.Q = self.value.q(e, ctx)
-            s.C = e.cost if e.cost is not None else HANDLER_COST.get(e.handler, 0.5)
+            s.C = e.cost if e.cost is not None else w.cost(e.handler)
             s.R = self.risk.r(e, ctx)
             s.Phi = float(phi.get(e.key, 0.0))
             s.logit = w.alpha * s.Q - w.beta * s.C - w.gamma * s.R + w.lam * s.Phi
@@ -305,7 +296,7 @@ class TransitionPolicy:
             s, e = item
             fits = e.handler == wanted or (e.handler == "retry" and wanted in RETRY_FAMILY)
             tried = ctx.edge_failures.get(e.key, 0)
-            exhausted = tried >= 2
+            exhausted = tried >= self.params.priority_exhausted_after
             return (exhausted, FIXED_PRIORITY[s.kind] if s.kind != FB else 3 +
                     (0 if (e.handler == "human") == (ctx.report.level == "L4") else 1),
                     not fits, s.key)

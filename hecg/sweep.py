@@ -7,7 +7,7 @@
    and every worker reads the copy, so what an episode retrieves does not depend on what
    other episodes did or when they ran;
 3. with ``resume``, reads the results file and skips the episodes already in it;
-4. runs the others through the runner (:mod:`hecg.runners`), appending each row to the
+4. runs the others through the runner (:mod:`hecg.pool`), appending each row to the
    results file as it arrives;
 5. with ``learn``, adds the sweep's episodes (from their session files, in sweep order) to
    the experience file afterwards, under the file's lock; the experience file records which
@@ -15,7 +15,7 @@
    does not merge them again.
 
 >>> from hecg.bench import episode_configs
->>> from hecg.runners import LocalPool
+>>> from hecg.pool import LocalPool
 >>> rows = run_sweep(episode_configs(["27_2"], ["flat", "full"], [1], [0.3]), LocalPool(1))
 >>> [r["variant"] for r in rows]
 ['flat', 'full']
@@ -34,10 +34,10 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from hecg.episodes import EpisodeConfig
 from hecg.exceptions import ConfigError
+from hecg.pool import LocalPool, Runner, job
 from hecg.results import ResultsWriter, episode_key, read_results
-from hecg.runner import EpisodeConfig
-from hecg.runners import LocalPool, Runner, job
 from hecg.safeio import atomic_write, read_bytes
 
 

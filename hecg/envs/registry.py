@@ -1,14 +1,18 @@
 """Environments by name: ``virtualhome`` built in, others from ``hecg.envs`` entry points.
 
-A package adds an environment family without hecg importing it: it declares
+A family owns its episodes' setup: ``get_env(cfg.env).make(cfg)`` is the environment of an
+episode and ``.build_plan(cfg, env)`` its plan graph and planner, so the episode setup
+(:mod:`hecg.episodes`) knows no environment by name. A package adds an environment family
+without hecg importing it: it declares
 
 .. code-block:: toml
 
     [project.entry-points."hecg.envs"]
-    tabletop = "robots.env_family:FAMILY"
+    tabletop = "robots.family:FAMILY"
 
 and the object named there answers :class:`EnvFamily`. ``hecg run --env tabletop``,
-``hecg bench --env tabletop`` and ``hecg tasks --env tabletop`` find it here.
+``hecg bench --env tabletop`` and ``hecg tasks --env tabletop`` find it here; the built-in
+family is :mod:`hecg.envs.virtualhome_family`.
 
 Examples
 --------
@@ -20,6 +24,10 @@ True
 Traceback (most recent call last):
 ...
 hecg.exceptions.ConfigError: unknown environment 'nowhere'; choose from ...
+>>> check_tasks("virtualhome", ["11_1", "11_x"])
+Traceback (most recent call last):
+...
+hecg.exceptions.UnknownTaskError: unknown task id '11_x' (virtualhome); did you mean 11_1, 911_1, 511_1?
 """
 
 from __future__ import annotations
@@ -48,33 +56,10 @@ class EnvFamily(Protocol):
         """The environment of an episode configuration (seeded by ``cfg.seed``)."""
 
     def build_plan(self, cfg, env) -> tuple[Any, Any]:
-        """``(plan graph, planner)`` of the episode; the planner has ``program`` and ``replan``."""
+        """``(plan graph, planner)`` of the episode; the planner has ``replan``."""
 
-
-class VirtualHomeFamily:
-    """The built-in family: EAI's VirtualHome tasks (the runner sets their episodes up)."""
-
-    name = BUILTIN
-
-    def task_ids(self) -> list[str]:
-        from hecg.envs.virtualhome import task_ids
-
-        return task_ids()
-
-    def task_name(self, task_id: str) -> str:
-        from hecg.envs.virtualhome import task_name
-
-        return task_name(task_id)
-
-    def make(self, cfg):
-        from hecg.runner import make_env
-
-        return make_env(cfg)
-
-    def build_plan(self, cfg, env):
-        from hecg.runner import build_plan
-
-        return build_plan(cfg, env)
+    def reference(self, cfg, planner) -> list[Any]:
+        """The program the metrics (AA, efficiency) compare the episode's actions with."""
 
 
 @cache
@@ -91,7 +76,9 @@ def env_names() -> list[str]:
 def get_env(name: str) -> EnvFamily:
     """The family registered under ``name``; :class:`ConfigError` if there is none."""
     if name == BUILTIN:
-        return VirtualHomeFamily()
+        from hecg.envs.virtualhome_family import FAMILY
+
+        return FAMILY
     ep = _plugins().get(name)
     if ep is None:
         close = difflib.get_close_matches(name, env_names(), n=1)
@@ -106,9 +93,22 @@ def get_env(name: str) -> EnvFamily:
 
 def check_task(env: str, task_id: str) -> None:
     """Raise :class:`UnknownTaskError` unless ``task_id`` is a task of ``env``."""
+    check_tasks(env, [task_id])
+
+
+def check_tasks(env: str, task_ids: list[str]) -> list[str]:
+    """``task_ids`` when each is a task of ``env``; else :class:`UnknownTaskError` naming
+    the unknown ones (the first five), with the closest ids when there is one."""
     ids = get_env(env).task_ids()
-    if task_id not in set(ids):
-        close = difflib.get_close_matches(task_id, ids, n=3)
+    known = set(ids)
+    bad = [t for t in task_ids if t not in known]
+    if not bad:
+        return list(task_ids)
+    if len(bad) == 1:
+        close = difflib.get_close_matches(bad[0], ids, n=3)
         hint = f"; did you mean {', '.join(close)}?" if close else \
             f"; see `hecg tasks --env {env}`"
-        raise UnknownTaskError(f"unknown {env} task id {task_id!r}{hint}")
+        raise UnknownTaskError(f"unknown task id {bad[0]!r} ({env}){hint}")
+    more = f" and {len(bad) - 5} more" if len(bad) > 5 else ""
+    raise UnknownTaskError(f"unknown task ids ({env}): {', '.join(map(repr, bad[:5]))}{more}; "
+                           f"see `hecg tasks --env {env}`")

@@ -1,5 +1,6 @@
 """How an episode's configuration turns into an LLM plan and a Phi scorer (used by
-:mod:`hecg.runner`, so ``hecg run``, ``hecg bench``, the TUI and notebooks agree).
+:mod:`hecg.episodes` and the VirtualHome family, so ``hecg run``, ``hecg bench``, the TUI
+and notebooks agree).
 
 - ``planner``: ``gold`` (the dataset's program), ``recorded`` (``--plans PATH``) or ``llm``;
   unset, it is ``recorded`` when ``--plans`` names a file and ``gold`` otherwise.
@@ -19,10 +20,12 @@ Examples
 
 from __future__ import annotations
 
+from types import SimpleNamespace
 from typing import Any
 
 from hecg.exceptions import ConfigError
 from hecg.graph import PlanGraph
+from hecg.retrieval import make_retriever
 
 PLANNERS = ("gold", "recorded", "llm")
 PHI_VARIANTS = frozenset({"full", "no_value", "no_cost", "no_risk"})
@@ -69,13 +72,11 @@ def backend_of(cfg):
 
 
 def llm_plan(cfg, env, task: str) -> tuple[PlanGraph, Any]:
-    """Ask the model for the plan; ``(graph, planner)`` as :func:`hecg.runner.build_plan` gives.
-
-    An answer still unreadable after the re-asks becomes the runner's parse-error node (a
-    ScriptParsingError when executed, then L3).
+    """Ask the model for the plan: ``(graph, planner)``, or ``(None, planner)`` when its
+    answer is still unreadable after the re-asks (the family then makes the parse-error node,
+    a ScriptParsingError when executed, then L3).
     """
     from hecg.planners.llm import LLMPlanner, task_prompt
-    from hecg.runner import make_retriever
 
     backend = backend_of(cfg)
     retriever, _ = make_retriever(cfg)
@@ -104,14 +105,30 @@ def initial_calls(planner) -> list:
     return list(getattr(planner, "initial_calls", []) or [])
 
 
-__all__ = ["PLANNERS", "planner_of", "llm_spec_of", "check_config", "llm_plan", "make_phi",
-           "initial_calls", "backend_of"]
-
-
-def llm_options(args) -> dict[str, Any]:
+def llm_options(args, resolve: bool = False) -> dict[str, Any]:
     """The episode fields of the CLI's LLM options (``--planner --llm --model --ollama-host
-    --llm-timeout``), for :class:`~hecg.runner.EpisodeConfig`."""
-    return {"planner": getattr(args, "planner", None), "llm": getattr(args, "llm", None),
+    --llm-timeout``), for :class:`~hecg.episodes.EpisodeConfig`.
+
+    ``resolve``: choose and check the backend now, once (``hecg bench``, ``hecg-tui``): a
+    missing server or model fails here, in one line, and an automatic choice is pinned, so
+    every episode uses the same model.
+
+    >>> from argparse import Namespace
+    >>> llm_options(Namespace(planner=None, llm="none"), resolve=True)["llm"]
+    'none'
+    """
+    opts = {"planner": getattr(args, "planner", None), "llm": getattr(args, "llm", None),
             "model": getattr(args, "model", None),
             "ollama_host": getattr(args, "ollama_host", None),
             "llm_timeout": getattr(args, "llm_timeout", None)}
+    if resolve:
+        probe = SimpleNamespace(plans=getattr(args, "plans", "gold"), **opts)
+        check_config(probe)
+        backend = backend_of(probe)
+        if backend is not None and opts["llm"] is None:
+            opts["llm"] = backend.name
+    return opts
+
+
+__all__ = ["PLANNERS", "planner_of", "llm_spec_of", "check_config", "llm_plan", "make_phi",
+           "initial_calls", "backend_of", "llm_options"]

@@ -1,0 +1,109 @@
+"""The built-in environment family: EAI's VirtualHome tasks, and how their episodes are set up.
+
+The family makes an episode's environment (:class:`~hecg.envs.virtualhome.VirtualHomeEnv`
+under seeded :class:`~hecg.envs.faults.FaultInjector` faults) and its plan graph, from one of
+three plan sources:
+
+- ``gold``: the dataset's program (the oracle replans over it);
+- ``recorded`` (``--plans PATH``): an LLM's recorded answer (:mod:`hecg.planners.recorded`);
+  the flat variant reads it as strictly as the answer stands, the others repair what they
+  can (L1);
+- ``llm``: a language model writes the plan (:func:`hecg.llm.episode.llm_plan`).
+
+An answer that cannot be read at all becomes a single node that reports a
+ScriptParsingError when executed (then L3).
+
+Examples
+--------
+>>> from hecg.episodes import EpisodeConfig
+>>> cfg = EpisodeConfig("11_1", seed=1)
+>>> env = FAMILY.make(cfg)
+>>> graph, planner = FAMILY.build_plan(cfg, env)
+>>> graph.root, len(planner.program), FAMILY.task_name("11_1")
+('n0', 5, 'Turn on light')
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from hecg.build import from_actions
+from hecg.envs.base import Action
+from hecg.graph import FB, HUMAN_NODE, PARSE_ERROR, REPLAN_NODE, Node, PlanGraph, check
+
+
+class VirtualHomeFamily:
+    """EAI's VirtualHome tasks of scene 1 (see the module notes)."""
+
+    name = "virtualhome"
+
+    def task_ids(self) -> list[str]:
+        from hecg.envs.virtualhome import task_ids
+
+        return task_ids()
+
+    def task_name(self, task_id: str) -> str:
+        from hecg.envs.virtualhome import task_name
+
+        return task_name(task_id)
+
+    def make(self, cfg):
+        """The environment of an episode: the task's scene under the configured faults."""
+        from hecg.envs.faults import FaultInjector
+        from hecg.envs.virtualhome import VirtualHomeEnv
+
+        base = VirtualHomeEnv(cfg.task_id)
+        return FaultInjector(base, rates=dict(cfg.faults) or None, fault_rate=cfg.fault_rate,
+                             hardware_rate=cfg.hardware_rate, seed=cfg.seed)
+
+    def build_plan(self, cfg, env) -> tuple[PlanGraph, Any]:
+        """``(plan graph, planner)`` of the episode's plan source (see the module notes)."""
+        task = f"{cfg.task_id} {env.task_name}"
+        if cfg.planner == "llm":
+            from hecg.llm.episode import llm_plan
+
+            graph, planner = llm_plan(cfg, env, task)
+            if graph is not None:
+                return graph, planner
+            reading = planner.reading
+            why = "; ".join(reading.problems) if reading is not None else None
+            return unreadable_plan(task, env, why), planner
+        if cfg.plans == "gold":
+            from hecg.planners.oracle import OraclePlanner
+
+            planner = OraclePlanner(self.reference(cfg))
+            graph = from_actions(planner.plan(), env, task=task)
+            check(graph, env.action_vocabulary())
+            return graph, planner
+        from hecg.planners.recorded import RecordedPlanner, load_recorded_plan
+
+        plan = load_recorded_plan(cfg.plans, cfg.prompts, cfg.task_id, env,
+                                  strict=cfg.variant == "flat")
+        planner = RecordedPlanner(plan)
+        if plan.parse_error is not None or not plan.actions:
+            return unreadable_plan(task, env, plan.parse_error), planner
+        return from_actions(plan.actions, env, task=task), planner
+
+    def reference(self, cfg, planner=None) -> list[Action]:
+        """The dataset's gold program of the task: what the metrics compare a run with,
+        whatever planned it (a recorded or LLM plan never sees it)."""
+        from hecg.envs.virtualhome import gold_program
+
+        return gold_program(cfg.task_id)
+
+
+def unreadable_plan(task: str, env, why: str | None) -> PlanGraph:
+    """The plan graph of an answer that holds no usable plan: one node that fails with a
+    ScriptParsingError when executed, with fallbacks to replanning and to a human."""
+    graph = PlanGraph(task)
+    graph.add_node(Node("n0", Action(PARSE_ERROR), subtask="read the plan", terminal=True,
+                        parse_error=why or "the answer holds no action"))
+    from_actions([], env, graph=graph)
+    graph.add_edge("n0", REPLAN_NODE, FB, "replan")
+    graph.add_edge("n0", HUMAN_NODE, FB, "human")
+    return graph
+
+
+FAMILY = VirtualHomeFamily()
+
+__all__ = ["VirtualHomeFamily", "FAMILY", "unreadable_plan"]

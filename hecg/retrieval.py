@@ -1,0 +1,65 @@
+"""Experience retrieval for an episode: the retriever of ``--retrieval`` over
+``--experience``, read once per process, and the experience-informed Q and R.
+
+The experience graph and the retrievers themselves are in :mod:`hecg.ccgr`; this module
+sets them up from an episode's configuration (its ``retrieval``, ``experience`` and
+``policy`` fields), for :mod:`hecg.episodes` and the LLM planner alike.
+
+Examples
+--------
+>>> from types import SimpleNamespace
+>>> make_retriever(SimpleNamespace(retrieval="none"))
+(None, None)
+>>> value, risk = experience_models(PolicyParams())
+>>> value.prior, value.discount, risk.scale
+(5.0, 0.8, 1.0)
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+from hecg.exceptions import ConfigError
+from hecg.params import PolicyParams
+
+RETRIEVALS = ("none", "ccgr", "flat")
+
+
+def make_retriever(cfg):
+    """``(retriever, experience graph)`` for ``cfg.retrieval`` (``(None, None)`` for none).
+
+    The experience file is read once per process, kind and retrieval parameters while it is
+    unchanged (a bench runs thousands of episodes over one read-only snapshot).
+    """
+    if cfg.retrieval == "none":
+        return None, None
+    params = cfg.policy
+    path = Path(cfg.experience) if cfg.experience else None
+    stamp = path.stat().st_mtime_ns if path is not None and path.exists() else None
+    return _cached_retriever(cfg.retrieval, str(path) if path else None, stamp,
+                             params.ccgr_pool, params.ccgr_band)
+
+
+@lru_cache(maxsize=4)
+def _cached_retriever(kind: str, path: str | None, stamp: int | None, pool: int, band: float):
+    from hecg.ccgr import CCGR, ExperienceGraph, FlatRetriever
+
+    if kind not in RETRIEVALS[1:]:
+        raise ConfigError(f"unknown retrieval {kind!r}; choose from {', '.join(RETRIEVALS)}")
+    xg = ExperienceGraph.load(path) if path and Path(path).exists() else ExperienceGraph()
+    return (CCGR(xg, pool=pool, band=band) if kind == "ccgr" else FlatRetriever(xg)), xg
+
+
+def experience_models(params: PolicyParams):
+    """``(value, risk)``: Q and R of ``params`` blended with what retrieval returned."""
+    from hecg.ccgr import ExperienceRisk, ExperienceValue
+    from hecg.policy import FailureRisk, ProgressValue
+
+    return (ExperienceValue(ProgressValue(params), prior=params.evidence_prior,
+                            discount=params.step_discount),
+            ExperienceRisk(FailureRisk(params=params), scale=params.risk_scale,
+                           prior=params.evidence_prior))
+
+
+__all__ = ["RETRIEVALS", "make_retriever", "experience_models"]

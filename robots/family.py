@@ -2,12 +2,14 @@
 
 Examples
 --------
->>> from hecg.runner import EpisodeConfig
+>>> from hecg.episodes import EpisodeConfig
 >>> cfg = EpisodeConfig("occluded_mug", seed=2, env="tabletop")
 >>> env = FAMILY.make(cfg)
 >>> graph, planner = FAMILY.build_plan(cfg, env)
 >>> graph.root, [a.name for a in planner.program]
 ('move_mug', ['MOVE_TO', 'GRASP', 'LIFT'])
+>>> FAMILY.reference(cfg, planner) == planner.program
+True
 >>> env.close()
 """
 
@@ -20,6 +22,8 @@ from robots.tasks import TASKS, get_task
 
 
 class TabletopFamily:
+    """The tabletop tasks (:mod:`robots.tasks`) as an :class:`hecg.envs.registry.EnvFamily`."""
+
     name = "tabletop"
 
     def task_ids(self) -> list[str]:
@@ -41,6 +45,10 @@ class TabletopFamily:
     def build_plan(self, cfg, env):
         graph = tabletop_plan(env)
         return graph, TabletopPlanner(env.plan_actions())
+
+    def reference(self, cfg, planner) -> list:
+        """The task's nominal program (what the metrics compare a run with)."""
+        return list(planner.program)
 
 
 FAMILY = TabletopFamily()

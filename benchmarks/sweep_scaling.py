@@ -38,9 +38,9 @@ from common import run  # beside this script
 
 from hecg.bench import check_tasks, episode_configs, parse_variants, read_task_file
 from hecg.cli import seed_list
-from hecg.envs import virtualhome
+from hecg.envs import virtualhome, virtualhome_data
 from hecg.results import comparable
-from hecg.runners import LocalPool, RayRunner
+from hecg.pool import LocalPool, RayRunner
 from hecg.sweep import run_sweep
 
 HERE = Path(__file__).resolve().parent
@@ -49,9 +49,10 @@ HERE = Path(__file__).resolve().parent
 def cold() -> None:
     """Forget the scenes and dataset files this process has cached, as a fresh ``hecg
     bench`` starts (forked pool workers would otherwise inherit them warm)."""
-    for v in vars(virtualhome).values():
-        if callable(getattr(v, "cache_clear", None)):
-            v.cache_clear()
+    for module in (virtualhome, virtualhome_data):
+        for v in vars(module).values():
+            if callable(getattr(v, "cache_clear", None)):
+                v.cache_clear()
 
 
 def timed(configs, runner, folder: Path, name: str) -> tuple[float, float, list[dict]]:

@@ -31,18 +31,10 @@ import difflib
 import hashlib
 import json
 import math
-import os
-import re
 import time
 from dataclasses import dataclass
-from functools import cache, lru_cache
-from typing import Any
 
-import virtualhome_eval
-from virtualhome_eval.simulation.evolving_graph import eval_utils
-from virtualhome_eval.simulation.evolving_graph import utils as vh_utils
 from virtualhome_eval.simulation.evolving_graph.environment import (
-    EnvironmentGraph,
     EnvironmentState,
     Property,
     Relation,
@@ -66,22 +58,31 @@ from hecg.envs.base import (
     Observation,
     SceneObject,
 )
-from hecg.envs.goals import check_goals, split_goals
+from hecg.envs.goals import check_goals
+from hecg.envs.virtualhome_data import (
+    CHARACTER_ID,
+    DATASET_ROOT,
+    PACKAGE_ROOT,
+    RESOURCE_ROOT,
+    SCENE_ID,
+    TaskData,
+    action_vocabulary,
+    gold_program,
+    load_task,
+    name_equivalence,
+    parse_program_line,
+    task_ids,
+    task_name,
+)
+from hecg.envs.virtualhome_state import (
+    HOLDS,
+    SimStateView,
+    canonical_delta,
+    delta_diff,
+    has_edge,
+    precondition_text,
+)
 from hecg.error_types import RuntimeClass
-from hecg.exceptions import EnvSetupError, UnknownTaskError
-
-CHARACTER_ID = 65
-"""The acting character of scene 1."""
-
-SCENE_ID = 1
-PACKAGE_ROOT = os.path.dirname(virtualhome_eval.__file__)
-DATASET_ROOT = os.path.join(PACKAGE_ROOT, "dataset",
-                            "programs_processed_precond_nograb_morepreconds")
-RESOURCE_ROOT = os.path.join(PACKAGE_ROOT, "resources", "virtualhome")
-_RUN_DIR = os.path.join(f"TrimmedTestScene{SCENE_ID}_graph", "results_intentions_march-13-18")
-
-HOLDS = "HOLDS"
-"""Pseudo relation of conditions: the character holds the object in either hand."""
 
 SIM_ERROR_CLASSES = {
     0: RuntimeClass.WRONG_TEMPORAL_ORDER.value,
@@ -92,258 +93,7 @@ SIM_ERROR_CLASSES = {
 }
 """Simulator error codes (``ExecutionInfo.get_error_type()``) -> runtime class (5: none)."""
 
-_LINE = re.compile(r"\s*\[(\w+)\]\s*(.*)$")
-_ARG = re.compile(r"<([^>]+)>\s*\(\s*(?:\d+\.)?(\d+)\s*\)")
 _EMPTY_DIFF: dict[str, list] = {"added": [], "removed": []}
-
-
-# Dataset access, cached once per process
-###############################################################################
-
-
-@lru_cache(maxsize=1)
-def _name_equivalence() -> dict:
-    return vh_utils.load_name_equivalence()
-
-
-@lru_cache(maxsize=1)
-def _id2task() -> dict[str, str]:
-    with open(os.path.join(RESOURCE_ROOT, "id2task.json")) as f:
-        return json.load(f)
-
-
-@lru_cache(maxsize=1)
-def _task_goals() -> dict[str, Any]:
-    with open(os.path.join(RESOURCE_ROOT, "task_state_LTL_formula_accurate.json")) as f:
-        return json.load(f)[f"scene_{SCENE_ID}"]
-
-
-def _natural_key(task_id: str) -> tuple:
-    return tuple(int(p) if p.isdigit() else p for p in re.split(r"[_]", task_id))
-
-
-@lru_cache(maxsize=1)
-def _task_ids() -> tuple[str, ...]:
-    return tuple(sorted(_id2task(), key=_natural_key))
-
-
-def task_ids() -> list[str]:
-    """The 342 task ids of scene 1, in numeric order (``"7_1"`` before ``"11_1"``).
-
-    Examples
-    --------
-    >>> ids = task_ids()
-    >>> len(ids), ids[0] in ids
-    (342, True)
-    """
-    return list(_task_ids())
-
-
-def task_name(task_id: str) -> str:
-    """The name of a task, e.g. ``"Turn on light"``.
-
-    Examples
-    --------
-    >>> task_name("11_1")
-    'Turn on light'
-    """
-    _check_task(task_id)
-    return _id2task()[task_id]
-
-
-def _check_task(task_id: str) -> None:
-    if task_id not in _id2task():
-        close = difflib.get_close_matches(str(task_id), _task_ids(), n=3)
-        hint = f" (close: {', '.join(close)})" if close else ""
-        raise UnknownTaskError(f"unknown VirtualHome task id {task_id!r}{hint}")
-
-
-def parse_program_line(line: str) -> Action:
-    """An :class:`Action` from a dataset program line such as ``[WALK] <sink> (1.247)``.
-
-    Examples
-    --------
-    >>> parse_program_line("[PUTBACK] <bowl> (1.1001) <cupboard> (1.229)").script()
-    '[PUTBACK] <bowl> (1001) <cupboard> (229)'
-    >>> parse_program_line("[STANDUP]")
-    Action(name='STANDUP', args=())
-    """
-    m = _LINE.match(line)
-    if not m:
-        raise EnvSetupError(f"not a program line: {line!r}")
-    return Action(m.group(1).upper(), tuple((c, int(i)) for c, i in _ARG.findall(m.group(2))))
-
-
-@dataclass(frozen=True)
-class TaskData:
-    """One task of the dataset: its scene, gold program and goals."""
-
-    task_id: str
-    task_name: str
-    description: str
-    graph: EnvironmentGraph
-    final_graph: dict
-    gold: tuple[Action, ...]
-    node_goals: tuple[dict, ...]
-    edge_goals: tuple[dict, ...]
-    action_goals: tuple[str, ...]
-
-
-@cache
-def _program(task_id: str) -> tuple[str, tuple[Action, ...]]:
-    _check_task(task_id)
-    path = os.path.join(DATASET_ROOT, "executable_programs", _RUN_DIR, f"file{task_id}.txt")
-    try:
-        with open(path) as f:
-            lines = f.read().splitlines()
-    except OSError as e:
-        raise EnvSetupError(f"VirtualHome dataset file missing: {e.filename}") from e
-    description = lines[1].strip() if len(lines) > 1 else ""
-    return description, tuple(parse_program_line(ln) for ln in lines if ln.startswith("["))
-
-
-@lru_cache(maxsize=64)
-def load_task(task_id: str) -> TaskData:
-    """Load (and cache) a task; raises :class:`UnknownTaskError` for an unknown id."""
-    description, gold = _program(task_id)
-    path = os.path.join(DATASET_ROOT, "init_and_final_graphs", _RUN_DIR, f"file{task_id}.json")
-    try:
-        with open(path) as f:
-            graphs = json.load(f)
-    except OSError as e:
-        raise EnvSetupError(f"VirtualHome dataset file missing: {e.filename}") from e
-    name = _id2task()[task_id]
-    nodes, edges, actions = split_goals(_task_goals()[name][task_id]["vh_goal"])
-    return TaskData(task_id, name, description, EnvironmentGraph(graphs["init_graph"]),
-                    graphs["final_graph"], gold, tuple(nodes), tuple(edges), tuple(actions))
-
-
-def gold_program(task_id: str) -> list[Action]:
-    """The dataset's gold program of a task (zero-argument actions included).
-
-    Examples
-    --------
-    >>> [a.name for a in gold_program("11_1")]
-    ['WALK', 'WALK', 'FIND', 'TOUCH', 'SWITCHON']
-    """
-    return list(_program(task_id)[1])
-
-
-# Simulator state helpers
-###############################################################################
-
-
-def _effective(state: EnvironmentState, graph: EnvironmentGraph, key) -> set[int]:
-    """The to-ids of the edges ``key = (from_id, relation)`` in ``state``."""
-    ids = set(graph.get_node_ids_from(*key))
-    ids.update(state._new_edges_from.get(key, ()))
-    ids.difference_update(state._removed_edges_from.get(key, ()))
-    return ids
-
-
-def _cond(relation: str, from_id: int, to_id: int | None = None) -> dict[str, Any]:
-    return Condition(relation, from_id, to_id).to_json()
-
-
-def _delta_diff(old: EnvironmentState, new: EnvironmentState, graph: EnvironmentGraph,
-                ids: set[int]) -> dict[str, list]:
-    """Conditions added and removed between two states, restricted to nodes in ``ids``.
-
-    Only the entries of the two deltas are compared (an action touches a handful), never the
-    whole graph.
-    """
-    added: list[tuple] = []
-    removed: list[tuple] = []
-    on, rn = old._new_edges_from, new._new_edges_from
-    orm, nrm = old._removed_edges_from, new._removed_edges_from
-    for key in on.keys() | rn.keys() | orm.keys() | nrm.keys():
-        if on.get(key) == rn.get(key) and orm.get(key) == nrm.get(key):
-            continue
-        before, after = _effective(old, graph, key), _effective(new, graph, key)
-        f, rel = key
-        for t in after - before:
-            if f in ids or t in ids:
-                added.append((rel.name, f, t))
-        for t in before - after:
-            if f in ids or t in ids:
-                removed.append((rel.name, f, t))
-    for node_id in (old._new_nodes.keys() | new._new_nodes.keys()) & ids:
-        a, b = old.get_node(node_id), new.get_node(node_id)
-        if a is b:
-            continue
-        added += [(s.name, node_id, None) for s in b.states - a.states]
-        removed += [(s.name, node_id, None) for s in a.states - b.states]
-    return {"added": [_cond(*c) for c in sorted(added, key=_order)],
-            "removed": [_cond(*c) for c in sorted(removed, key=_order)]}
-
-
-def _order(c: tuple) -> tuple:
-    return c[0], c[1], -1 if c[2] is None else c[2]
-
-
-def _canonical_delta(state: EnvironmentState, graph: EnvironmentGraph) -> dict[str, list]:
-    """The state's delta against the base graph, normalised and sorted.
-
-    The simulator's delta sets may hold entries with no effect (an added edge that is in the
-    base graph, an edge both added and removed); only effective changes are kept.
-    """
-    added, removed = [], []
-    for (f, rel), tos in state._new_edges_from.items():
-        gone = state._removed_edges_from.get((f, rel), ())
-        base = graph.get_node_ids_from(f, rel)
-        added += [(f, rel.name, t) for t in tos if t not in gone and t not in base]
-    for (f, rel), tos in state._removed_edges_from.items():
-        base = graph.get_node_ids_from(f, rel)
-        removed += [(f, rel.name, t) for t in tos if t in base]
-    nodes = []
-    for node_id, node in state._new_nodes.items():
-        b = graph.get_node(node_id)
-        if (b is None or node.states != b.states or node.properties != b.properties
-                or node.class_name != b.class_name):
-            nodes.append((node_id, node.class_name, sorted(s.name for s in node.states),
-                          sorted(p.name for p in node.properties)))
-    records = []
-    for key, value in state.executor_data.items():
-        records.append((repr(getattr(key[0], "name", key[0])), *map(repr, key[1:]),
-                        *(repr(getattr(v, "id", getattr(v, "name", v))) for v in value)))
-    return {"added": sorted(added), "removed": sorted(removed), "nodes": sorted(nodes),
-            "records": sorted(records)}
-
-
-class _SimStateView:
-    """A goal-checker view (:class:`hecg.envs.goals.StateView`) of a simulator state."""
-
-    def __init__(self, state: EnvironmentState, graph: EnvironmentGraph):
-        self._state, self._graph = state, graph
-
-    def node_states(self, node_id: int) -> frozenset[str] | None:
-        node = self._state.get_node(node_id)
-        return None if node is None else frozenset(s.name for s in node.states)
-
-    def has_edge(self, from_id: int, relation: str, to_id: int) -> bool:
-        return _has_edge(self._state, from_id, relation, to_id)
-
-    def class_name(self, node_id: int) -> str | None:
-        node = self._state.get_node(node_id)
-        return None if node is None else node.class_name
-
-
-def _has_edge(state: EnvironmentState, from_id: int, relation: str, to_id: int) -> bool:
-    a, b = state.get_node(from_id), state.get_node(to_id)
-    if a is None or b is None:
-        return False
-    if relation == HOLDS:
-        return (state.has_edge(a, Relation.HOLDS_RH, b)
-                or state.has_edge(a, Relation.HOLDS_LH, b))
-    rel = Relation.__members__.get(relation)
-    return rel is not None and state.has_edge(a, rel, b)
-
-
-def _precondition_text(negate: bool, pre: dict) -> str:
-    if "state" in pre:
-        return Condition(pre["state"], int(pre["id"]), None, negate).describe()
-    to = "any" if pre.get("to_id") == -1 else pre.get("to_id")
-    return ("not " if negate else "") + f"{pre['relation']}({pre['from_id']}, {to})"
 
 
 # The environment
@@ -393,7 +143,7 @@ class VirtualHomeEnv:
 
     def reset(self) -> None:
         """Back to the task's initial state, with no executed actions."""
-        self._state = EnvironmentState(self._graph, _name_equivalence(), instance_selection=True)
+        self._state = EnvironmentState(self._graph, name_equivalence(), instance_selection=True)
         self.executed: list[Action] = []
 
     def reinit_sensors(self) -> None:
@@ -448,7 +198,7 @@ class VirtualHomeEnv:
         if new is None:
             message = info.get_error_string() or crash or f"the simulator refused {action.script()}"
             sim_error = SIM_ERROR_CLASSES.get(info.get_error_type())
-            missing = [_precondition_text(n, p) for n, p in info.missing_preconds]
+            missing = [precondition_text(n, p) for n, p in info.missing_preconds]
             sim_error, missing = self._refine_refusal(action, message, sim_error, missing)
             return Observation(
                 action, REFUSED, message, sim_error=sim_error, missing_preconditions=missing,
@@ -456,7 +206,7 @@ class VirtualHomeEnv:
                 elapsed_s=time.perf_counter() - start)
         self._state = new
         self.executed.append(action)
-        diff = _delta_diff(old, new, self._graph, {CHARACTER_ID, *ids})
+        diff = delta_diff(old, new, self._graph, {CHARACTER_ID, *ids})
         return Observation(action, OK, diff=diff, perceived=ids,
                            elapsed_s=time.perf_counter() - start)
 
@@ -518,7 +268,7 @@ class VirtualHomeEnv:
             touched.update(_ids(cond))
             self._edit(new, cond, present=True)
         self._state = new
-        return _delta_diff(old, new, self._graph, touched)
+        return delta_diff(old, new, self._graph, touched)
 
     def _edit(self, state: EnvironmentState, cond: Condition, present: bool) -> None:
         node = state.get_node(cond.from_id)
@@ -567,7 +317,7 @@ class VirtualHomeEnv:
             value = State.__members__.get(cond.relation)
             result = node is not None and value is not None and value in node.states
         else:
-            result = _has_edge(self._state, cond.from_id, cond.relation, cond.to_id)
+            result = has_edge(self._state, cond.from_id, cond.relation, cond.to_id)
         return result != cond.negate
 
     def expected_outcome(self, action: Action) -> list[Condition]:
@@ -693,7 +443,7 @@ class VirtualHomeEnv:
 
         ``executed`` defaults to the actions this environment carried out since the reset.
         """
-        return check_goals(_SimStateView(self._state, self._graph), self.task.node_goals,
+        return check_goals(SimStateView(self._state, self._graph), self.task.node_goals,
                            self.task.edge_goals, self.task.action_goals,
                            self.executed if executed is None else executed)
 
@@ -710,7 +460,7 @@ class VirtualHomeEnv:
         """Go back to a snapshot (it stays usable for further restores)."""
         if snap.task_id != self.task_id:
             raise ValueError(f"snapshot of task {snap.task_id} restored into {self.task_id}")
-        state = EnvironmentState(self._graph, _name_equivalence(), instance_selection=True)
+        state = EnvironmentState(self._graph, name_equivalence(), instance_selection=True)
         (state._new_nodes, state._new_edges_from, state._removed_edges_from,
          state.executor_data, state._script_objects, state._max_node_id) = copy.deepcopy(snap.delta)
         self._state = state
@@ -721,7 +471,7 @@ class VirtualHomeEnv:
 
         Equal worlds give equal hashes, however they were reached.
         """
-        payload = json.dumps([self.task_id, _canonical_delta(self._state, self._graph)],
+        payload = json.dumps([self.task_id, canonical_delta(self._state, self._graph)],
                              separators=(",", ":"))
         return hashlib.sha256(payload.encode()).hexdigest()
 
@@ -740,25 +490,7 @@ def _distance(a, b) -> float:
     return math.dist(a.bounding_box.center, b.bounding_box.center)
 
 
-@lru_cache(maxsize=1)
-def _vocabulary() -> tuple[tuple[str, int], ...]:
-    vocab = {name: n for name, (_, n) in eval_utils.valid_actions.items()}
-    for name in _GOLD_ONLY_ACTIONS:
-        vocab.setdefault(name, SimAction[name].value[1])
-    return tuple(vocab.items())
-
-
-_GOLD_ONLY_ACTIONS = ("PLUGIN", "PLUGOUT")
-"""Actions the gold programs use beyond ``eval_utils.valid_actions`` (checked by a test)."""
-
-
-def action_vocabulary() -> dict[str, int]:
-    """Action name -> argument count: EAI's ``valid_actions`` plus what the gold programs use.
-
-    Examples
-    --------
-    >>> v = action_vocabulary()
-    >>> v["PUTBACK"], v["STANDUP"], v["PLUGIN"]
-    (2, 0, 1)
-    """
-    return dict(_vocabulary())
+__all__ = ["VirtualHomeEnv", "VirtualHomeSnapshot", "HOLDS", "SIM_ERROR_CLASSES", "CHARACTER_ID",
+           "SCENE_ID", "PACKAGE_ROOT", "DATASET_ROOT", "RESOURCE_ROOT", "TaskData",
+           "action_vocabulary", "gold_program", "load_task", "name_equivalence",
+           "parse_program_line", "task_ids", "task_name"]

@@ -18,7 +18,7 @@ from hecg.exceptions import ConfigError, PlanError
 from hecg.planners.eai_format import load_outputs, load_prompts, parse_answer
 from hecg.planners.grounder import UNKNOWN_ID
 from hecg.planners.recorded import RecordedPlan, RecordedPlanner, load_recorded_plan
-from hecg.runner import EpisodeConfig, run_episode, start_episode
+from hecg.episodes import EpisodeConfig, run_episode, start_episode
 
 DATA = Path(os.environ.get("HECG_EAI_DATA", "/work/shared/data/eai-action-sequencing"))
 PROMPTS = DATA / "helm_prompts.json"
@@ -290,6 +290,7 @@ def test_replanner_puts_the_missing_steps_first_and_leaves_rejected_actions_out(
 
 def test_replanner_never_reads_gold_programs_nor_returns_rejected_actions(monkeypatch):
     import hecg.envs.virtualhome as vh
+    import hecg.envs.virtualhome_data as vh_data
 
     plans = []
     real = RecordedPlanner.replan
@@ -308,6 +309,7 @@ def test_replanner_never_reads_gold_programs_nor_returns_rejected_actions(monkey
         cfg = EpisodeConfig(task, "full", seed, fault_rate=0.4, **kw)
         ep = start_episode(cfg, record=False)
         monkeypatch.setattr(vh, "gold_program", no_gold)
+        monkeypatch.setattr(vh_data, "gold_program", no_gold)
         while not ep.executor.done:
             ep.executor.step()
         monkeypatch.undo()

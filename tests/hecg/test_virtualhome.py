@@ -399,9 +399,12 @@ def test_docstring_examples():
     import doctest
 
     import hecg.envs.virtualhome as module
+    import hecg.envs.virtualhome_data as data
+    import hecg.envs.virtualhome_state as state
 
-    result = doctest.testmod(module)
-    assert result.attempted > 0 and result.failed == 0
+    for m in (module, data, state):
+        result = doctest.testmod(m)
+        assert result.attempted > 0 and result.failed == 0, m.__name__
 
 
 def test_refusals_name_the_container_to_open():

@@ -39,8 +39,10 @@ from typing import Any
 from hecg import safeio
 from hecg.annotations import annotations_path, latest_by_step, read_annotations
 from hecg.exceptions import ConfigError, SessionCorruptError
+from hecg.jsonvalues import decode_float
 from hecg.records import check
-from hecg.session import Session, decode_float, read_session, step_event
+from hecg.session import Session, read_session
+from hecg.step_records import step_event
 
 FORMATS = ("jsonl", "csv", "parquet")
 

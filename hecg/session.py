@@ -2,7 +2,7 @@
 
 A session file holds one JSON object per line:
 
-* line 1, the header: ``{"type": "header", "format": "hecg-session", "version": 1,
+* line 1, the header: ``{"type": "header", "format": "hecg-session", "version": 2,
   "hecg_version": ..., "session_id": ..., "created": ..., **caller's header}``;
 * then any number of records, ``{"type": "step", ...}`` for executor steps and
   ``{"type": <kind>, ...}`` for anything else (a plan, a replan, an LLM call);
@@ -15,18 +15,10 @@ reported as ``Session.torn``; damage anywhere else is a :class:`SessionCorruptEr
 
 JSON encoding
 -------------
-Values are converted before they are written (:func:`to_jsonable`):
-
-* numpy scalars become Python numbers, numpy arrays and tuples / sets become lists
-  (sets sorted);
-* enums become their value (so a ``str`` enum such as ``ErrorType`` becomes its string);
-* dataclasses become ``obj.to_json()`` when they have it, else ``dataclasses.asdict(obj)``;
-* ``pathlib.Path`` becomes a string; dict keys become strings, as JSON writes them;
-* the floats ``inf``, ``-inf`` and ``nan`` become the *strings* ``"inf"``, ``"-inf"`` and
-  ``"nan"`` (strict JSON has no such numbers). Readers turn them back with
-  :func:`decode_float`.
-
-Anything else that JSON cannot hold raises ``TypeError``.
+Values are converted before they are written, by the rules of :mod:`hecg.jsonvalues`
+(numpy values, enums, dataclasses, paths; ``inf``, ``-inf`` and ``nan`` as the *strings*
+``"inf"``, ``"-inf"`` and ``"nan"``, which :func:`~hecg.jsonvalues.decode_float` turns back).
+The fields of step records and their check are in :mod:`hecg.step_records`.
 
 Examples
 --------
@@ -44,35 +36,32 @@ inf
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import errno
 import json
-import math
 import os
 import re
 import threading
 import uuid
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
-from enum import Enum
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 import hecg
 from hecg import safeio
 from hecg.exceptions import ConfigError, SessionCorruptError, SessionError
+from hecg.jsonvalues import decode_float, encode_line, to_jsonable
 from hecg.records import type_name
+from hecg.step_records import step_event
 
 FORMAT = "hecg-session"
-VERSION = 1
+#: 2: an L4 answer is always its own ``human`` record and no step of the budget (version 1
+#: folded a batch run's answer into its ``escalate`` record); versions 1 and 2 are read
+VERSION = 2
 DEFAULT_FOLDER = "sessions"
 
 # Header keys that the writer sets itself; values given for them by a caller are replaced.
 RESERVED_HEADER_KEYS = ("type", "format", "version", "hecg_version", "session_id", "created")
-
-_FLOAT_NAMES = {"inf": math.inf, "-inf": -math.inf, "nan": math.nan}
 
 
 def _now() -> datetime:
@@ -81,119 +70,6 @@ def _now() -> datetime:
 
 def _iso(t: datetime) -> str:
     return t.isoformat(timespec="milliseconds")
-
-
-# ---------------------------------------------------------------------------------------------
-# encoding
-
-
-def _encode_float(x: float) -> float | str:
-    if math.isnan(x):
-        return "nan"
-    if math.isinf(x):
-        return "inf" if x > 0 else "-inf"
-    return x
-
-
-def _encode_key(k: Any) -> str:
-    """Dict keys become strings, as JSON would write them (so that mixed keys can be sorted)."""
-    if isinstance(k, Enum):
-        k = k.value
-    if isinstance(k, np.generic):
-        k = k.item()
-    if isinstance(k, str):
-        return str(k)
-    if k is None or isinstance(k, bool):
-        return json.dumps(k)
-    if isinstance(k, int):
-        return str(int(k))
-    if isinstance(k, float):
-        return str(_encode_float(float(k)))
-    raise TypeError(f"cannot write a dict key of type {type(k).__name__} to a session")
-
-
-def to_jsonable(obj: Any) -> Any:
-    """Convert ``obj`` into plain JSON values, following the rules of the module docstring.
-
-    Examples
-    --------
-    >>> from hecg.error_types import ErrorType
-    >>> to_jsonable({"t": ErrorType.TIMEOUT, "xs": (1, 2.5), "e": float("-inf")})
-    {'t': 'Timeout', 'xs': [1, 2.5], 'e': '-inf'}
-    """
-    if obj is None or isinstance(obj, bool):
-        return obj
-    if isinstance(obj, Enum):
-        return to_jsonable(obj.value)
-    if isinstance(obj, str):
-        return str(obj)
-    if isinstance(obj, int):
-        return int(obj)
-    if isinstance(obj, float):
-        return _encode_float(float(obj))
-    if isinstance(obj, np.ndarray):
-        return to_jsonable(obj.tolist())
-    if isinstance(obj, np.generic):
-        return to_jsonable(obj.item())
-    if isinstance(obj, dict):
-        return {_encode_key(k): to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [to_jsonable(v) for v in obj]
-    if isinstance(obj, set | frozenset):
-        return [to_jsonable(v) for v in sorted(obj)]
-    if isinstance(obj, Path):
-        return str(obj)
-    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        to_json = getattr(obj, "to_json", None)
-        return to_jsonable(to_json() if callable(to_json) else dataclasses.asdict(obj))
-    raise TypeError(f"cannot write a value of type {type(obj).__name__} to a session")
-
-
-def decode_float(value: Any) -> float | None:
-    """Read back a float written by a session: numbers and ``"inf"/"-inf"/"nan"``.
-
-    ``None`` stays ``None``; anything else raises ``ValueError``.
-
-    Examples
-    --------
-    >>> decode_float("inf"), decode_float(0.25), decode_float(3), decode_float(None)
-    (inf, 0.25, 3.0, None)
-    """
-    if value is None:
-        return None
-    if isinstance(value, bool):
-        raise ValueError(f"not a float: {value!r}")
-    if isinstance(value, int | float):
-        return float(value)
-    if isinstance(value, str) and value in _FLOAT_NAMES:
-        return _FLOAT_NAMES[value]
-    raise ValueError(f"not a float: {value!r}")
-
-
-def encode_line(record: dict[str, Any]) -> bytes:
-    r"""One session line (without its newline) as UTF-8 bytes.
-
-    Text is written as it is, except in a line holding a lone surrogate (``"\ud800"``, which
-    UTF-8 cannot encode, e.g. from a model's broken answer): that line is written with every
-    non-ASCII character escaped, so it reads back as the very same strings.
-
-    Examples
-    --------
-    >>> encode_line({"a": "é"})
-    b'{"a":"\xc3\xa9"}'
-    >>> encode_line({"a": "\ud800é"})
-    b'{"a":"\\ud800\\u00e9"}'
-    >>> json.loads(encode_line({"a": "\ud800"}))["a"] == "\ud800"
-    True
-    """
-    value = to_jsonable(record)
-    line = json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=False,
-                      ensure_ascii=False)
-    try:
-        return line.encode("utf-8")
-    except UnicodeEncodeError:
-        return json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=False,
-                          ensure_ascii=True).encode("ascii")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -593,102 +469,6 @@ def _check_header(path: Path, header: dict[str, Any]) -> None:
 
 
 # ---------------------------------------------------------------------------------------------
-# step records
-
-#: the fields of a step's ``event`` (``StepEvent.to_json()``) and their kinds
-#: (:mod:`hecg.records`); a step record is ``{"index", "event", "state_hash"}``
-STEP_FIELDS = {"index": "int", "event": "dict", "state_hash": "str?"}
-EVENT_FIELDS = {
-    "index": "int", "kind": "str", "node": "str", "action": "str?", "observation": "dict?",
-    "e": "float", "eps": "float", "eps_max": "float", "report": "dict?",
-    "scores": "list[dict]", "chosen": "str?", "chosen_by": "str", "correction": "str?",
-    "handler": "str?", "retrieved": "list[dict]", "llm_calls": "list[dict]",
-    "injected": "str?", "answer": "dict?", "escalation": "dict?", "new_nodes": "list[str]",
-    "new_plan": "list[str]", "state": "str", "next_node": "str?", "state_hash": "str?",
-    "goal": "dict?", "note": "str", "wall_s": "float"}
-REPORT_FIELDS = {"type": "str", "source": "str", "severity": "str", "category": "str",
-                 "level": "str", "handler": "str", "eval_category": "str",
-                 "runtime_class": "str?", "e": "float", "failures_at_node": "int"}
-SCORE_FIELDS = {"key": "str", "kind": "str", "target": "str", "handler": "str",
-                "admissible": "bool", "guard": "str", "Q": "float", "C": "float", "R": "float",
-                "Phi": "float", "logit": "float", "p": "float"}
-LLM_CALL_FIELDS = {"purpose": "str", "prompt": "any", "response": "any", "model": "str",
-                   "latency_s": "float", "tokens_in": "int", "tokens_out": "int"}
-ANSWER_FIELDS = {"kind": "str", "edge": "str?", "hint": "str?", "by": "str"}
-ESCALATION_FIELDS = {"node": "str", "action": "str?", "report": "dict", "reason": "str",
-                     "history": "list[dict]", "options": "list[str]"}
-RETRIEVED_FIELDS = {"score": "float?", "semantic": "float?", "structural": "float?",
-                    "reason": "any", "task": "any", "recovery": "dict?", "nodes": "list",
-                    "edges": "list"}
-RECOVERY_FIELDS = {"kind": "str?", "handler": "str?", "n": "float?", "success_rate": "float?",
-                   "mean_steps": "float?"}
-OBSERVATION_DIFF_FIELDS = {"added": "list[dict]", "removed": "list[dict]", "states": "list"}
-GOAL_FIELDS = {"node_total": "int", "node_met": "int", "edge_total": "int", "edge_met": "int",
-               "action_total": "int", "action_met": "int", "unmet": "list", "ratio": "float",
-               "success": "bool"}
-
-
-def step_event(session: Session, step: int, *, required: tuple[str, ...] = ("kind", "node")
-               ) -> dict[str, Any]:
-    """The ``event`` of step record ``step``, every field of it checked.
-
-    What replay, the workbench and the exports read of a step is checked here, once:
-    the record and its event are objects, each known field has its kind (nested reports,
-    edge scores, LLM calls, answers, escalations, retrieved cases included), the
-    ``required`` event fields are present.
-
-    Raises
-    ------
-    SessionCorruptError
-        Naming the file, the line, the step and the field.
-    """
-    from hecg.events import Escalation, HumanAnswer, LLMExchange
-    from hecg.policy import EdgeScore
-    from hecg.records import check
-
-    def every(cls, spec):   # the record is built with cls(**d): no other field may be there
-        return {**dict.fromkeys(cls.__dataclass_fields__, "any"), **spec}
-
-    rec = session.steps[step]
-    where = session.where(step)
-
-    def part(value, spec, name, what, **kw):
-        return check(value, spec, where=where, error=SessionCorruptError, what=what,
-                     prefix=f"{name}.", **kw)
-
-    check(rec, STEP_FIELDS, where=where, error=SessionCorruptError, what="step record")
-    ev = rec.get("event")
-    if ev is None:
-        raise SessionCorruptError(f"{where}: no event with a kind")
-    part(ev, EVENT_FIELDS, "event", "event", required=required)
-    if ev.get("report") is not None:
-        part(ev["report"], REPORT_FIELDS, "event.report", "report")
-    for n, x in enumerate(ev.get("scores") or []):
-        part(x, every(EdgeScore, SCORE_FIELDS), f"event.scores[{n}]", "edge score", closed=True,
-             required=("key", "kind", "target", "handler", "admissible", "guard"))
-    for n, x in enumerate(ev.get("llm_calls") or []):
-        part(x, every(LLMExchange, LLM_CALL_FIELDS), f"event.llm_calls[{n}]", "LLM call",
-             closed=True, required=("purpose", "prompt", "response"))
-    if ev.get("answer"):
-        part(ev["answer"], every(HumanAnswer, ANSWER_FIELDS), "event.answer", "answer",
-             closed=True, required=("kind",))
-    if ev.get("escalation"):
-        esc = part(ev["escalation"], every(Escalation, ESCALATION_FIELDS), "event.escalation",
-                   "escalation", closed=True, required=tuple(ESCALATION_FIELDS))
-        part(esc["report"], REPORT_FIELDS, "event.escalation.report", "report")
-    for n, x in enumerate(ev.get("retrieved") or []):
-        part(x, RETRIEVED_FIELDS, f"event.retrieved[{n}]", "retrieved case")
-        if x.get("recovery"):
-            part(x["recovery"], RECOVERY_FIELDS, f"event.retrieved[{n}].recovery", "recovery")
-    diff = (ev.get("observation") or {}).get("diff")
-    if diff is not None:
-        part(diff, OBSERVATION_DIFF_FIELDS, "event.observation.diff", "state diff")
-    if ev.get("goal") is not None:
-        part(ev["goal"], GOAL_FIELDS, "event.goal", "goal")
-    return ev
-
-
-# ---------------------------------------------------------------------------------------------
 # paths and forks
 
 _UNSAFE = re.compile(r"[^A-Za-z0-9._-]+")
@@ -765,3 +545,8 @@ def append_only_copy(src_session: Session | str | os.PathLike[str],
         writer.close({"status": "aborted", "error": "copy failed"})
         raise
     return writer
+
+
+__all__ = ["FORMAT", "VERSION", "DEFAULT_FOLDER", "RESERVED_HEADER_KEYS", "Session",
+           "SessionWriter", "read_session", "new_session_path", "append_only_copy",
+           "decode_float", "encode_line", "to_jsonable", "step_event"]

@@ -23,8 +23,8 @@ from pathlib import Path
 from common import run  # beside this script
 
 from hecg.cli import seed_list
+from hecg.episodes import EpisodeConfig, start_episode
 from hecg.events import HumanAnswer
-from hecg.runner import EpisodeConfig, start_episode
 from workbench.notebook import Stepper
 from workbench.notebook.retrieval_plot import retrieval_png
 

@@ -38,8 +38,8 @@ from pathlib import Path
 from common import run  # beside this script
 
 from hecg.envs.virtualhome import CHARACTER_ID, load_task, task_ids
+from hecg.episodes import EpisodeConfig, run_episode
 from hecg.planners.eai_format import load_outputs, model_name, parse_answer
-from hecg.runner import EpisodeConfig, run_episode
 
 DATA = Path(os.environ.get("HECG_EAI_DATA", "/work/shared/data/eai-action-sequencing"))
 ROOT = Path(__file__).resolve().parent.parent

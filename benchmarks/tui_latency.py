@@ -31,7 +31,7 @@ from textual.app import App
 from textual.binding import Binding
 from textual.widgets import Footer, Static
 
-from hecg.runner import EpisodeConfig
+from hecg.episodes import EpisodeConfig
 from workbench.tui.app import HecgApp
 from workbench.tui.driver import LiveDriver
 from workbench.tui.screens.live import LiveScreen

@@ -9,7 +9,7 @@ most that much). ``--resume`` reads the rows back and skips their episodes; a to
 (a write cut short) is dropped and overwritten.
 
 >>> import tempfile, os
->>> from hecg.runner import EpisodeConfig
+>>> from hecg.episodes import EpisodeConfig
 >>> path = os.path.join(tempfile.mkdtemp(), "r.jsonl")
 >>> key = episode_key(EpisodeConfig("27_2", "full", 3, 0.3))
 >>> key.startswith("27_2/full/s3/f0.3/t1/")

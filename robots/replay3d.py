@@ -9,7 +9,7 @@ the scene, then written out: one HTML file that plays the episode in any browser
 Examples
 --------
 >>> import tempfile, pathlib
->>> from hecg.runner import EpisodeConfig, run_episode
+>>> from hecg.episodes import EpisodeConfig, run_episode
 >>> tmp = pathlib.Path(tempfile.mkdtemp())
 >>> res = run_episode(EpisodeConfig("pick_place", seed=1, env="tabletop"), session_dir=tmp)
 >>> export_session(res.session, tmp / "run.html", meshes="collision") > 50

@@ -29,7 +29,7 @@ CONTROL = re.compile("[\x00-\x09\x0b-\x1f\x7f-\x9f\ud800-\udfff]")
 
 def base_graph() -> dict[str, Any]:
     """The plan graph ``hecg graph --task 27_2`` prints, as JSON."""
-    from hecg.runner import EpisodeConfig, build_plan, make_env
+    from hecg.episodes import EpisodeConfig, build_plan, make_env
 
     cfg = EpisodeConfig(TASK)
     graph, _ = build_plan(cfg, make_env(cfg))

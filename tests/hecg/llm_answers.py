@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from typing import Any
 
-from hecg.runner import gold_actions
+from hecg.envs.virtualhome import gold_program
 
 
 def plan_json(actions, alternatives: dict[int, list[str]] | None = None) -> str:
@@ -22,7 +22,7 @@ class Recorded:
 
     def __init__(self, task_id: str = "27_2", plans: list[str] | None = None,
                  replans: list[str] | None = None, rating: int = 6):
-        self.plan = plan_json(gold_actions(task_id))
+        self.plan = plan_json(gold_program(task_id))
         self.plans = list(plans or [])
         self.replans = list(replans or [])
         self.rating = rating

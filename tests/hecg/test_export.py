@@ -8,8 +8,8 @@ import json
 import pytest
 
 from hecg.annotations import Annotation, append_annotation
+from hecg.episodes import EpisodeConfig, run_episode
 from hecg.export import ANNOTATION_COLUMNS, export_annotations, export_mcap
-from hecg.runner import EpisodeConfig, run_episode
 from hecg.session import read_session
 from tests.hecg.cli_helpers import hecg, one_error_line
 

@@ -219,8 +219,8 @@ def test_plan_graph_from_any_json_value(value):
 # -- results --------------------------------------------------------------------------------------
 @cache
 def example_row() -> dict:
+    from hecg.episodes import EpisodeConfig, run_episode
     from hecg.results import episode_key
-    from hecg.runner import EpisodeConfig, run_episode
 
     cfg = EpisodeConfig("27_2", seed=1, fault_rate=0.3)
     row = run_episode(cfg, record=False).to_json()

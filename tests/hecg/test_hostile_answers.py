@@ -23,6 +23,7 @@ from hypothesis import strategies as st
 
 from hecg.cli import main
 from hecg.envs.virtualhome import VirtualHomeEnv
+from hecg.episodes import EpisodeConfig, start_episode
 from hecg.exceptions import HECGError, PlanError
 from hecg.llm.phi import parse_ratings
 from hecg.planners.answers import PARSE, read_answer
@@ -40,7 +41,6 @@ from hecg.planners.eai_format import (
 )
 from hecg.planners.grounder import Grounder, id_hint
 from hecg.planners.recorded import load_recorded_plan, plan_from_answer
-from hecg.runner import EpisodeConfig, start_episode
 from tests.hecg.cli_helpers import hecg
 
 TASK = "11_1"

@@ -30,8 +30,8 @@ from hecg.bench import episode_configs
 from hecg.ccgr import CCGR, ExperienceGraph, FlatRetriever
 from hecg.cli import main
 from hecg.exceptions import ConfigError
+from hecg.pool import LocalPool, job, run_chunk
 from hecg.results import comparable, read_results
-from hecg.runners import LocalPool, job, run_chunk
 from hecg.sweep import run_sweep
 from tests.hecg.cli_helpers import REPO, hecg_command, hecg_env
 
@@ -317,7 +317,7 @@ def test_the_shipped_snapshot_is_private_and_checked_on_reuse(tmp_path):
                                                 retrieval="ccgr", experience="/elsewhere/x")]
         rows = [comparable(r) for r in run_chunk(jobs, (sha, content))]
         assert rows == rows_with(str(EXAMPLE)) != rows_with(str(tmp_path / "empty.json"))
-        from hecg.runners import _SNAPSHOTS, _local_snapshot
+        from hecg.pool import _SNAPSHOTS, _local_snapshot
 
         path = _SNAPSHOTS[sha]
         assert path != planted and path.read_bytes() == content

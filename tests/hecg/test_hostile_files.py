@@ -290,7 +290,7 @@ def test_quitting_the_workbench_during_a_long_step_leaves_a_readable_session(tmp
     """What ``hecg-tui`` does on quit (``LiveDriver.close`` from the UI thread) while the
     worker is still inside a step: the step is not recorded, the footer is last."""
     pytest.importorskip("textual")
-    from hecg.runner import EpisodeConfig
+    from hecg.episodes import EpisodeConfig
     from workbench.tui.driver import LiveDriver
 
     d = LiveDriver.start(EpisodeConfig(TASK, seed=1, fault_rate=0.3), tmp_path)

@@ -11,11 +11,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from hecg.envs.virtualhome import VirtualHomeEnv, action_vocabulary
+from hecg.envs.virtualhome import VirtualHomeEnv, action_vocabulary, gold_program
 from hecg.planners.answers import NAMES, PARSE, read_answer
 from hecg.planners.eai_format import load_outputs, parse_answer
 from hecg.planners.llm import task_prompt
-from hecg.runner import gold_actions
 
 _BESIDE = Path(__file__).resolve().parents[3] / "shared" / "data" / "eai-action-sequencing"
 _DATA = Path(os.environ.get("HECG_EAI_DATA") or
@@ -71,7 +70,7 @@ def test_real_broken_answers_are_classified(model, task, answer, what):
 ENV = VirtualHomeEnv("27_2")
 PROMPT = task_prompt("27_2")
 GOOD = {"steps": [{"action": a.name, "objects": [c for c, _ in a.args], "expected": "",
-                   "alternatives": []} for a in gold_actions("27_2")]}
+                   "alternatives": []} for a in gold_program("27_2")]}
 GOOD_TEXT = json.dumps(GOOD)
 # names no action or object is close to (so no fuzzy repair can rescue them)
 NONSENSE = st.text(alphabet="QXZJ", min_size=6, max_size=10)
@@ -147,4 +146,4 @@ def test_generated_malformed_answers_are_classified(case):
 
 def test_the_good_answer_is_clean():
     r = read_answer(GOOD_TEXT, ENV, PROMPT)
-    assert r.error_type is None and r.usable and r.actions == gold_actions("27_2")
+    assert r.error_type is None and r.usable and r.actions == gold_program("27_2")

@@ -7,7 +7,8 @@ import json
 import pytest
 
 from hecg.envs.base import Action
-from hecg.envs.virtualhome import VirtualHomeEnv
+from hecg.envs.virtualhome import VirtualHomeEnv, gold_program
+from hecg.episodes import EpisodeConfig, make_env, run_episode, start_episode
 from hecg.executor import Executor, ReplanRequest
 from hecg.graph import OPT
 from hecg.llm.ollama_backend import OllamaBackend
@@ -16,7 +17,6 @@ from hecg.llm.select import clear_cache
 from hecg.planners.llm import LLMPlanner, plan_schema, repeats, task_prompt
 from hecg.policy import TransitionPolicy
 from hecg.replay import check_session
-from hecg.runner import EpisodeConfig, gold_actions, make_env, run_episode, start_episode
 from hecg.session import read_session
 from tests.hecg.llm_answers import Recorded, plan_json
 from tests.hecg.ollama_server import OllamaTestServer
@@ -44,7 +44,7 @@ def test_prompt_and_schema_carry_the_task():
 
 
 def test_plan_becomes_a_graph_with_the_models_alternatives():
-    gold = gold_actions("11_1")
+    gold = gold_program("11_1")
     # the model offers another light for the SWITCHON step (index of the last step)
     answer = plan_json(gold, {len(gold) - 1: ["table_lamp"]})
     with OllamaTestServer(["m"], Recorded("11_1", plans=[answer])) as srv:
@@ -96,7 +96,7 @@ def test_phi_asks_once_per_decision_point_and_caches():
     with OllamaTestServer(["m"], Recorded(rating=8)) as srv:
         cfg = EpisodeConfig("27_2", seed=1, faults={"timeout": 0.5})
         env = make_env(cfg)
-        from hecg.runner import build_plan
+        from hecg.episodes import build_plan
 
         graph, planner = build_plan(cfg, env)
         phi = LLMPhi(OllamaBackend("m", host=srv.host, timeout=5), graph.task, graph)
@@ -127,7 +127,7 @@ def test_replay_needs_no_model(tmp_path):
 
 
 def test_replan_marks_failures_and_never_repeats_them(tmp_path):
-    gold = gold_actions("27_2")
+    gold = gold_program("27_2")
     bad_first = Action("SWITCHON", (("washing_machine", 1001),))
     repeat = plan_json([bad_first, *gold])
     with OllamaTestServer(["m"], Recorded("27_2", replans=[repeat, repeat])) as srv:

@@ -14,11 +14,11 @@ import pytest
 
 from hecg.envs.base import UNKNOWN_ACTION, Action
 from hecg.envs.virtualhome import VirtualHomeEnv
+from hecg.episodes import EpisodeConfig, run_episode, start_episode
 from hecg.exceptions import ConfigError, PlanError
 from hecg.planners.eai_format import load_outputs, load_prompts, parse_answer
 from hecg.planners.grounder import UNKNOWN_ID
 from hecg.planners.recorded import RecordedPlan, RecordedPlanner, load_recorded_plan
-from hecg.episodes import EpisodeConfig, run_episode, start_episode
 
 DATA = Path(os.environ.get("HECG_EAI_DATA", "/work/shared/data/eai-action-sequencing"))
 PROMPTS = DATA / "helm_prompts.json"

@@ -368,8 +368,8 @@ def test_replay_serves_the_logged_retrievals(tmp_path):
     """A session recorded with CCGR replays from its log alone, whatever the experience file
     holds afterwards."""
     from hecg.ccgr import ExperienceGraph
+    from hecg.episodes import EpisodeConfig, run_episode, start_episode
     from hecg.replay import check_session
-    from hecg.runner import EpisodeConfig, run_episode, start_episode
 
     xp = tmp_path / "xp.json"
     xg = ExperienceGraph()

@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 
 from hecg.bench import episode_configs
+from hecg.pool import LocalPool, RayRunner
 from hecg.results import comparable, read_results
-from hecg.runners import LocalPool, RayRunner
 from hecg.sweep import run_sweep
 from tests.hecg.cli_helpers import hecg
 

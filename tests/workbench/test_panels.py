@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from hecg.runner import EpisodeConfig, start_episode
+from hecg.episodes import EpisodeConfig, start_episode
 from workbench import panels
 
 

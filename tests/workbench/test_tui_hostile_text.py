@@ -20,9 +20,9 @@ from textual.content import Content
 from textual.geometry import Region
 from textual.widgets import OptionList, Tree
 
+from hecg.episodes import EpisodeConfig, make_policy, start_episode
 from hecg.executor import Executor
 from hecg.graph import PlanGraph
-from hecg.runner import EpisodeConfig, make_policy, start_episode
 from hecg.termtext import visible
 from tests.hecg.cli_helpers import hecg
 from tests.hecg.hostile import (

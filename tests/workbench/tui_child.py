@@ -12,7 +12,7 @@ import sys
 import time
 from pathlib import Path
 
-from hecg.runner import EpisodeConfig
+from hecg.episodes import EpisodeConfig
 from workbench.tui.app import HecgApp
 from workbench.tui.driver import LiveDriver
 

@@ -6,7 +6,7 @@ import asyncio
 import time
 from pathlib import Path
 
-from hecg.runner import EpisodeConfig, run_episode
+from hecg.episodes import EpisodeConfig, run_episode
 from workbench.tui.app import HecgApp
 from workbench.tui.driver import LiveDriver, ReplayDriver
 

@@ -30,11 +30,11 @@ import ipywidgets as w
 
 from hecg import annotations as ann
 from hecg import export
+from hecg.episodes import Episode, EpisodeConfig
 from hecg.error_types import ErrorType
 from hecg.events import StepEvent
 from hecg.exceptions import HECGError
 from hecg.replay import Replayer as SessionReplayer
-from hecg.runner import Episode, EpisodeConfig
 from hecg.session import Session, read_session
 from workbench import panels
 from workbench.notebook import views

@@ -26,10 +26,10 @@ from typing import Any
 
 import ipywidgets as w
 
+from hecg.episodes import Episode, EpisodeConfig, start_episode
 from hecg.events import AWAITING_HUMAN, RUNNING, StepEvent
 from hecg.exceptions import HECGError
 from hecg.executor import Executor
-from hecg.runner import Episode, EpisodeConfig, start_episode
 from workbench import panels
 from workbench.notebook import views
 from workbench.notebook.escalation_form import EscalationForm
@@ -43,7 +43,7 @@ class Stepper:
     ----------
     executor : the executor to drive (it should have no automatic L4 handler, so that
         escalations wait for the form).
-    episode : the :class:`~hecg.runner.Episode` the executor belongs to; when given, it is
+    episode : the :class:`~hecg.episodes.Episode` the executor belongs to; when given, it is
         closed (session footer, :attr:`result`) as soon as the episode ends.
     delay : seconds between two steps of *run* (to watch it move).
 
@@ -97,7 +97,7 @@ class Stepper:
                  delay: float = 0.0, **options: Any) -> Stepper:
         """A stepper over a fresh episode of ``task_id``, recorded like ``hecg run`` does.
 
-        ``options`` are :class:`~hecg.runner.EpisodeConfig` fields (``seed``,
+        ``options`` are :class:`~hecg.episodes.EpisodeConfig` fields (``seed``,
         ``fault_rate``, ``faults``, ``hardware_rate``, ``variant``, ``retrieval``,
         ``experience``...). Escalations wait for the widget's form.
         """

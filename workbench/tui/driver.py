@@ -6,7 +6,7 @@ or retrieves. Nothing here imports Textual, so the same drivers serve tests and 
 
 Examples
 --------
->>> from hecg.runner import EpisodeConfig
+>>> from hecg.episodes import EpisodeConfig
 >>> d = LiveDriver.start(EpisodeConfig("27_2"), record=False)
 >>> f = d.step()
 >>> f.event.node, f.state, f.goal.total > 0
@@ -26,11 +26,11 @@ from pathlib import Path
 from typing import Any
 
 from hecg.annotations import Annotation, append_annotation, read_annotations
+from hecg.episodes import Episode, EpisodeConfig, start_episode
 from hecg.error_types import ErrorType
 from hecg.events import AWAITING_HUMAN, HumanAnswer, StepEvent
 from hecg.exceptions import ConfigError, HECGError
 from hecg.graph import PlanGraph
-from hecg.runner import Episode, EpisodeConfig, start_episode
 from hecg.session import read_session
 from hecg.termtext import visible
 from workbench import panels

@@ -67,7 +67,8 @@ class PolicyParams:
     alpha, beta, gamma, lam : weights of Q, C, R and Phi in the logit (``lam`` is
         ``"lambda"`` in JSON).
     temperature : softmax temperature (0: the argmax).
-    handler_cost : execution cost ``C`` per handler; ``default_cost`` for any other.
+    handler_cost : execution cost ``C`` per handler (a mapping; the handlers it does not
+        name keep their default cost); ``default_cost`` for any other handler.
     q_main, q_fit, q_local_retry, q_other : value of a main edge, of an edge whose handler
         is the error matrix's, of a plain retry of a local (L1) error, of any other
         correction or option edge.
@@ -154,11 +155,10 @@ class PolicyParams:
     error_matrix: str | None = None
 
     def __post_init__(self):
-        costs = self.handler_cost
-        if isinstance(costs, dict):
-            costs = tuple(costs.items())
+        # the handlers named change their cost, the others keep theirs
+        costs = {**HANDLER_COST, **dict(self.handler_cost)}
         object.__setattr__(self, "handler_cost", tuple(
-            (str(k), float(v) if _number(v) else v) for k, v in costs))
+            (str(k), float(v) if _number(v) else v) for k, v in costs.items()))
         for name in _FLOATS:
             if _number(getattr(self, name)):
                 object.__setattr__(self, name, float(getattr(self, name)))
@@ -218,7 +218,7 @@ class PolicyParams:
             why = _kind_problem(name, value)
             if why is not None:
                 raise error(f"{where}: key {key!r} {why}")
-            kwargs[name] = {**HANDLER_COST, **value} if name == "handler_cost" else value
+            kwargs[name] = value
         try:
             return cls(**kwargs)
         except ConfigError as exc:

@@ -37,18 +37,25 @@ def make_retriever(cfg):
     params = cfg.policy
     path = Path(cfg.experience) if cfg.experience else None
     stamp = path.stat().st_mtime_ns if path is not None and path.exists() else None
+    weights = (params.ccgr_w_task, params.ccgr_w_obj, params.ccgr_w_act, params.ccgr_w_err,
+               params.ccgr_w_prev, params.ccgr_w_pattern, params.ccgr_w_prev_err,
+               params.ccgr_w_attempt)
     return _cached_retriever(cfg.retrieval, str(path) if path else None, stamp,
-                             params.ccgr_pool, params.ccgr_band)
+                             params.ccgr_pool, params.ccgr_band, weights)
 
 
 @lru_cache(maxsize=4)
-def _cached_retriever(kind: str, path: str | None, stamp: int | None, pool: int, band: float):
+def _cached_retriever(kind: str, path: str | None, stamp: int | None, pool: int, band: float,
+                      weights: tuple[float, ...]):
     from hecg.ccgr import CCGR, ExperienceGraph, FlatRetriever
+    from hecg.ccgr.scoring import MatchWeights
 
     if kind not in RETRIEVALS[1:]:
         raise ConfigError(f"unknown retrieval {kind!r}; choose from {', '.join(RETRIEVALS)}")
     xg = ExperienceGraph.load(path) if path and Path(path).exists() else ExperienceGraph()
-    return (CCGR(xg, pool=pool, band=band) if kind == "ccgr" else FlatRetriever(xg)), xg
+    if kind == "flat":
+        return FlatRetriever(xg), xg
+    return CCGR(xg, pool=pool, band=band, weights=MatchWeights(*weights)), xg
 
 
 def experience_models(params: PolicyParams):

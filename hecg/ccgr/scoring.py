@@ -21,6 +21,24 @@ EVIDENCE_PRIOR = 5.0          # cases at which retrieved evidence gets half the 
 STEP_DISCOUNT = 0.8           # a recovery's value shrinks by this per extra step it takes
 
 
+@dataclass(frozen=True)
+class MatchWeights:
+    """The match weights a query scores with (default: the constants above; an episode's
+    are its :class:`~hecg.params.PolicyParams` ``ccgr_w_*``)."""
+
+    task: float = W_TASK
+    obj: float = W_OBJ
+    act: float = W_ACT
+    err: float = W_ERR
+    prev: float = W_PREV
+    pattern: float = W_PATTERN
+    prev_err: float = W_PREV_ERR
+    attempt: float = W_ATTEMPT
+
+
+DEFAULT_WEIGHTS = MatchWeights()
+
+
 def _name(action: str | None) -> str | None:
     """An action's name from its script or its name (``None`` stays ``None``)."""
     if action is None:
@@ -41,9 +59,11 @@ class Query:
     bucket: int
     w_tok: int
     w_obj: int
+    w: MatchWeights = DEFAULT_WEIGHTS
 
     @classmethod
-    def of(cls, context: dict[str, Any], prev: tuple[int, str, str] | None = None) -> Query:
+    def of(cls, context: dict[str, Any], prev: tuple[int, str, str] | None = None,
+           weights: MatchWeights = DEFAULT_WEIGHTS) -> Query:
         """Read an executor retrieval context (``task, node, action, objects, error,
         history``; optionally ``prev_action``, ``prev_error``, ``step``).
 
@@ -70,35 +90,35 @@ class Query:
         attempt = max(attempt - 1, 0) if history and history[-1].get("node") == node else attempt
         return cls(toks, name, objects, error, prev_action,
                    None if prev_error is None else str(prev_error), attempt_bucket(attempt),
-                   round(W_TASK * UNIT / len(toks)) if toks else 0,
-                   round(W_OBJ * UNIT / len(objects)) if objects else 0)
+                   round(weights.task * UNIT / len(toks)) if toks else 0,
+                   round(weights.obj * UNIT / len(objects)) if objects else 0, weights)
 
     def weights(self) -> list[tuple[tuple, int]]:
         """Every key this query scores on, with its weight in micro-units."""
         out: list[tuple[tuple, int]] = [(("t", t), self.w_tok) for t in self.tokens]
         out += [(("o", o), self.w_obj) for o in self.objects]
-        out += [(("a", self.action), round(W_ACT * UNIT)), (("e", self.error), round(W_ERR * UNIT))]
+        out += [(("a", self.action), round(self.w.act * UNIT)), (("e", self.error), round(self.w.err * UNIT))]
         if self.prev_action is not None:
-            out.append((("p", self.prev_action), round(W_PREV * UNIT)))
+            out.append((("p", self.prev_action), round(self.w.prev * UNIT)))
             out.append((("x", self.prev_action, self.action, self.error),
-                        round(W_PATTERN * UNIT)))
+                        round(self.w.pattern * UNIT)))
         if self.prev_error is not None:
-            out.append((("pe", self.prev_error), round(W_PREV_ERR * UNIT)))
-        out.append((("n", self.bucket), round(W_ATTEMPT * UNIT)))
+            out.append((("pe", self.prev_error), round(self.w.prev_err * UNIT)))
+        out.append((("n", self.bucket), round(self.w.attempt * UNIT)))
         return out
 
     @property
     def max_semantic(self) -> int:
         return (self.w_tok * len(self.tokens) + self.w_obj * len(self.objects)
-                + round(W_ACT * UNIT))
+                + round(self.w.act * UNIT))
 
     @property
     def max_structural(self) -> int:
-        m = round(W_ERR * UNIT) + round(W_ATTEMPT * UNIT)
+        m = round(self.w.err * UNIT) + round(self.w.attempt * UNIT)
         if self.prev_action is not None:
-            m += round(W_PREV * UNIT) + round(W_PATTERN * UNIT)
+            m += round(self.w.prev * UNIT) + round(self.w.pattern * UNIT)
         if self.prev_error is not None:
-            m += round(W_PREV_ERR * UNIT)
+            m += round(self.w.prev_err * UNIT)
         return m
 
 
@@ -109,23 +129,23 @@ def score_parts(q: Query, c: Case) -> tuple[int, int, dict[str, Any]]:
     sem = len(common_t) * q.w_tok + len(common_o) * q.w_obj
     m: dict[str, Any] = {"tokens": sorted(common_t), "objects": sorted(common_o)}
     if q.action == c.action:
-        sem += round(W_ACT * UNIT)
+        sem += round(q.w.act * UNIT)
         m["action"] = c.action
     st = 0
     if q.error == c.error:
-        st += round(W_ERR * UNIT)
+        st += round(q.w.err * UNIT)
         m["error"] = c.error
     if q.prev_action is not None and q.prev_action == c.prev_action:
-        st += round(W_PREV * UNIT)
+        st += round(q.w.prev * UNIT)
         m["prev_action"] = c.prev_action
         if q.action == c.action and q.error == c.error:
-            st += round(W_PATTERN * UNIT)
+            st += round(q.w.pattern * UNIT)
             m["pattern"] = (c.prev_action, c.action, c.error)
     if q.prev_error is not None and q.prev_error == c.prev_error:
-        st += round(W_PREV_ERR * UNIT)
+        st += round(q.w.prev_err * UNIT)
         m["prev_error"] = c.prev_error
     if q.bucket == attempt_bucket(c.attempt):
-        st += round(W_ATTEMPT * UNIT)
+        st += round(q.w.attempt * UNIT)
         m["attempt"] = c.attempt
     return sem, st, m
 
@@ -134,17 +154,17 @@ def score(q: Query, c: Case) -> int:
     """A case's total score in micro-units (what the index sums key by key)."""
     s = len(q.tokens & c.task_tokens) * q.w_tok + len(q.objects & c.objects) * q.w_obj
     if q.action == c.action:
-        s += round(W_ACT * UNIT)
+        s += round(q.w.act * UNIT)
     if q.error == c.error:
-        s += round(W_ERR * UNIT)
+        s += round(q.w.err * UNIT)
     if q.prev_action is not None and q.prev_action == c.prev_action:
-        s += round(W_PREV * UNIT)
+        s += round(q.w.prev * UNIT)
         if q.action == c.action and q.error == c.error:
-            s += round(W_PATTERN * UNIT)
+            s += round(q.w.pattern * UNIT)
     if q.prev_error is not None and q.prev_error == c.prev_error:
-        s += round(W_PREV_ERR * UNIT)
+        s += round(q.w.prev_err * UNIT)
     if q.bucket == attempt_bucket(c.attempt):
-        s += round(W_ATTEMPT * UNIT)
+        s += round(q.w.attempt * UNIT)
     return s
 
 

@@ -13,7 +13,16 @@ import numpy as np
 from hecg.ccgr.index import CaseIndex
 from hecg.ccgr.model import ExperienceGraph
 from hecg.ccgr.schema import NO_ERROR
-from hecg.ccgr.scoring import BAND, POOL, PrevTracker, Query, score, score_parts
+from hecg.ccgr.scoring import (
+    BAND,
+    DEFAULT_WEIGHTS,
+    POOL,
+    MatchWeights,
+    PrevTracker,
+    Query,
+    score,
+    score_parts,
+)
 
 _TIE = 1 << 32                # rank key = score * _TIE + case id (newer cases first on ties)
 
@@ -100,6 +109,7 @@ class CCGR(PrevTracker):
     graph : the experience; episodes added to it later are indexed at the next query.
     pool : best cases kept per recovery handler.
     band : a handler's statistics count its cases scoring at least ``band`` times its best.
+    weights : the match weights (:class:`~hecg.ccgr.scoring.MatchWeights`).
 
     Also an executor observer: registered in ``observers``, it remembers the previous action
     step so the transition pattern can be matched when the context does not name it.
@@ -117,11 +127,13 @@ class CCGR(PrevTracker):
     ['reroute']
     """
 
-    def __init__(self, graph: ExperienceGraph, pool: int = POOL, band: float = BAND):
+    def __init__(self, graph: ExperienceGraph, pool: int = POOL, band: float = BAND,
+                 weights: MatchWeights = DEFAULT_WEIGHTS):
         self.graph = graph
         self.index = CaseIndex()
         self.pool = max(int(pool), 1)
         self.band = band
+        self.weights = weights
         self.index.sync(graph.cases)
 
     def ranked(self, q: Query) -> dict[tuple[str, str], list[tuple[int, int]]]:
@@ -159,7 +171,7 @@ class CCGR(PrevTracker):
         and errors that followed the recovery) and ``candidate_actions`` (what was executed
         right after the recovery, with how often it then succeeded).
         """
-        q = Query.of(context, self._prev)
+        q = Query.of(context, self._prev, self.weights)
         return _results(self.graph, q, self.ranked(q), k, self.band)
 
 

@@ -10,13 +10,14 @@ from pathlib import Path
 import pytest
 
 from hecg import ccgr
+from hecg.ccgr.scoring import MatchWeights
 from hecg.emc import ErrorMatrix
 from hecg.episodes import EpisodeConfig, start_episode
 from hecg.exceptions import ConfigError
 from hecg.params import HANDLER_COST, PolicyParams
 from hecg.policy import TransitionPolicy
 from hecg.replay import session_config
-from hecg.retrieval import experience_models
+from hecg.retrieval import experience_models, make_retriever
 from hecg.session import read_session
 from tests.hecg.cli_helpers import REPO, hecg, one_error_line
 
@@ -68,6 +69,19 @@ def test_the_executor_and_the_error_matrix_take_their_numbers_from_the_policy():
     assert (ex.max_node_attempts, ex.max_replans, ex.retrieve_k) == (2, 1, 5)
     assert ex.max_steps == planned + 4
     assert (ex.emc.repeated_after, ex.emc.persistent_after) == (2, 4)
+
+
+def test_the_retrieval_parameters_reach_ccgr():
+    exp = str(REPO / "sessions" / "examples" / "experience.json")
+    changed = {"ccgr_w_err": 0.0, "ccgr_w_task": 3.0, "ccgr_pool": 7, "ccgr_band": 0.5}
+    r, _ = make_retriever(EpisodeConfig(TASK, retrieval="ccgr", experience=exp, policy=changed))
+    assert (r.pool, r.band, r.weights.err, r.weights.task) == (7, 0.5, 0.0, 3.0)
+    plain, _ = make_retriever(EpisodeConfig(TASK, retrieval="ccgr", experience=exp))
+    assert plain.weights == MatchWeights() and plain is not r
+    ctx = {"task": "Wash clothes", "action": "[FIND] <washing_machine> (1)",
+           "objects": ["washing_machine"], "error": "Timeout"}
+    ours, theirs = r.retrieve(ctx, 3), plain.retrieve(ctx, 3)
+    assert ours and theirs and [x["score"] for x in ours] != [x["score"] for x in theirs]
 
 
 def test_each_variant_derives_its_params_from_the_base():

@@ -2,20 +2,27 @@
 
 Examples
 --------
->>> from hecg.runner import EpisodeConfig, build_plan, make_env, make_policy
+>>> from hecg.episodes import EpisodeConfig, build_plan, make_env, make_policy
 >>> cfg = EpisodeConfig("27_2", "full", seed=1, faults={"timeout": 0.3})
 >>> env = make_env(cfg)
 >>> graph, planner = build_plan(cfg, env)
->>> ex = Executor(graph, env, make_policy(cfg), planner=planner, human=AutoHuman())
+>>> ex = Executor(graph, env, make_policy(cfg), planner=planner)
 >>> ev = ex.step()                         # one decision -> StepEvent
 >>> ev.node, ev.chosen
 ('n0', 'n0>n1:main')
+>>> _ = ex.run(until={"n3"})               # step to a breakpoint (node n3 reached)
+>>> ex.current, ex.stop_reason
+('n3', 'breakpoint: node n3 reached')
 >>> _ = ex.run()                           # step until DONE / FAILED / AWAITING_HUMAN
 >>> ex.state, ex.goal_report().success
 ('DONE', True)
 
-A human answers an escalation with ``ex.resume(HumanAnswer("retry"))`` and takes another
-outgoing edge of the last decided node with ``ex.override(edge_key)``.
+An L4 escalation leaves the executor ``AWAITING_HUMAN``; ``ex.resume(HumanAnswer("retry"))``
+continues it (the executor never calls anyone: batch runs answer through
+:func:`hecg.human.run_answered`). ``ex.override(edge_key)`` takes another outgoing edge of
+the node decided last (:attr:`Executor.last_decided`). Everything a run changes is one
+:class:`~hecg.executor_state.ExecutorState` (:attr:`Executor.memory`); a snapshot is the
+environment's snapshot and a copy of it.
 
 Each :meth:`Executor.step` executes the current node's action, measures the error
 ``e_i = delta(o_t, o_hat_i)``, classifies it with the error matrix, scores the outgoing
@@ -33,24 +40,18 @@ Observers (e.g. the session recorder) see every StepEvent and never steer.
 from __future__ import annotations
 
 import copy
-import math
 import time
-from collections import defaultdict
 from collections.abc import Callable
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import replace
 from typing import Any, Protocol
 
+from hecg.breakpoints import Until, as_flag, as_predicate
 from hecg.build import add_fallbacks, from_actions, make_node
 from hecg.emc import ErrorMatrix, ErrorReport
 from hecg.envs.base import (
-    BLOCKED,
-    FAULT,
     OK,
-    REFUSED,
-    TIMEOUT,
-    UNKNOWN_ACTION,
     Action,
-    Condition,
     Environment,
     Observation,
 )
@@ -60,18 +61,21 @@ from hecg.events import (
     FAILED,
     RUNNING,
     Escalation,
+    HashingObserver,
     HumanAnswer,
     LLMExchange,
     StepEvent,
 )
 from hecg.exceptions import ExecutorStateError
+from hecg.executor_state import ExecutorState, Snapshot, StateField
 from hecg.graph import CORR, FB, HUMAN, HUMAN_NODE, MAIN, OPT, REPLAN, REPLAN_NODE, PlanGraph
 from hecg.grounding import repair_action
+from hecg.human import AutoHuman
+from hecg.measure import PARSE_ERROR_STATUS, measure
 from hecg.policy import Context, TransitionPolicy
 from hecg.repair import repair_actions
 
 LEVEL_OF_KIND = {CORR: "L1", OPT: "L2"}
-PARSE_ERROR_STATUS = "parse_error"
 LOCAL_RULE_ACTIONS = {"reinit_sensors", "recalibrate"}
 
 
@@ -124,56 +128,6 @@ class ReplanRequest:
         return out
 
 
-def measure(obs: Observation, o_hat: list[Condition],
-            env: Environment) -> tuple[float, list[Condition] | None, bool]:
-    """The local error ``e_i = delta(o_t, o_hat_i)``.
-
-    Returns ``(e, unmet, sensors_ok)``: ``e`` is the fraction of expected post-conditions
-    that do not hold (0 when all hold); 1 when the action did not run (refused, timed out,
-    blocked, unknown) or when the sensors could not tell; infinity on a hardware fault. A
-    perception mismatch (the action reached another instance) adds 0.5. An environment with a
-    ``measure_error(obs, o_hat)`` method measures ``e`` itself for executed actions.
-    """
-    if obs.status == FAULT:
-        return math.inf, None, True
-    if obs.status == "parse_error":
-        return math.inf, None, True
-    if obs.status in (TIMEOUT, BLOCKED, UNKNOWN_ACTION) or obs.status not in (OK, REFUSED):
-        return 1.0, None, True
-    if obs.status == REFUSED and obs.sim_error != "additional_step":
-        return 1.0, None, True
-    if obs.diff is None:
-        return 1.0, None, False
-    measured = getattr(env, "measure_error", None)
-    if measured is not None and obs.status == OK:
-        return measured(obs, o_hat)  # an environment with continuous deviations (robots/)
-    held = [env.holds(c) for c in o_hat]
-    if any(h is None for h in held):
-        return 1.0, None, False
-    unmet = [c for c, h in zip(o_hat, held, strict=True) if not h]
-    e = len(unmet) / len(o_hat) if o_hat else 0.0
-    if obs.perceived is not None and tuple(obs.perceived) != obs.action.object_ids:
-        e = min(1.0, e + 0.5)
-    return e, unmet, True
-
-
-class AutoHuman:
-    """The automatic L4 handler of batch runs.
-
-    A hardware fault is fixed and the node retried; any other escalation is retried once
-    per node (the human clears the situation), then the node is skipped.
-    """
-
-    def __init__(self):
-        self.retried: set[str] = set()
-
-    def __call__(self, esc: Escalation) -> HumanAnswer:
-        if esc.report.type == "HardwareFault" or esc.node not in self.retried:
-            self.retried.add(esc.node)
-            return HumanAnswer("retry", by="auto")
-        return HumanAnswer("skip", by="auto")
-
-
 class Executor:
     """Runs a plan graph in an environment, one decision per :meth:`step`.
 
@@ -183,60 +137,67 @@ class Executor:
         (pass ``graph.copy()`` to keep the original).
     env : the environment.
     policy : the transition policy (its variant decides flat / fixed priority / softmax).
-    emc : the error matrix (default table if omitted).
+    emc : the error matrix (default: the one the policy's parameters name).
     retriever : experience retrieval, called at decision points only.
     planner : the replanner for L3 (without one, L3 escalates to a human).
     observers : see every StepEvent (the session recorder is one).
-    human : an automatic L4 handler; ``None`` leaves the executor AWAITING_HUMAN.
     max_node_attempts : failures at one node after which only fallback edges remain.
     max_replans : replans after which L3 turns into L4.
-    max_steps : decision budget (default: 6 per planned node + 20).
+    max_steps : decision budget (default: 6 per planned node + 20); a human's answer is
+        not a decision and does not count.
+    retrieve_k : subgraphs retrieved at a failure.
+
+    The budgets and ``retrieve_k`` default to those of the policy's parameters
+    (:class:`~hecg.params.PolicyParams`: 8, 3, 6 per planned node + 20, 3).
+
+    Attributes
+    ----------
+    memory : the :class:`~hecg.executor_state.ExecutorState`, everything a run changes;
+        ``graph``, ``state`` (its ``status``), ``current``, ``events``, ``executed``,
+        ``attempted``, ``failure_history``, ``rejected``, ``node_failures``,
+        ``edge_failures``, ``replans``, ``escalations``, ``reached_terminal``,
+        ``last_decided`` and ``stop_reason`` are its fields.
     """
+
+    graph = StateField()
+    state = StateField("status")
+    current = StateField()
+    events = StateField()
+    executed = StateField()
+    attempted = StateField()
+    failure_history = StateField()
+    rejected = StateField()
+    node_failures = StateField()
+    edge_failures = StateField()
+    replans = StateField()
+    escalations = StateField()
+    reached_terminal = StateField()
+    last_decided = StateField()
+    stop_reason = StateField()
 
     def __init__(self, graph: PlanGraph, env: Environment, policy: TransitionPolicy,
                  emc: ErrorMatrix | None = None, retriever: Retriever | None = None,
                  planner: Planner | None = None, observers: list[Observer] | None = None,
-                 human: Callable[[Escalation], HumanAnswer] | None = None,
-                 max_node_attempts: int = 8, max_replans: int = 3, max_steps: int | None = None,
-                 hash_states: bool = False, track_goals: bool = False, retrieve_k: int = 3):
-        self.graph = graph
+                 max_node_attempts: int | None = None, max_replans: int | None = None,
+                 max_steps: int | None = None, hash_states: bool = False,
+                 track_goals: bool = False, retrieve_k: int | None = None):
+        p = policy.params
         self.env = env
         self.policy = policy
-        self.emc = emc or ErrorMatrix.default()
+        self.emc = emc or ErrorMatrix.for_params(p)
         self.retriever = retriever
         self.planner = planner
         self.observers = list(observers or [])
-        self.human = human
-        self.max_node_attempts = max_node_attempts
-        self.max_replans = max_replans
-        n_plan = sum(1 for n in self.graph.nodes() if n.origin == "plan")
-        self.max_steps = max_steps or 6 * n_plan + 20
-        self.hash_states = hash_states or any(getattr(o, "wants_hashes", False)
+        self.max_node_attempts = max_node_attempts or p.max_node_attempts
+        self.max_replans = p.max_replans if max_replans is None else max_replans
+        n_plan = sum(1 for n in graph.nodes() if n.origin == "plan")
+        self.max_steps = max_steps or p.step_budget(n_plan)
+        self.hash_states = hash_states or any(isinstance(o, HashingObserver) and o.wants_hashes
                                               for o in self.observers)
         self.track_goals = track_goals
-        self.retrieve_k = retrieve_k
-        self.state = RUNNING if self.graph.root else DONE
-        self.current: str | None = self.graph.root
-        self.events: list[StepEvent] = []
-        self.executed: list[Action] = []        # actions the environment carried out
-        self.attempted: list[Action] = []       # every action sent to the environment
-        self.failure_history: list[dict[str, Any]] = []
-        self.rejected: set[str] = set()
-        self.node_failures: dict[str, int] = defaultdict(int)
-        self.edge_failures: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
-        self._via: dict[str, str] = {}          # node -> recovery edge last taken from it
-        self._pending_rule: dict[str, str] = {}
-        self._unobserved: dict[str, bool] = {}
-        self._repairs: dict[str, set] = {}
-        self._class_of: dict[int, str] | None = None
-        self._fallback_from: str | None = None
-        self._hint: str | None = None
-        self._escalation: Escalation | None = None
-        self._last_decided: str | None = None
-        self.replans = 0
-        self.escalations = 0
-        self.reached_terminal = False           # DONE by executing the terminal node
-        self._replan_seq = 0
+        self.retrieve_k = retrieve_k or p.retrieve_k
+        self.memory = ExecutorState(graph, current=graph.root,
+                                    status=RUNNING if graph.root else DONE)
 
     # -- public API -------------------------------------------------------------------------
     @property
@@ -251,7 +212,7 @@ class Executor:
             raise ExecutorStateError(f"the episode is over ({self.state})")
         t0 = time.perf_counter()
         node = self.graph.node(self.current)
-        if len(self.events) >= self.max_steps:
+        if self.memory.decisions >= self.max_steps:
             ev = StepEvent(len(self.events), "budget", node.id, note="step budget spent")
             self.state = FAILED
         elif node.kind == REPLAN:
@@ -262,18 +223,61 @@ class Executor:
             ev = self._action_step(node)
         return self._emit(ev, t0)
 
-    def run(self, max_steps: int | None = None) -> list[StepEvent]:
-        """Step until done, an escalation without an automatic handler, or ``max_steps``."""
-        out = []
-        while not self.done and self.state != AWAITING_HUMAN:
-            if max_steps is not None and len(out) >= max_steps:
-                break
-            out.append(self.step())
-        return out
+    def run(self, until: Until | None = None, stop: Any = None,
+            max_steps: int | None = None, on_step: Callable[[StepEvent], None] | None = None,
+            lock: AbstractContextManager | None = None) -> list[StepEvent]:
+        """Step until the episode ends, an escalation waits, a breakpoint, or ``stop``.
+
+        Parameters
+        ----------
+        until : breakpoints: node ids (stop once the next node is one of them) or a
+            predicate ``until(event, executor)`` of the step just taken, true (or the
+            reason, a string) to stop after it (:class:`hecg.breakpoints.Breakpoints`).
+        stop : a pause flag, checked before every step: a ``threading.Event`` (stop once it
+            is set) or a function returning true to stop.
+        max_steps : at most this many steps in this call.
+        on_step : called with each step's event, outside ``lock``, unless that step ended
+            the run (a breakpoint hit, the episode over: the caller shows that one).
+        lock : held around each step and the checks before it, released between steps
+            (a front end's other calls into the environment run there).
+
+        Returns
+        -------
+        The events of the steps taken; :attr:`stop_reason` says why it stopped.
+        """
+        hit = as_predicate(until)
+        paused = as_flag(stop)
+        out: list[StepEvent] = []
+        while True:
+            with lock if lock is not None else nullcontext():
+                reason = self._why_not_step(paused)
+                if reason is None and max_steps is not None and len(out) >= max_steps:
+                    reason = f"stopped after {len(out)} steps"
+                if reason is None:
+                    ev = self.step()
+                    out.append(ev)
+                    why = hit(ev, self)
+                    if why or self.done:
+                        reason = why if isinstance(why, str) else (
+                            f"breakpoint at {ev.node}" if why else f"episode over: {self.state}")
+            if reason is not None:
+                self.stop_reason = reason
+                return out
+            if on_step is not None:
+                on_step(ev)
+
+    def _why_not_step(self, paused: Callable[[], bool]) -> str | None:
+        if self.done:
+            return f"episode over: {self.state}"
+        if self.state == AWAITING_HUMAN:
+            return "L4 escalation: waiting for an answer"
+        if paused():
+            return "paused"
+        return None
 
     def resume(self, answer: HumanAnswer) -> StepEvent:
-        """Answer the pending L4 escalation."""
-        if self.state != AWAITING_HUMAN or self._escalation is None:
+        """Answer the pending L4 escalation (the next event is its ``human`` record)."""
+        if self.state != AWAITING_HUMAN or self.memory.escalation is None:
             raise ExecutorStateError("no escalation is waiting for an answer")
         t0 = time.perf_counter()
         ev = self._apply_answer(answer)
@@ -283,7 +287,7 @@ class Executor:
         """Take another outgoing edge of the node decided last (recorded as an override)."""
         if self.done:
             raise ExecutorStateError(f"the episode is over ({self.state})")
-        src = self._last_decided
+        src = self.last_decided
         if src is None:
             raise ExecutorStateError("nothing decided yet: step first")
         keys = {e.key: e for e in self.graph.out_edges(src)}
@@ -292,7 +296,7 @@ class Executor:
                                      f"choose from {', '.join(keys)}")
         t0 = time.perf_counter()
         if self.state == AWAITING_HUMAN:
-            self._escalation = None
+            self.memory.escalation = None
         self.state = RUNNING
         edge = keys[edge_key]
         ev = StepEvent(len(self.events), "override", src, chosen=edge_key, chosen_by="human",
@@ -301,29 +305,27 @@ class Executor:
         return self._emit(ev, t0)
 
     def pending_escalation(self) -> Escalation | None:
-        return self._escalation if self.state == AWAITING_HUMAN else None
+        """The escalation waiting for :meth:`resume`, if one is."""
+        return self.memory.escalation if self.state == AWAITING_HUMAN else None
 
     def goal_report(self):
         return self.env.goal_report(self.executed)
 
-    def snapshot(self) -> dict[str, Any]:
-        """The executor's and the environment's state, to come back to with :meth:`restore`."""
-        keep = {k: v for k, v in self.__dict__.items()
-                if k not in ("env", "policy", "emc", "retriever", "planner", "observers",
-                             "human", "events")}
-        return {"env": self.env.snapshot(), "executor": copy.deepcopy(keep),
-                "n_events": len(self.events), "human": copy.deepcopy(self.human)}
+    def snapshot(self) -> Snapshot:
+        """The environment's snapshot and a copy of the executor's state, to come back to
+        with :meth:`restore`."""
+        return Snapshot(self.env.snapshot(), copy.deepcopy(self.memory))
 
-    def restore(self, snap: dict[str, Any]) -> None:
-        self.env.restore(snap["env"])
-        self.__dict__.update(copy.deepcopy(snap["executor"]))
-        self.events = self.events[: snap["n_events"]]
-        self.human = copy.deepcopy(snap["human"])
+    def restore(self, snap: Snapshot) -> None:
+        """Go back to a :meth:`snapshot` (it stays usable: it is copied again)."""
+        self.env.restore(snap.env)
+        self.memory = copy.deepcopy(snap.state)
 
     # -- steps ------------------------------------------------------------------------------
     def _action_step(self, node) -> StepEvent:
         action = node.action
-        rule = self._pending_rule.pop(node.id, None)
+        m = self.memory
+        rule = m.pending_rule.pop(node.id, None)
         if rule in LOCAL_RULE_ACTIONS:
             self.env.reinit_sensors()
         elif rule == "repair_name":
@@ -332,7 +334,7 @@ class Executor:
                 node = replace(node, action=repaired, o_hat=self.env.expected_outcome(repaired))
                 self.graph.replace_node(node)
                 action = repaired
-        unobserved = self._unobserved.pop(node.id, False)
+        unobserved = m.unobserved.pop(node.id, False)
         if node.parse_error is not None:
             obs = Observation(action, status=PARSE_ERROR_STATUS, message=node.parse_error,
                               diff=None)
@@ -349,11 +351,11 @@ class Executor:
         failed = e > eps
         report = self.emc.classify(obs, e, unmet, self.node_failures[node.id], sensors_ok)
         if failed and not sensors_ok and obs.status == OK:
-            self._unobserved[node.id] = True
+            m.unobserved[node.id] = True
         if failed:
-            self._last_report = report
+            m.last_report = report
             self.node_failures[node.id] += 1
-            via = self._via.get(node.id)
+            via = m.via.get(node.id)
             if via:
                 self.edge_failures[node.id][via] += 1
             self.failure_history.append({
@@ -371,7 +373,7 @@ class Executor:
             self.reached_terminal = True
             self.state = DONE
             ev.note = "terminal node reached"
-            self._last_decided = node.id
+            self.last_decided = node.id
             return ev
         if failed and self.retriever is not None:
             ev.retrieved = self.retriever.retrieve(self._retrieval_context(node, report),
@@ -383,7 +385,7 @@ class Executor:
         force_fb = failed and self.node_failures[node.id] >= self.max_node_attempts
         decision = self.policy.decide(ctx, edges, force_fallback=force_fb)
         ev.scores = decision.scores
-        self._last_decided = node.id
+        self.last_decided = node.id
         if decision.chosen is None:
             self.state = FAILED
             ev.note = "no admissible edge: " + ("stopped at the first failure"
@@ -399,14 +401,15 @@ class Executor:
         return ev
 
     def _replan_step(self) -> StepEvent:
-        failed = self._fallback_from
+        m = self.memory
+        failed = m.fallback_from
         ev = StepEvent(len(self.events), "replan", REPLAN_NODE, correction="L3", handler="replan")
         if self.planner is None or self.replans >= self.max_replans or failed is None:
             ev.note = ("no replanner" if self.planner is None else
                        f"replan budget ({self.max_replans}) spent")
             self.current = HUMAN_NODE
             return ev
-        request = ReplanRequest(self, failed, self._hint)
+        request = ReplanRequest(self, failed, m.hint)
         actions, calls = self.planner.replan(request)
         ev.llm_calls = list(calls)
         repeated = [a.script() for a in actions if a.script() in self.rejected]
@@ -416,20 +419,22 @@ class Executor:
             self.current = HUMAN_NODE
             return ev
         self.replans += 1
-        self._replan_seq += 1     # node prefixes never repeat, even after a human's replan
-        prefix = f"r{self._replan_seq}."
+        m.replan_seq += 1     # node prefixes never repeat, even after a human's replan
+        prefix = f"r{m.replan_seq}."
         from_actions(actions, self.env, prefix=prefix, origin="replan", graph=self.graph,
                      eps=self.graph.node(failed).eps, eps_max=self.graph.node(failed).eps_max)
         ev.new_nodes = [f"{prefix}{i}" for i in range(len(actions))]
         ev.new_plan = [a.script() for a in actions]
         ev.next_node = self.current = ev.new_nodes[0]
         ev.note = f"replanned {len(actions)} actions after failures at {failed}"
-        self._hint = None
+        m.hint = None
         return ev
 
     def _escalate_step(self) -> StepEvent:
-        failed = self._fallback_from
-        last = self._last_report or ErrorReport()
+        """L4: the executor waits for :meth:`resume` (it never asks anyone itself)."""
+        m = self.memory
+        failed = m.fallback_from
+        last = m.last_report or ErrorReport()
         n = self.graph.node(failed) if failed else None
         esc = Escalation(failed or "", n.action.script() if n and n.action else None, last,
                          reason=self._escalation_reason(last, failed),
@@ -437,21 +442,17 @@ class Executor:
         self.escalations += 1
         ev = StepEvent(len(self.events), "escalate", HUMAN_NODE, correction="L4",
                        handler="human", escalation=esc)
-        self._escalation = esc
+        m.escalation = esc
         self.state = AWAITING_HUMAN
-        if self.human is not None:
-            answer = self.human(esc)
-            sub = self._apply_answer(answer)
-            ev.answer, ev.next_node, ev.note = answer, sub.next_node, sub.note
-            ev.chosen_by = answer.by
         return ev
 
     def _apply_answer(self, answer: HumanAnswer) -> StepEvent:
-        esc = self._escalation
+        m = self.memory
+        esc = m.escalation
         failed = esc.node if esc else None
         ev = StepEvent(len(self.events), "human", HUMAN_NODE, answer=answer,
                        chosen_by=answer.by, correction="L4", handler=answer.kind)
-        self._escalation = None
+        m.escalation = None
         self.state = RUNNING
         if answer.kind == "abort" or not failed:
             self.state = FAILED
@@ -460,7 +461,7 @@ class Executor:
             self.env.human_reset()
             self.node_failures[failed] = 0
             self.edge_failures[failed].clear()
-            self._via.pop(failed, None)
+            m.via.pop(failed, None)
             self.current = failed
         elif answer.kind == "skip":
             node = self.graph.node(failed)
@@ -478,38 +479,38 @@ class Executor:
                 raise ExecutorStateError(f"{answer.edge!r} is not an outgoing edge of {failed!r}")
             self._take(failed, edges[answer.edge], None)
         elif answer.kind == "replan":
-            self._hint = answer.hint
+            m.hint = answer.hint
             self.replans = min(self.replans, self.max_replans - 1)
-            self._fallback_from = failed
+            m.fallback_from = failed
             self.current = REPLAN_NODE
         ev.next_node = self.current if self.state == RUNNING else None
         return ev
 
     # -- helpers ----------------------------------------------------------------------------
-    _last_report: ErrorReport | None = None
-
     def _take(self, src: str, edge, report: ErrorReport | None) -> None:
-        self._last_report = report or self._last_report
+        m = self.memory
+        m.last_report = report or m.last_report
         if edge.kind == MAIN:
-            self._via.pop(src, None)
+            m.via.pop(src, None)
         elif edge.kind in (CORR, OPT):
-            self._via[src] = edge.key
+            m.via[src] = edge.key
             if edge.target == src and report is not None:
-                self._pending_rule[src] = report.handler
+                m.pending_rule[src] = report.handler
             if edge.substitute:
                 self._substitute(edge.target, dict(edge.substitute))
         elif edge.kind == FB:
-            self._via[src] = edge.key
-            self._fallback_from = src
+            m.via[src] = edge.key
+            m.fallback_from = src
         self.current = edge.target
 
     def _add_repair(self, node, missing: list[str]) -> list[str]:
         """Insert the steps that establish ``missing`` preconditions in front of ``node``."""
-        if self._class_of is None:
-            self._class_of = {o.id: o.class_name for o in self.env.objects()}
-        actions = repair_actions(missing, self._class_of.get)
+        m = self.memory
+        if m.class_of is None:
+            m.class_of = {o.id: o.class_name for o in self.env.objects()}
+        actions = repair_actions(missing, m.class_of.get)
         key = tuple(a.script() for a in actions)
-        done = self._repairs.setdefault(node.id, set())
+        done = m.repairs.setdefault(node.id, set())
         if not actions or key in done:
             return []
         done.add(key)
@@ -573,6 +574,8 @@ class Executor:
         if ev.next_node is None and self.state == RUNNING:
             ev.next_node = self.current
         ev.state = self.state
+        if ev.kind != "human":
+            self.memory.decisions += 1      # a human's answer is not a decision
         if self.hash_states:
             ev.state_hash = self.env.state_hash()
         if self.track_goals:
@@ -584,5 +587,5 @@ class Executor:
         return ev
 
 
-__all__ = ["Executor", "AutoHuman", "ReplanRequest", "measure", "HumanAnswer", "StepEvent",
-           "RUNNING", "AWAITING_HUMAN", "DONE", "FAILED", "HUMAN", "REPLAN"]
+__all__ = ["Executor", "AutoHuman", "ReplanRequest", "measure", "HumanAnswer",
+           "StepEvent", "RUNNING", "AWAITING_HUMAN", "DONE", "FAILED", "HUMAN", "REPLAN"]

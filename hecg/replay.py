@@ -2,7 +2,12 @@
 
 Replay rebuilds the environment and the plan graph from the session header, and drives the
 executor with what the log recorded: replanned actions (so no planner or LLM is needed),
-human answers and overrides. After every step the world-state hash must match the log.
+human answers (through :meth:`~hecg.executor.Executor.resume`, as a live run gives them)
+and overrides. After every step the world-state hash must match the log.
+
+Session version 1 also held a batch run's L4 answer inside its ``escalate`` record, and
+counted every ``human`` record against the step budget; both are read as they were written
+(:func:`fold_answer`, :func:`answers_in_budget`).
 """
 
 from __future__ import annotations
@@ -13,6 +18,12 @@ from pathlib import Path
 from typing import Any
 
 from hecg.envs.base import Action
+from hecg.episodes import (
+    EpisodeConfig,
+    SessionRecorder,
+    make_env,
+    make_policy,
+)
 from hecg.events import HumanAnswer, StepEvent
 from hecg.exceptions import (
     HECGError,
@@ -24,19 +35,13 @@ from hecg.exceptions import (
 from hecg.executor import Executor
 from hecg.graph import PlanGraph, validate
 from hecg.records import check, short
-from hecg.runner import (
-    EpisodeConfig,
-    SessionRecorder,
-    make_env,
-    make_policy,
-)
 from hecg.session import (
     Session,
     append_only_copy,
     new_session_path,
     read_session,
-    step_event,
 )
+from hecg.step_records import step_event
 
 #: the fields of a session header's ``config`` (an ``EpisodeConfig``) and their kinds
 CONFIG_FIELDS = {
@@ -48,6 +53,9 @@ CONFIG_FIELDS = {
 
 #: the longest action line a replan step may hold (a recorded action is a few dozen bytes)
 MAX_ACTION_LINE = 2000
+#: header key of a fork of a version-1 session: how many of its first steps (copied from
+#: the parent) were written when a ``human`` record counted against the step budget
+ANSWERS_IN_BUDGET = "answers_in_budget"
 
 
 class RecordedPlanner:
@@ -99,44 +107,34 @@ def _failed(ev: dict[str, Any]) -> bool:
     return e > eps
 
 
-class RecordedHuman:
-    """Answers escalations with the answers a session recorded, in order."""
-
-    def __init__(self, steps: list[dict[str, Any]]):
-        self.answers = [HumanAnswer.from_json(s["event"]["answer"]) for s in steps
-                        if s["event"].get("kind") == "escalate" and s["event"].get("answer")]
-        self.i = 0
-
-    def __call__(self, esc):
-        if self.i >= len(self.answers):
-            raise SessionError("replay needs a human answer the log does not hold")
-        a = self.answers[self.i]
-        self.i += 1
-        return a
-
-
 @dataclass
-class Replayer:
-    """Re-executes a session step by step."""
+class SessionReplayer:
+    """Re-executes a session step by step (an executor driven by its log).
+
+    Examples
+    --------
+    >>> r = SessionReplayer.open("sessions/examples/27_2-full-s3-faults0.3.jsonl")
+    >>> [ev.kind for ev in r.events(upto=2)], r.executor.current
+    (['action', 'action'], 'n2')
+    """
 
     session: Session
     executor: Executor
 
+    def __post_init__(self):
+        self._answers_in_budget = answers_in_budget(self.session)
+
     @classmethod
-    def open(cls, path: str | Path, observers: list | None = None) -> Replayer:
+    def open(cls, path: str | Path, observers: list | None = None) -> SessionReplayer:
         s = read_session(path)
         return cls.from_session(s, observers)
 
     @classmethod
-    def from_session(cls, s: Session, observers: list | None = None) -> Replayer:
+    def from_session(cls, s: Session, observers: list | None = None) -> SessionReplayer:
         cfg = session_config(s)
         graph = session_graph(s)
         for n in range(len(s.steps)):
             step_event(s, n, required=("index", "kind", "node"))
-        try:
-            human = RecordedHuman(s.steps)
-        except (KeyError, TypeError, HECGError) as exc:
-            raise SessionCorruptError(f"{s.path}: unreadable escalation answer ({exc})") from None
         try:
             env = make_env(cfg)
         except (ValueError, TypeError, OverflowError) as exc:   # values no run would have
@@ -147,7 +145,7 @@ class Replayer:
 
         ex = Executor(graph, env, make_policy(cfg, RecordedPhi(s.steps)),
                       planner=RecordedPlanner(s.steps),
-                      human=human, observers=observers, hash_states=True, retriever=retriever)
+                      observers=observers, hash_states=True, retriever=retriever)
         return cls(s, ex)
 
     def events(self, check: bool = True, upto: int | None = None) -> Iterator[StepEvent]:
@@ -161,24 +159,22 @@ class Replayer:
         logged = rec["event"]
         kind = logged.get("kind")
         ex = self.executor
-        if kind in ("human", "override"):
-            try:
-                answer = HumanAnswer.from_json(logged["answer"]) if kind == "human" else None
-                chosen = str(logged["chosen"]) if kind == "override" else None
-            except (KeyError, TypeError, HECGError) as exc:
-                raise SessionCorruptError(f"{self.session.path}: step {rec.get('index')}: "
-                                          f"unreadable {kind} record ({exc})") from None
+        answer = chosen = None
+        try:
+            if kind == "human" or (kind == "escalate" and logged.get("answer")):
+                answer = HumanAnswer.from_json(logged["answer"])
+            chosen = str(logged["chosen"]) if kind == "override" else None
+        except (KeyError, TypeError, HECGError) as exc:
+            raise SessionCorruptError(f"{self.session.path}: step {rec.get('index')}: "
+                                      f"unreadable {kind} record ({exc})") from None
         if kind == "human":
             ev = ex.resume(answer)
+            if ev.index < self._answers_in_budget:     # written under version 1's budget
+                ex.memory.decisions += 1
         elif kind == "override":
             ev = ex.override(chosen)
-        elif kind == "escalate" and not logged.get("answer"):
-            # answered later by a `human` step (Executor.resume), not by a handler: wait
-            human, ex.human = ex.human, None
-            try:
-                ev = ex.step()
-            finally:
-                ex.human = human
+        elif answer is not None:            # version 1: the answer inside the escalate record
+            ev = fold_answer(ex, ex.step(), answer)
         else:
             ev = ex.step()
         idx = rec.get("index", ev.index)
@@ -191,8 +187,40 @@ class Replayer:
         return ev
 
 
+#: the old name of :class:`SessionReplayer` (kept while callers move to the new one)
+Replayer = SessionReplayer
+
+
+def answers_in_budget(s: Session) -> int:
+    """How many of the first steps of ``s`` were written when a ``human`` record counted
+    against the executor's step budget: every step of a version-1 session, the steps a fork
+    copied from one (its header's :data:`ANSWERS_IN_BUDGET`), else none."""
+    if s.header.get("version") == 1:
+        return len(s.steps)
+    n = s.header.get(ANSWERS_IN_BUDGET, 0)
+    return n if isinstance(n, int) and not isinstance(n, bool) and n > 0 else 0
+
+
+def fold_answer(ex: Executor, escalate: StepEvent, answer: HumanAnswer) -> StepEvent:
+    """Answer ``escalate`` and fold the answer into it, as session version 1 logged a batch
+    run's L4 (one ``escalate`` record holding the answer, no ``human`` record).
+
+    The executor resumes as it always does; its ``human`` event becomes part of the
+    ``escalate`` one (its answer, next node, note, state and state hash after the answer).
+    """
+    sub = ex.resume(answer)
+    ex.events.pop()                     # the answer is part of the escalate record
+    escalate.answer, escalate.chosen_by = answer, answer.by
+    escalate.next_node, escalate.note, escalate.state = sub.next_node, sub.note, sub.state
+    escalate.state_hash, escalate.goal = sub.state_hash, sub.goal
+    escalate.wall_s += sub.wall_s
+    return escalate
+
+
 def session_config(s: Session) -> EpisodeConfig:
-    """The episode configuration of a session's header, its fields checked.
+    """The episode configuration of a session's header, its fields checked; its policy
+    parameters are the header's ``policy`` (a session without one, version 1 or older,
+    replays with the defaults and its configured temperature).
 
     Raises
     ------
@@ -223,6 +251,12 @@ def session_config(s: Session) -> EpisodeConfig:
     for kind, rate in d.get("faults", {}).items():
         if kind not in FAULT_KINDS or not 0.0 <= rate <= 1.0:
             raise bad("faults", "holds an unknown fault kind or a rate outside [0, 1]")
+    d = {k: v for k, v in d.items() if k != "policy"}
+    if s.header.get("policy") is not None:
+        from hecg.params import PolicyParams
+
+        d["policy"] = PolicyParams.from_json(s.header["policy"], where=f"{where}: policy",
+                                             error=SessionCorruptError)
     return EpisodeConfig.from_json(d)
 
 
@@ -252,7 +286,7 @@ def session_graph(s: Session) -> PlanGraph:
 
 def step_events(s: Session) -> list[StepEvent]:
     """The logged events of a session, every step record checked (see
-    :func:`hecg.session.step_event`).
+    :func:`hecg.step_records.step_event`).
 
     Raises
     ------
@@ -272,7 +306,7 @@ def step_events(s: Session) -> list[StepEvent]:
 
 def check_session(path: str | Path) -> int:
     """Replay a session verifying every state hash; return the number of steps checked."""
-    r = Replayer.open(path)
+    r = SessionReplayer.open(path)
     n = 0
     for _ in r.events(check=True):
         n += 1
@@ -283,19 +317,20 @@ def fork(path: str | Path, step: int, session_dir: str | Path | None = None) -> 
     """Replay a session to ``step`` and continue live as a new session linked to its parent.
 
     Returns the executor (at step ``step``, recording into the new session) and the new
-    session's writer.
+    session's writer. Its escalations wait for :meth:`~hecg.executor.Executor.resume`
+    (:func:`hecg.human.run_answered` answers them in a batch run).
     """
     src = read_session(path)
-    r = Replayer.from_session(src)
+    r = SessionReplayer.from_session(src)
     for _ in r.events(check=True, upto=step):
         pass
     cfg = EpisodeConfig.from_json(src.header["config"])
     dst = new_session_path(session_dir or Path(path).parent, cfg.task_id, cfg.variant, cfg.seed)
-    writer = append_only_copy(src, dst, step, {"parent": {"session_id": src.session_id,
-                                                          "path": str(path), "step": step}})
+    extra: dict[str, Any] = {"parent": {"session_id": src.session_id, "path": str(path),
+                                        "step": step}}
+    if min(step, answers_in_budget(src)) > 0:
+        extra[ANSWERS_IN_BUDGET] = min(step, answers_in_budget(src))
+    writer = append_only_copy(src, dst, step, extra)
     ex = r.executor
     ex.observers.append(SessionRecorder(writer))
-    from hecg.executor import AutoHuman
-
-    ex.human = AutoHuman()
     return ex, writer

@@ -1,18 +1,31 @@
+import dataclasses
+import threading
+
 import pytest
 
+from hecg.breakpoints import Breakpoints
+from hecg.episodes import (
+    EpisodeConfig,
+    build_plan,
+    make_env,
+    make_policy,
+    run_episode,
+    start_episode,
+)
 from hecg.events import AWAITING_HUMAN, DONE, FAILED, RUNNING, HumanAnswer
 from hecg.exceptions import ExecutorStateError
 from hecg.executor import Executor
-from hecg.runner import EpisodeConfig, build_plan, make_env, make_policy, run_episode, start_episode
+from hecg.executor_state import ExecutorState, Snapshot
+from hecg.human import AutoHuman, run_answered
 
 TASK = "27_2"
 
 
-def _executor(variant="full", seed=1, human=None, **faults):
+def _executor(variant="full", seed=1, **faults):
     cfg = EpisodeConfig(TASK, variant, seed, faults=faults)
     env = make_env(cfg)
     graph, planner = build_plan(cfg, env)
-    return Executor(graph, env, make_policy(cfg), planner=planner, human=human)
+    return Executor(graph, env, make_policy(cfg), planner=planner)
 
 
 def test_clean_run_walks_the_main_path_and_reaches_the_goal():
@@ -105,15 +118,155 @@ def test_snapshot_restore_continues_identically():
     snap = ex.snapshot()
     first = [(ev.node, ev.e, ev.chosen) for ev in ex.run()]
     ex.restore(snap)
+    assert len(ex.events) == 4
     second = [(ev.node, ev.e, ev.chosen) for ev in ex.run()]
     assert first == second
+    ex.restore(snap)                     # a snapshot can be restored more than once
+    assert [(ev.node, ev.e, ev.chosen) for ev in ex.run()] == first
+
+
+# -- the declared state ---------------------------------------------------------------------
+def test_everything_a_run_changes_is_one_executor_state():
+    ex = _executor(timeout=0.5)
+    config = dict(vars(ex))
+    ex.run()
+    # only the state object changed: every other attribute is configuration
+    assert {k: v for k, v in vars(ex).items() if k != "memory"} == \
+        {k: v for k, v in config.items() if k != "memory"}
+    assert isinstance(ex.memory, ExecutorState)
+    m = ex.memory
+    assert (ex.state, ex.current, ex.events, ex.graph) == (m.status, m.current, m.events, m.graph)
+    assert ex.node_failures is m.node_failures and ex.failure_history is m.failure_history
+    assert m.decisions == len(ex.events)           # no human answered: every step counts
+    assert not hasattr(Executor, "_last_report")   # no state outside the dataclass
+    assert all(f.name in ExecutorState.__doc__ for f in dataclasses.fields(ExecutorState))
+
+
+def test_snapshot_is_the_env_snapshot_and_a_copy_of_the_state():
+    ex = _executor(timeout=0.5)
+    for _ in range(5):
+        ex.step()
+    snap = ex.snapshot()
+    assert isinstance(snap, Snapshot) and isinstance(snap.state, ExecutorState)
+    assert snap.state is not ex.memory and snap.state.events is not ex.events
+    assert snap.state.graph is not ex.graph and snap.state.current == ex.current
+    assert [e.to_json() for e in snap.state.events] == [e.to_json() for e in ex.events]
+    assert snap.env == ex.env.snapshot()
+    ex.step()
+    assert len(snap.state.events) == 5 and len(ex.events) == 6     # the copy did not move
+
+
+def test_last_decided_is_the_node_scored_last():
+    ex = _executor()
+    assert ex.last_decided is None
+    ex.step()
+    assert ex.last_decided == "n0"
+    ex.override("n0>n0:corr/retry")
+    assert ex.last_decided == "n0"
+    ex.step()
+    assert ex.last_decided == "n0" and ex.current == "n1"
+
+
+# -- one path for human answers ---------------------------------------------------------------
+def test_the_executor_asks_no_one():
+    assert "human" not in Executor.__init__.__code__.co_varnames
+    ex = _executor(hardware_fault=0.3)
+    ex.run()
+    assert ex.state == AWAITING_HUMAN and ex.events[-1].kind == "escalate"
+    assert ex.events[-1].answer is None and ex.stop_reason.startswith("L4 escalation")
+
+
+def test_a_batch_run_answers_through_resume_and_logs_escalate_then_human(tmp_path):
+    from hecg.session import read_session
+
+    res = run_episode(EpisodeConfig(TASK, seed=1, hardware_rate=0.15), session_dir=tmp_path)
+    assert res.escalations >= 1 and res.goal["success"]
+    events = [r["event"] for r in read_session(res.session).steps]
+    kinds = [e["kind"] for e in events]
+    assert kinds.count("escalate") == kinds.count("human") == res.escalations
+    for i, k in enumerate(kinds):
+        if k == "escalate":
+            assert events[i]["answer"] is None and events[i]["state"] == AWAITING_HUMAN
+            human = events[i + 1]
+            assert human["kind"] == "human" and human["answer"]["by"] == "auto"
+            assert human["chosen_by"] == "auto" and human["state"] == RUNNING
+    # an answer is not a step: the steps counted are those without the human records
+    assert res.steps == len(events) - res.escalations
+
+
+def test_run_answered_without_a_human_stops_at_the_escalation():
+    ex = _executor(hardware_fault=0.3)
+    kinds = [ev.kind for ev in run_answered(ex, None)]
+    assert kinds[-1] == "escalate" and ex.state == AWAITING_HUMAN
+    kinds = [ev.kind for ev in run_answered(ex, AutoHuman())]
+    assert kinds[0] == "human" and ex.done
+
+
+def test_human_answers_do_not_spend_the_step_budget():
+    ex = _executor(hardware_fault=1.0)
+    ex.max_steps = 12
+    list(run_answered(ex, lambda esc: HumanAnswer("retry", by="auto")))
+    assert ex.state == FAILED and ex.events[-1].kind == "budget"
+    humans = sum(ev.kind == "human" for ev in ex.events)
+    assert humans > 0 and len(ex.events) == 12 + humans + 1
+
+
+# -- run(until, stop) -------------------------------------------------------------------------
+def test_run_stops_at_a_node_breakpoint_and_goes_on_past_it():
+    ex = _executor()
+    out = ex.run(until={"n3"})
+    assert ex.current == "n3" and [ev.node for ev in out] == ["n0", "n1", "n2"]
+    assert ex.stop_reason == "breakpoint: node n3 reached"
+    out = ex.run(until={"n3", "n5"})          # n3 is where it is: the run goes on
+    assert [ev.node for ev in out] == ["n3", "n4"] and ex.current == "n5"
+
+
+def test_run_stops_on_a_predicate_and_on_breakpoints_of_a_level():
+    ex = _executor(timeout=0.5)
+    out = ex.run(until=lambda ev, _ex: ev.failed)
+    assert out[-1].failed and not any(ev.failed for ev in out[:-1])
+    assert ex.stop_reason == f"breakpoint at {out[-1].node}"
+    bp = Breakpoints()
+    bp.toggle("level L1")
+    ex.run(until=bp)
+    assert ex.events[-1].correction == "L1" and ex.stop_reason.startswith("breakpoint: level L1")
+
+
+def test_run_stops_on_the_pause_flag():
+    ex = _executor()
+    pause = threading.Event()
+    seen = []
+
+    def on_step(ev):
+        seen.append(ev.index)
+        if len(seen) == 2:
+            pause.set()
+
+    out = ex.run(stop=pause, on_step=on_step)
+    assert len(out) == 2 and seen == [0, 1] and ex.stop_reason == "paused"
+    assert ex.run(stop=pause) == [] and ex.stop_reason == "paused"   # set: no step at all
+    out = ex.run(stop=lambda: len(ex.events) >= 4)                    # a function works too
+    assert len(ex.events) == 4 and len(out) == 2 and ex.state == RUNNING
+    out = ex.run(max_steps=1)
+    assert len(out) == 1 and ex.stop_reason == "stopped after 1 steps"
+
+
+def test_run_holds_the_lock_for_each_step_and_releases_it_between():
+    ex = _executor()
+    lock = threading.Lock()
+    held = []
+    ex.run(lock=lock, on_step=lambda ev: held.append(lock.locked()), max_steps=3)
+    assert held == [False, False, False]  # on_step runs outside the lock
+    assert not lock.locked() and ex.stop_reason == "stopped after 3 steps"
+    ex.run(lock=lock)
+    assert ex.state == DONE and ex.stop_reason == "episode over: DONE"
 
 
 def test_session_records_every_step(tmp_path):
     from hecg.session import read_session
 
     ep = start_episode(EpisodeConfig(TASK, "full", 2, 0.3), session_dir=tmp_path)
-    ep.executor.run()
+    ep.run()
     res = ep.close()
     s = read_session(res.session)
     assert len(s.steps) == len(ep.executor.events) and s.complete

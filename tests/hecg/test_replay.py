@@ -15,7 +15,8 @@ from pathlib import Path
 import pytest
 
 from hecg.exceptions import ConfigError, ReplayMismatchError, SessionCorruptError, SessionError
-from hecg.replay import Replayer, check_session, fork
+from hecg.human import AutoHuman, run_answered
+from hecg.replay import SessionReplayer, check_session, fork
 from hecg.session import read_session
 from tests.hecg.cli_helpers import hecg, one_error_line
 
@@ -185,10 +186,12 @@ def test_damaged_session(tmp_path, session_copy, damage, check):
 
 
 @pytest.mark.parametrize("answer", [{"kind": "dance"}, "retry", ["retry"]])
-def test_escalation_with_unreadable_answer(tmp_path, session_copy, answer):
+@pytest.mark.parametrize("where", ["human", "escalate"])
+def test_escalation_with_unreadable_answer(tmp_path, session_copy, answer, where):
+    """The answer of a ``human`` record, or one inside an ``escalate`` record (version 1)."""
     path = session_copy("hardware-s1")
     lines = _lines(path)
-    k = next(r["index"] for r in read_session(path).steps if r["event"]["kind"] == "escalate")
+    k = next(r["index"] for r in read_session(path).steps if r["event"]["kind"] == where)
     rec = json.loads(lines[k + 1])
     rec["event"]["answer"] = answer
     lines[k + 1] = json.dumps(rec).encode()
@@ -253,7 +256,7 @@ def test_check_session_and_replayer(recorded, name):
     s = read_session(path)
     assert check_session(path) == len(s.steps)
 
-    r = Replayer.open(path)
+    r = SessionReplayer.open(path)
     events = list(r.events(check=True))
     assert [ev.index for ev in events] == [rec["index"] for rec in s.steps]
     assert [ev.state_hash for ev in events] == [rec["state_hash"] for rec in s.steps]
@@ -262,7 +265,7 @@ def test_check_session_and_replayer(recorded, name):
     assert r.executor.state == s.footer["status"]
 
     k = len(s.steps) // 3
-    r2 = Replayer.from_session(s)
+    r2 = SessionReplayer.from_session(s)
     part = list(r2.events(check=True, upto=k))
     assert len(part) == k and not r2.executor.done
     assert [ev.state_hash for ev in part] == [ev.state_hash for ev in events[:k]]
@@ -277,9 +280,9 @@ def test_replayer_unchecked_does_not_raise_on_tampered_hash(session_copy):
     lines[3] = json.dumps(rec).encode()
     _write_lines(path, lines)
     n = len(read_session(path).steps)
-    assert len(list(Replayer.open(path).events(check=False))) == n
+    assert len(list(SessionReplayer.open(path).events(check=False))) == n
     with pytest.raises(ReplayMismatchError) as info:
-        list(Replayer.open(path).events(check=True))
+        list(SessionReplayer.open(path).events(check=True))
     assert info.value.step == 2
 
 
@@ -295,8 +298,7 @@ def _run_fork(path: Path, k: int, folder: Path) -> Path:
     ex, writer = fork(path, k, folder)
     assert writer.steps_written == k
     assert len(ex.events) == k
-    while not ex.done:
-        ex.step()
+    list(run_answered(ex, AutoHuman()))      # escalations wait for resume: answer them
     writer.close({"status": ex.state})
     return writer.path
 
@@ -376,14 +378,14 @@ def test_replay_serves_the_logged_retrievals(tmp_path):
     for seed in (2, 3):
         ep = start_episode(EpisodeConfig("27_2", "full", seed, faults={"timeout": 0.4}),
                            record=False)
-        ep.executor.run()
+        ep.run()
         xg.add_executor(ep.executor)
     xg.save(xp)
     cfg = EpisodeConfig("27_2", "full", 4, faults={"timeout": 0.4}, retrieval="ccgr",
                         experience=str(xp))
     res = run_episode(cfg, session_dir=tmp_path / "s")
     xp.unlink()  # the experience is gone: replay must not need it
-    assert check_session(res.session) == res.steps
+    assert check_session(res.session) == len(read_session(res.session).steps)
 
 
 def test_example_session_replays():
@@ -393,3 +395,52 @@ def test_example_session_replays():
 
     path = Path(__file__).resolve().parents[2] / "sessions/examples/27_2-full-s3-faults0.3.jsonl"
     assert check_session(path) == 18
+
+
+# -- version 1: sessions recorded before an answer was always its own record ----------------
+V1 = Path(__file__).resolve().parent / "data" / "sessions-v1"
+V1_SESSIONS = ["v1-batch-folded", "v1-answered-mixed", "v1-answered-budget"]
+
+
+@pytest.mark.parametrize("name", V1_SESSIONS)
+def test_version_1_sessions_replay_as_they_were_logged(tmp_path, name):
+    """A batch run's answer inside its escalate record (folded), a person's answers as
+    their own records counted against the step budget (the last one runs into it)."""
+    path = V1 / f"{name}.jsonl"
+    data = path.read_bytes()
+    s = read_session(path)
+    assert s.header["version"] == 1
+    proc = hecg("replay", path, "--check", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert int(PASSED.search(proc.stdout).group(1)) == len(s.steps)
+    replayed = list(SessionReplayer.open(path).events(check=True))
+    keys = ("index", "kind", "node", "answer", "next_node", "state", "chosen_by", "note")
+    assert [{k: ev.to_json()[k] for k in keys} for ev in replayed] == \
+        [{k: r["event"][k] for k in keys} for r in s.steps]
+    assert path.read_bytes() == data
+
+
+def test_version_1_shapes_are_what_the_fixtures_hold():
+    folded = [r["event"] for r in read_session(V1 / "v1-batch-folded.jsonl").steps]
+    assert any(e["kind"] == "escalate" and e["answer"] for e in folded)
+    assert not any(e["kind"] == "human" for e in folded)
+    budget = [r["event"] for r in read_session(V1 / "v1-answered-budget.jsonl").steps]
+    assert budget[-1]["kind"] == "budget" and any(e["kind"] == "human" for e in budget)
+
+
+@pytest.mark.parametrize("name,where", [("v1-batch-folded", "after-escalate"),
+                                        ("v1-answered-budget", "middle")])
+def test_fork_of_a_version_1_session(tmp_path, name, where):
+    path = tmp_path / f"{name}.jsonl"
+    shutil.copyfile(V1 / f"{name}.jsonl", path)
+    n = len(read_session(path).steps)
+    k = _middle_step(path, "escalate") if where == "after-escalate" else n // 2
+    child_path = _run_fork(path, k, tmp_path / "forks")
+    child = read_session(child_path)
+    assert child.header["version"] == 2 and child.header["parent"]["step"] == k
+    assert child.header["answers_in_budget"] == k     # the copied steps keep version 1's rule
+    assert child.steps[:k] == read_session(path).steps[:k]
+    assert check_session(child_path) == len(child.steps)
+    # the steps after the fork are written the new way: every answer its own record
+    later = [r["event"] for r in child.steps[k:]]
+    assert not any(e["kind"] == "escalate" and e["answer"] for e in later)

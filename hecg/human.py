@@ -1,0 +1,72 @@
+"""L4 answers given by code: :class:`AutoHuman`, and the loop that answers through ``resume``.
+
+The executor never asks anyone: an escalation leaves it ``AWAITING_HUMAN`` and
+:meth:`~hecg.executor.Executor.resume` continues it with an answer, as LangGraph's
+interrupt and resume. A front end answers with what a person chose; a batch run (``hecg
+run`` without a terminal, ``hecg bench``) with a function of the escalation, through
+:func:`run_answered`. Either way the log reads ``escalate``, then ``human``.
+
+Examples
+--------
+>>> from hecg.episodes import EpisodeConfig, start_episode
+>>> ep = start_episode(EpisodeConfig("27_2", seed=1, hardware_rate=0.15), record=False,
+...                    auto_human=False)
+>>> kinds = [ev.kind for ev in run_answered(ep.executor, AutoHuman())]
+>>> kinds[kinds.index("escalate") + 1], ep.executor.state
+('human', 'DONE')
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from typing import TYPE_CHECKING
+
+from hecg.events import Escalation, HumanAnswer, StepEvent
+
+if TYPE_CHECKING:
+    from hecg.executor import Executor
+
+#: what answers an escalation: a function of it
+Human = Callable[[Escalation], HumanAnswer]
+
+
+class AutoHuman:
+    """The automatic L4 handler of batch runs.
+
+    A hardware fault is fixed and the node retried; any other escalation is retried once
+    per node (the human clears the situation), then the node is skipped.
+
+    >>> from hecg.emc import ErrorReport
+    >>> h = AutoHuman()
+    >>> esc = Escalation("n3", None, ErrorReport(type="Timeout"), "", [], ["retry", "skip"])
+    >>> h(esc).kind, h(esc).kind, h(esc).by
+    ('retry', 'skip', 'auto')
+    """
+
+    def __init__(self):
+        self.retried: set[str] = set()
+
+    def __call__(self, esc: Escalation) -> HumanAnswer:
+        if esc.report.type == "HardwareFault" or esc.node not in self.retried:
+            self.retried.add(esc.node)
+            return HumanAnswer("retry", by="auto")
+        return HumanAnswer("skip", by="auto")
+
+
+def run_answered(executor: Executor, human: Human | None) -> Iterator[StepEvent]:
+    """Step ``executor`` to the end, answering each escalation with ``human`` through
+    :meth:`~hecg.executor.Executor.resume`; yield every event as it happens.
+
+    Without ``human`` it stops at the first escalation (the executor ``AWAITING_HUMAN``).
+    """
+    while not executor.done:
+        esc = executor.pending_escalation()
+        if esc is None:
+            yield executor.step()
+        elif human is None:
+            return
+        else:
+            yield executor.resume(human(esc))
+
+
+__all__ = ["AutoHuman", "Human", "run_answered"]

@@ -1,0 +1,64 @@
+"""The local error of paper section 3.4: ``e_i = delta(o_t, o_hat_i)``.
+
+Examples
+--------
+>>> from hecg.envs.base import Action, Observation
+>>> obs = Observation(Action("WALK", (("kitchen", 11),)), status="timeout")
+>>> measure(obs, [], env=None)
+(1.0, None, True)
+"""
+
+from __future__ import annotations
+
+import math
+
+from hecg.envs.base import (
+    BLOCKED,
+    FAULT,
+    OK,
+    REFUSED,
+    TIMEOUT,
+    UNKNOWN_ACTION,
+    Condition,
+    Environment,
+    MeasuresError,
+    Observation,
+)
+
+#: the observation status of a node whose action could not be parsed from the plan
+PARSE_ERROR_STATUS = "parse_error"
+
+
+def measure(obs: Observation, o_hat: list[Condition],
+            env: Environment) -> tuple[float, list[Condition] | None, bool]:
+    """The local error ``e_i = delta(o_t, o_hat_i)``.
+
+    Returns ``(e, unmet, sensors_ok)``: ``e`` is the fraction of expected post-conditions
+    that do not hold (0 when all hold); 1 when the action did not run (refused, timed out,
+    blocked, unknown) or when the sensors could not tell; infinity on a hardware fault. A
+    perception mismatch (the action reached another instance) adds 0.5. An environment that is
+    :class:`~hecg.envs.base.MeasuresError` measures ``e`` itself for executed actions.
+    """
+    if obs.status == FAULT:
+        return math.inf, None, True
+    if obs.status == PARSE_ERROR_STATUS:
+        return math.inf, None, True
+    if obs.status in (TIMEOUT, BLOCKED, UNKNOWN_ACTION) or obs.status not in (OK, REFUSED):
+        return 1.0, None, True
+    if obs.status == REFUSED and obs.sim_error != "additional_step":
+        return 1.0, None, True
+    if obs.diff is None:
+        return 1.0, None, False
+    if isinstance(env, MeasuresError) and obs.status == OK:
+        return env.measure_error(obs, o_hat)  # continuous deviations (robots/)
+    held = [env.holds(c) for c in o_hat]
+    if any(h is None for h in held):
+        return 1.0, None, False
+    unmet = [c for c, h in zip(o_hat, held, strict=True) if not h]
+    e = len(unmet) / len(o_hat) if o_hat else 0.0
+    if obs.perceived is not None and tuple(obs.perceived) != obs.action.object_ids:
+        e = min(1.0, e + 0.5)
+    return e, unmet, True
+
+
+__all__ = ["measure", "PARSE_ERROR_STATUS"]

@@ -1,10 +1,13 @@
 """What every workbench view shows, as plain rows and strings.
 
-The Textual app and the notebook widgets both render a step from these functions, so the
-numbers they show are the same by construction. Nothing here imports a UI toolkit.
+The Textual app and the notebook widgets both render a step from these functions (through
+the frames of :mod:`workbench.driver`), so the numbers they show are the same by
+construction. Nothing here imports a UI toolkit.
 
-Every number goes through :func:`num` (three decimals, ``inf`` / ``-inf`` / ``nan`` spelled
-out, ``-`` for nothing).
+Every number goes through :func:`hecg.formatting.num` (three decimals, ``inf`` / ``-inf`` /
+``nan`` spelled out, ``-`` for nothing), the format ``hecg run`` prints too; the event log's
+line is :func:`hecg.formatting.step_line` and the EMC panel's guard
+:func:`hecg.formatting.verdict` (the policy's own guard).
 
 Examples
 --------
@@ -23,11 +26,11 @@ Examples
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
 from hecg.events import StepEvent
+from hecg.formatting import as_event, num, step_line, verdict
 from hecg.graph import CORR, FB, MAIN, OPT, PlanGraph
 
 #: glyph of each edge kind (told apart without colour too)
@@ -41,42 +44,10 @@ STATUS_GLYPH = {"pending": "·", "current": "▶", "ok": "✓", "failed": "✗",
 EDGE_COLUMNS = ("", "kind", "target", "handler", "Q", "C", "R", "Phi", "logit", "p", "guard")
 
 
-def num(x: Any, digits: int = 3) -> str:
-    """The one number format of the workbench.
-
-    Examples
-    --------
-    >>> num(0.78041), num(float("inf")), num("-inf"), num(None), num(2)
-    ('0.780', 'inf', '-inf', '-', '2.000')
-    """
-    if x is None:
-        return "-"
-    if isinstance(x, str):
-        try:
-            x = float(x)
-        except ValueError:
-            return x
-    x = float(x)
-    if math.isnan(x):
-        return "nan"
-    if math.isinf(x):
-        return "inf" if x > 0 else "-inf"
-    return f"{x:.{digits}f}"
-
-
 def _f(x: Any) -> float:
     if isinstance(x, str):
         return float(x)
     return float(x or 0.0)
-
-
-def as_event(ev: StepEvent | dict[str, Any]) -> StepEvent:
-    """A :class:`StepEvent` from an event, its JSON, or a session ``step`` record."""
-    if isinstance(ev, StepEvent):
-        return ev
-    if "event" in ev and isinstance(ev["event"], dict):
-        ev = ev["event"]
-    return StepEvent.from_json(ev)
 
 
 # -- edge table -----------------------------------------------------------------------------
@@ -147,17 +118,6 @@ class EmcFields:
                 ("level", self.level), ("handler", self.handler), ("category", self.category),
                 ("e", f"{self.e}  (eps {self.eps}, eps_max {self.eps_max})"),
                 ("guard", self.verdict), ("injected", self.injected)]
-
-
-def verdict(e: float, eps: float, eps_max: float) -> str:
-    """Where the error falls against the node's thresholds.
-
-    >>> verdict(0.0, 0.1, 1.0), verdict(0.5, 0.1, 1.0), verdict(float("inf"), 0.1, 1.0)
-    ('e <= eps', 'eps < e <= eps_max', 'e > eps_max')
-    """
-    if e <= eps:
-        return "e <= eps"
-    return "eps < e <= eps_max" if e <= eps_max else "e > eps_max"
 
 
 def emc_panel(ev: StepEvent | dict[str, Any]) -> EmcFields:
@@ -348,32 +308,7 @@ def node_rows(graph: PlanGraph, events: list[StepEvent], current: str | None,
     return rows
 
 
-# -- event log ------------------------------------------------------------------------------
-def step_line(ev: StepEvent | dict[str, Any]) -> str:
-    """One line of the event log for a step."""
-    ev = as_event(ev)
-    head = f"#{ev.index:<3} {ev.kind:<8} {ev.node}"
-    if ev.kind == "action":
-        ok = "FAIL" if ev.failed else "ok"
-        line = f"{head} {ev.action} e={num(ev.e)} {ok}"
-        if ev.report.type != "None":
-            line += f" {ev.report.type} -> {ev.report.level}"
-        if ev.chosen:
-            line += f" via {ev.chosen}"
-        return line
-    if ev.kind == "replan":
-        return f"{head} L3 {ev.note}"
-    if ev.kind == "escalate":
-        ans = f" answered {ev.answer.kind} ({ev.answer.by})" if ev.answer else " awaiting a human"
-        return f"{head} L4 {ev.escalation.reason if ev.escalation else ''}{ans}"
-    if ev.kind == "human":
-        hint = f" hint={ev.answer.hint!r}" if ev.answer and ev.answer.hint else ""
-        return f"{head} answer {ev.answer.kind if ev.answer else '?'}{hint} {ev.note}".rstrip()
-    if ev.kind == "override":
-        return f"{head} override -> {ev.chosen} ({ev.chosen_by})"
-    return f"{head} {ev.note}"
-
-
+# -- escalation -----------------------------------------------------------------------------
 def escalation_lines(ev: StepEvent | dict[str, Any],
                      retrieved: list[dict[str, Any]] | None = None) -> dict[str, list[str]]:
     """Why an L4 escalation happened: reason, EMC report, failure history, retrieved cases.

@@ -19,7 +19,7 @@ from hecg.replay import check_session
 from hecg.session import read_session
 from tests.workbench.widget_html import fields, pre_text, table_rows
 from workbench import panels
-from workbench.notebook import Replayer, Stepper
+from workbench.notebook import ReplayWidget, Stepper
 from workbench.notebook.retrieval_plot import retrieval_png
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -82,7 +82,7 @@ def test_a_session_answered_in_the_widget_replays_and_checks(tmp_path):
     st.form.answer_button.click()
     st.run(background=False)
     assert check_session(st.session_path) == len(st.executor.events)
-    rp = Replayer(st.session_path)
+    rp = ReplayWidget(st.session_path)
     assert rp.replay_error is None and rp.goals[-1].success
     rp.slider.value = next(i for i, e in enumerate(rp.events) if e.kind == "human")
     assert "answer retry" in pre_text(rp.panels.step.value, "step")
@@ -177,7 +177,7 @@ def example(tmp_path) -> Path:
 
 
 def test_replayer_slider_shows_the_logged_step(example):
-    rp = Replayer(example, author="tester")
+    rp = ReplayWidget(example, author="tester")
     logged = [r["event"] for r in read_session(example).steps]
     assert rp.replay_error is None and rp.slider.max == len(logged) - 1
     last = len(logged) - 1
@@ -204,7 +204,7 @@ def test_replayer_slider_shows_the_logged_step(example):
 
 def test_replayer_annotates_beside_the_session_and_exports(example, tmp_path):
     before = hashlib.sha256(example.read_bytes()).hexdigest()
-    rp = Replayer(example, author="tester")
+    rp = ReplayWidget(example, author="tester")
     rp.slider.value = 4
     rp.label.value = "emc_wrong"
     assert rp.right_class.layout.display == "flex"
@@ -236,7 +236,7 @@ def test_replayer_annotates_beside_the_session_and_exports(example, tmp_path):
 
 
 def test_replayer_refuses_a_bad_annotation_in_one_line(example):
-    rp = Replayer(example, check=False)
+    rp = ReplayWidget(example, check=False)
     rp.label.value = "comment"
     rp.comment.value = "   "
     rp.annotate_button.click()
@@ -245,7 +245,7 @@ def test_replayer_refuses_a_bad_annotation_in_one_line(example):
 
 
 def test_replayer_exports_never_replace_what_was_recorded(example):
-    rp = Replayer(example, check=False, author="tester")
+    rp = ReplayWidget(example, check=False, author="tester")
     rp.label.value = "transition_good"
     rp.annotate_button.click()
     ann_file = example.with_name(example.name.removesuffix(".jsonl") + ".annotations.jsonl")
@@ -266,7 +266,7 @@ def test_replayer_exports_never_replace_what_was_recorded(example):
 def test_fork_here_continues_live_as_a_linked_session(example, tmp_path):
     forks = tmp_path / "forks"
     forks.mkdir()
-    rp = Replayer(example, fork_dir=forks)
+    rp = ReplayWidget(example, fork_dir=forks)
     rp.slider.value = 4
     rp.fork_button.click()
     st = rp.forked

@@ -36,8 +36,8 @@ from tests.hecg.hostile import (
     rewrite_session,
 )
 from tests.workbench.tui_helpers import ESCALATING, SIZE, press, replay_app, run, settle
+from workbench.driver import LiveDriver
 from workbench.tui.app import HecgApp
-from workbench.tui.driver import LiveDriver
 from workbench.tui.screens.choice import ChoiceScreen, PromptScreen
 from workbench.tui.screens.escalation import EscalationScreen
 from workbench.tui.text import content_markup
@@ -224,7 +224,7 @@ def hostile_live_driver(graph_json: dict, **cfg) -> LiveDriver:
     ep = start_episode(config, record=False, human=None, auto_human=False)
     env = ep.executor.env
     ep.executor = Executor(PlanGraph.from_json(graph_json), env, make_policy(config),
-                           planner=ep.executor.planner, human=None)
+                           planner=ep.executor.planner)
     return LiveDriver(ep)
 
 

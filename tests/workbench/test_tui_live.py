@@ -23,8 +23,8 @@ from tests.workbench.tui_helpers import (
     widget_text,
 )
 from workbench import panels
+from workbench.driver import LiveDriver
 from workbench.tui.app import HecgApp
-from workbench.tui.driver import LiveDriver
 from workbench.tui.screens.choice import ChoiceScreen, PromptScreen
 from workbench.tui.screens.escalation import EscalationScreen
 from workbench.tui.screens.live import LiveScreen

@@ -12,8 +12,8 @@ from tests.workbench.tui_helpers import (
     live_app,
     press,
 )
+from workbench.driver import LiveDriver, ReplayDriver
 from workbench.tui.app import HecgApp
-from workbench.tui.driver import LiveDriver, ReplayDriver
 
 
 def test_live_after_a_failure(snap_compare):

@@ -15,7 +15,7 @@ import time
 
 import pytest
 
-from hecg.replay import Replayer
+from hecg.replay import SessionReplayer
 from hecg.session import read_session
 from robots.env import TabletopEnv
 from tests.workbench.tui_helpers import wait_for
@@ -110,4 +110,4 @@ def test_3d_keys_during_a_run_are_serialised_with_the_steps(tmp_path, monkeypatc
     (session,) = tmp_path.glob("*.jsonl")
     s = read_session(session)
     assert s.footer is not None and len(s.steps) == len(app.driver.ex.events)
-    assert sum(1 for _ in Replayer.open(session).events(check=True)) == len(s.steps)
+    assert sum(1 for _ in SessionReplayer.open(session).events(check=True)) == len(s.steps)

@@ -3,7 +3,7 @@
 Live too: the same episode stepped in the Stepper widget and in the TUI's live screen,
 compared after every step up to its L4 escalation (retrieved subgraphs included).
 
-The same recorded session is opened in the :class:`~workbench.notebook.Replayer` widget and
+The same recorded session is opened in the :class:`~workbench.notebook.ReplayWidget` widget and
 in the Textual app's replay screen (driven by Pilot); at every step the edge table (every
 edge's Q, C, R, Phi, logit, p, guard, the chosen mark), the EMC panel, the goal progress and
 the world-state change read back from each must agree: every number (three decimals, as
@@ -34,7 +34,7 @@ from tests.workbench.tui_helpers import (  # noqa: E402
     replay_app,
     settle,
 )
-from workbench.notebook import Replayer, Stepper  # noqa: E402
+from workbench.notebook import ReplayWidget, Stepper  # noqa: E402
 
 
 def _widget_edges(view) -> list[tuple[str, ...]]:
@@ -128,7 +128,7 @@ def assert_same(view, app, where: str, compared: dict[str, int]) -> None:
 def test_replayer_widget_and_tui_replay_agree_at_every_step(tmp_path):
     path = tmp_path / EXAMPLE.name
     shutil.copy(EXAMPLE, path)
-    rp = Replayer(path)
+    rp = ReplayWidget(path)
     n = len(rp.events)
     compared = {"edges": 0, "emc": 0, "diff": 0, "retrieved": 0}
 

@@ -13,8 +13,8 @@ import time
 from pathlib import Path
 
 from hecg.episodes import EpisodeConfig
+from workbench.driver import LiveDriver
 from workbench.tui.app import HecgApp
-from workbench.tui.driver import LiveDriver
 
 
 class Slow:

@@ -7,8 +7,8 @@ import time
 from pathlib import Path
 
 from hecg.episodes import EpisodeConfig, run_episode
+from workbench.driver import LiveDriver, ReplayDriver
 from workbench.tui.app import HecgApp
-from workbench.tui.driver import LiveDriver, ReplayDriver
 
 REPO = Path(__file__).resolve().parents[2]
 EXPERIENCE = REPO / "sessions" / "examples" / "experience.json"

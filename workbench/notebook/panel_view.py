@@ -1,8 +1,9 @@
-"""The panels one step is shown in, shared by the :class:`Stepper` and the :class:`Replayer`.
+"""The panels one step is shown in, shared by the :class:`Stepper` and the :class:`ReplayWidget`.
 
 Step line, edge table, EMC panel, world-state diff, goal progress, retrieval (table and
 networkx picture) and the event log, each an ipywidgets ``HTML`` (or ``Image``) whose value
-is rebuilt from :mod:`workbench.panels` by :meth:`PanelView.show`.
+is rebuilt from a :class:`~workbench.driver.Frame` (the rows the TUI shows) by
+:meth:`PanelView.show`.
 """
 
 from __future__ import annotations
@@ -11,8 +12,7 @@ from typing import Any
 
 import ipywidgets as w
 
-from hecg.events import StepEvent
-from workbench import panels
+from workbench.driver import Frame
 from workbench.notebook import views
 from workbench.notebook.retrieval_plot import retrieval_png
 
@@ -44,31 +44,26 @@ class PanelView:
                         titles=("retrieval", "event log"), selected_index=0),
         ])
 
-    def show(self, events: list[StepEvent], goal: Any = None, name_of=None,
-             picture: bool = True) -> None:
-        """Show the state after ``events`` (the last one is the step shown).
+    def show(self, frame: Frame, picture: bool = True) -> None:
+        """Show ``frame`` (the state after its step).
 
         ``picture=False`` leaves the retrieval picture as it is (it is drawn at the next
         call with ``picture=True``): *run* draws it once it stops, not at every step.
 
-        As in the TUI: the edge table is the last decision's (the last step that scored
-        edges), the retrieval panel the last retrieval's, the EMC panel and the world-state
-        change the step's own.
+        As in the TUI (the same frame): the edge table is the last decision's (the last
+        step that scored edges), the retrieval panel the last retrieval's, the EMC panel and
+        the world-state change the step's own.
         """
-        ev = events[-1] if events else None
-        decided = next((e for e in reversed(events) if e.scores), None)
-        retrieved_ev = next((e for e in reversed(events) if e.retrieved), None)
-        self.step.value = views.step_html(ev)
-        self.edges.value = views.edge_table_html(decided)
-        self.emc.value = views.emc_html(ev)
-        diff = panels.world_diff(ev, name_of) if ev is not None else []
-        self.diff.value = views.lines_html(diff, "diff", "no change")
-        self.goal.value = views.goal_html(goal)
-        self.retrieval.value = views.retrieval_html(retrieved_ev)
-        retrieved = retrieved_ev.retrieved if retrieved_ev is not None else []
+        self.step.value = (views.lines_html(frame.log[-1:], "step") if frame.log else
+                           views.step_html(None))
+        self.edges.value = views.edge_rows_html(frame.edges)
+        self.emc.value = views.emc_fields_html(frame.emc)
+        self.diff.value = views.lines_html(frame.diff, "diff", "no change")
+        self.goal.value = views.goal_progress_html(frame.goal)
+        self.retrieval.value = views.retrieval_items_html(frame.retrieved)
+        retrieved: list[Any] = list(frame.subgraphs)
         if picture and retrieved != self._retrieved_shown:
             self.retrieval_image.value = retrieval_png(retrieved) if retrieved else b""
             self.retrieval_image.layout.display = "block" if retrieved else "none"
-            self._retrieved_shown = list(retrieved)
-        tail = list(events)[-LOG_LINES:]
-        self.log.value = views.lines_html([panels.step_line(e) for e in tail], "log")
+            self._retrieved_shown = retrieved
+        self.log.value = views.lines_html(frame.log[-LOG_LINES:], "log")

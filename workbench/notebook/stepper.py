@@ -1,10 +1,10 @@
 """``Stepper``: step an executor from a notebook, one decision per click.
 
-Buttons call the executor's own API (:meth:`~hecg.executor.Executor.step`,
-:meth:`~hecg.executor.Executor.resume`, :meth:`~hecg.executor.Executor.override`); no cell
-blocks waiting for input. *run* steps in a worker thread until the episode ends, an L4
-escalation waits for a human, or *pause* is pressed; the escalation is answered in the
-widget's form.
+A view over :class:`workbench.driver.LiveDriver`, the driver of the TUI's live screen:
+*step*, *run* (to a breakpoint, the end, an escalation, or *pause*), the L4 answer and the
+override call the driver, and every panel shows the driver's :class:`~workbench.driver.Frame`.
+No cell blocks waiting for input: *run* steps in a worker thread, and an escalation is
+answered in the widget's form.
 
 Examples
 --------
@@ -21,55 +21,56 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import ipywidgets as w
 
 from hecg.episodes import Episode, EpisodeConfig, start_episode
-from hecg.events import AWAITING_HUMAN, RUNNING, StepEvent
+from hecg.events import AWAITING_HUMAN, RUNNING, HumanAnswer
 from hecg.exceptions import HECGError
 from hecg.executor import Executor
 from workbench import panels
+from workbench.driver import Frame, LiveDriver
 from workbench.notebook import views
 from workbench.notebook.escalation_form import EscalationForm
 from workbench.notebook.panel_view import PanelView
 
 
 class Stepper:
-    """An ipywidgets UI over an :class:`~hecg.executor.Executor`.
+    """An ipywidgets UI over a :class:`~workbench.driver.LiveDriver`.
 
     Parameters
     ----------
-    executor : the executor to drive (it should have no automatic L4 handler, so that
-        escalations wait for the form).
-    episode : the :class:`~hecg.episodes.Episode` the executor belongs to; when given, it is
-        closed (session footer, :attr:`result`) as soon as the episode ends.
+    executor : the executor to drive (escalations wait for the form).
+    episode : the :class:`~hecg.episodes.Episode` the executor belongs to; when given, it
+        is closed (session footer, :attr:`result`) as soon as the episode ends.
     delay : seconds between two steps of *run* (to watch it move).
+    driver : a live driver to show instead (a fork's, say); ``executor`` and ``episode``
+        are then left out.
 
     Attributes
     ----------
+    driver : the :class:`~workbench.driver.LiveDriver` (its ``breakpoints`` stop *run*).
     widget : the ``VBox`` to display.
-    result : the :class:`~hecg.metrics.EpisodeResult` once the episode ended (with
-        ``episode``).
     """
 
-    def __init__(self, executor: Executor, episode: Episode | None = None, delay: float = 0.0):
-        self.executor = executor
-        self.episode = episode
+    def __init__(self, executor: Executor | None = None, episode: Episode | None = None,
+                 delay: float = 0.0, driver: LiveDriver | None = None):
+        if driver is None:
+            driver = LiveDriver(episode) if episode is not None else LiveDriver(executor=executor)
+        self.driver = driver
         self.delay = delay
-        self.result = None
-        self._lock = threading.RLock()
-        self._pause = threading.Event()
         self._runner: threading.Thread | None = None
         self._running = False
         self._draw = threading.Lock()
-        self._names: dict[int, str] | None = None
 
         self.step_button = w.Button(description="step", icon="step-forward",
                                     tooltip="one decision of the executor")
         self.run_button = w.Button(description="run", icon="play",
-                                   tooltip="step until the end, an escalation, or pause")
+                                   tooltip="step until a breakpoint, the end, an escalation, "
+                                           "or pause")
         self.pause_button = w.Button(description="pause", icon="pause", disabled=True)
         self.override_edge = w.Dropdown(description="edge", options=[],
                                         layout=w.Layout(width="360px"))
@@ -103,7 +104,7 @@ class Stepper:
         """
         cfg = EpisodeConfig(task_id, **options)
         ep = start_episode(cfg, session_dir, record=record, auto_human=False)
-        return cls(ep.executor, episode=ep, delay=delay)
+        return cls(episode=ep, delay=delay)
 
     def _ipython_display_(self):
         from IPython.display import display
@@ -111,11 +112,23 @@ class Stepper:
         display(self.widget)
 
     @property
+    def executor(self) -> Executor:
+        return self.driver.ex
+
+    @property
+    def episode(self) -> Episode | None:
+        return self.driver.episode
+
+    @property
+    def result(self):
+        """The :class:`~hecg.metrics.EpisodeResult` once the episode ended (with an
+        episode)."""
+        return self.driver.result
+
+    @property
     def session_path(self) -> Path | None:
         """The session file the episode records into (``None`` when not recorded)."""
-        if self.episode is None or self.episode.writer is None:
-            return None
-        return self.episode.writer.path
+        return self.driver.session_path
 
     @property
     def running(self) -> bool:
@@ -123,100 +136,86 @@ class Stepper:
         return self._running
 
     # -- actions ----------------------------------------------------------------------------
-    def step(self) -> StepEvent | None:
+    def step(self) -> Frame | None:
         """One decision (the *step* button)."""
-        with self._lock:
-            ev = self._call(self.executor.step)
-        self.refresh()
-        return ev
+        return self._call(self.driver.step)
 
     def run(self, background: bool = True) -> None:
-        """Step until the episode ends, an escalation waits, or :meth:`pause` (*run*).
+        """Step until a breakpoint, the episode's end, an escalation, or :meth:`pause`
+        (*run*).
 
         With ``background`` the steps run in a worker thread (the kernel stays free for the
         *pause* click); :meth:`wait` joins it.
         """
         if self._running:
             return
-        self._pause.clear()
         self._running = True
         self.refresh()
         if not background:
-            self._run_loop()
+            self._run()
             return
-        self._runner = threading.Thread(target=self._run_loop, name="hecg-stepper", daemon=True)
+        self._runner = threading.Thread(target=self._run, name="hecg-stepper", daemon=True)
         self._runner.start()
 
     def pause(self) -> None:
         """Stop *run* after the step in progress (the *pause* button)."""
-        self._pause.set()
+        self.driver.pause.set()
 
     def wait(self, timeout: float | None = 60.0) -> None:
         """Wait for a background *run* to stop."""
         if self._runner is not None:
             self._runner.join(timeout)
 
-    def override(self, edge_key: str | None) -> StepEvent | None:
+    def override(self, edge_key: str | None) -> Frame | None:
         """Take ``edge_key`` out of the node decided last (the *override* button)."""
         if not edge_key:
             self.message.value = views.lines_html(["choose an edge to override with"], "message")
             return None
-        with self._lock:
-            ev = self._call(self.executor.override, edge_key)
-        self.refresh()
-        return ev
+        return self._call(self.driver.override, edge_key)
 
-    def _answer(self, answer) -> StepEvent | None:
-        with self._lock:
-            ev = self._call(self.executor.resume, answer)
-        self.refresh()
-        return ev
+    def _answer(self, answer: HumanAnswer) -> Frame | None:
+        return self._call(self.driver.resume, answer)
 
-    def _run_loop(self) -> None:
+    def _run(self) -> None:
+        def between(frame: Frame) -> None:
+            self._show(frame)
+            if self.delay:
+                time.sleep(self.delay)
+
         try:
-            while not self._pause.is_set() and self.executor.state == RUNNING:
-                with self._lock:
-                    if self._call(self.executor.step) is None:
-                        break
-                self.refresh()
-                if self.delay:
-                    time.sleep(self.delay)
+            self._call(self.driver.run, between, refresh=False)
         finally:
             self._running = False
             self.refresh()
 
-    def _call(self, fn, *args) -> StepEvent | None:
-        """Call the executor; an error is shown as one line, never raised into the UI."""
+    def _call(self, fn: Callable[..., Frame], *args: Any, refresh: bool = True) -> Frame | None:
+        """Call the driver; an error is shown as one line, never raised into the UI."""
         try:
-            ev = fn(*args)
+            frame = fn(*args)
         except HECGError as exc:
             self.message.value = views.lines_html([f"{type(exc).__name__}: {exc}"], "message")
-            return None
-        self.message.value = ""
-        if self.executor.done and self.episode is not None and self.result is None:
-            self.result = self.episode.close()
-        return ev
+            frame = None
+        else:
+            self.message.value = ""
+        if refresh:
+            self.refresh()
+        return frame
 
     # -- drawing ----------------------------------------------------------------------------
-    def _last_decided(self) -> str | None:
-        ev = next((e for e in reversed(self.executor.events) if e.kind == "action"), None)
-        return ev.node if ev is not None else None
-
     def refresh(self) -> None:
-        """Redraw every panel from the executor."""
-        with self._draw:
-            self._refresh()
+        """Redraw every panel from the driver's frame."""
+        self._show(self.driver.frame())
 
-    def _refresh(self) -> None:
-        ex = self.executor
-        if self._names is None:
-            self._names = panels.object_names(ex.env)
-        self.panels.show(list(ex.events), ex.goal_report(), self._names.get,
-                         picture=not self._running)
-        task = ex.graph.task or ""
-        where = f"at {ex.current}" if ex.current and not ex.done else ""
-        rows = [("task", task), ("state", ex.state), ("steps", str(len(ex.events))),
-                ("node", where or "-")]
+    def _show(self, frame: Frame) -> None:
+        with self._draw:
+            self._draw_frame(frame)
+
+    def _draw_frame(self, frame: Frame) -> None:
+        ex, d = self.executor, self.driver
+        self.panels.show(frame, picture=not self._running)
+        where = f"at {frame.current}" if frame.current and not ex.done else ""
+        rows = [("task", ex.graph.task or ""), ("state", frame.state),
+                ("steps", str(len(frame.log))), ("node", where or "-")]
         if self.result is not None:
             g = panels.goal_progress(self.result.goal)
             rows.append(("result", f"{g.text}; {self.result.failures} failures, "
@@ -225,15 +224,15 @@ class Stepper:
             rows.append(("session", str(self.session_path)))
         self.status.value = views.fields_html(rows, name="status")
         running = self.running
-        choices = panels.override_choices(ex.graph, self._last_decided()) if not ex.done else []
+        choices = d.override_choices() if not ex.done else []
         self.override_edge.options = [(label, key) for key, label in choices]
         self.override_button.disabled = running or not choices
         self.step_button.disabled = running or ex.state != RUNNING
         self.run_button.disabled = running or ex.state != RUNNING
         self.pause_button.disabled = not running
-        esc = ex.pending_escalation()
+        esc = d.escalation()
         if esc is not None and ex.state == AWAITING_HUMAN:
             self.form.open(esc, [k for k, _ in panels.override_choices(ex.graph, esc.node)],
-                           ex.events[-1] if ex.events else None)
+                           frame.event)
         else:
             self.form.close()

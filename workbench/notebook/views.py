@@ -1,7 +1,8 @@
 """HTML of the workbench panels, for ipywidgets ``HTML`` widgets.
 
-Every value shown comes from :mod:`workbench.panels` (the one number format of every UI);
-this module only lays the rows out as HTML tables. Cells carry ``data-col`` attributes so a
+Every value shown comes from :mod:`workbench.panels` (the one number format of every UI,
+:mod:`hecg.formatting`); this module only lays the rows out as HTML tables, from a
+:class:`~workbench.driver.Frame`'s rows or from one event. Cells carry ``data-col`` attributes so a
 test (or a reader of the saved notebook) can read the numbers back. Every text is escaped
 for HTML, its control characters made visible (:func:`hecg.termtext.visible`).
 
@@ -73,6 +74,13 @@ def edge_table_html(ev: StepEvent | dict[str, Any] | None) -> str:
     rows = panels.edge_rows(ev)
     if not rows:
         return lines_html([], "edges", "no edge scored at this step")
+    return edge_rows_html(rows)
+
+
+def edge_rows_html(rows: list[panels.EdgeRow]) -> str:
+    """The edge table of rows (a frame's ``edges``)."""
+    if not rows:
+        return lines_html([], "edges", "no decision yet")
     styles = [("font-weight:bold;" if r.chosen else "")
               + ("" if r.admissible else "color:#999;") + f"border-left:3px solid {r.colour}"
               for r in rows]
@@ -82,14 +90,23 @@ def edge_table_html(ev: StepEvent | dict[str, Any] | None) -> str:
 
 def emc_html(ev: StepEvent | dict[str, Any] | None) -> str:
     """The EMC panel: type, source, severity, level, handler, e against eps / eps_max."""
-    if ev is None:
+    return emc_fields_html(panels.emc_panel(ev) if ev is not None else None)
+
+
+def emc_fields_html(emc: panels.EmcFields | None) -> str:
+    """The EMC panel of its fields (a frame's ``emc``)."""
+    if emc is None:
         return lines_html([], "emc", "no step yet")
-    return fields_html(panels.emc_panel(ev).lines(), name="emc")
+    return fields_html(emc.lines(), name="emc")
 
 
 def retrieval_html(ev: StepEvent | dict[str, Any] | None) -> str:
     """The retrieved subgraphs as text: score, semantic / structural parts, reason."""
-    items = panels.retrieval_items(ev) if ev is not None else []
+    return retrieval_items_html(panels.retrieval_items(ev) if ev is not None else [])
+
+
+def retrieval_items_html(items: list[panels.RetrievalItem]) -> str:
+    """The retrieval table of its items (a frame's ``retrieved``)."""
     if not items:
         return lines_html([], "retrieval", "nothing retrieved at this step")
     rows = [[f"#{it.rank}", it.score, it.semantic, it.structural, it.recovery, it.task,
@@ -99,9 +116,13 @@ def retrieval_html(ev: StepEvent | dict[str, Any] | None) -> str:
 
 
 def goal_html(report: Any | None) -> str:
-    if report is None:
+    return goal_progress_html(panels.goal_progress(report) if report is not None else None)
+
+
+def goal_progress_html(g: panels.GoalProgress | None) -> str:
+    """Goal progress (a frame's ``goal``)."""
+    if g is None:
         return lines_html([], "goal", "goals: -")
-    g = panels.goal_progress(report)
     lines = [g.text] + [f"unmet: {u}" for u in g.unmet]
     return lines_html(lines, "goal")
 

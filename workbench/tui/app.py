@@ -16,9 +16,9 @@ from pathlib import Path
 from textual.app import App, SystemCommand
 from textual.screen import Screen
 
+from hecg.episodes import EpisodeConfig
 from hecg.exceptions import HECGError
-from hecg.runner import EpisodeConfig
-from workbench.tui.driver import LiveDriver, ReplayDriver
+from workbench.driver import LiveDriver, ReplayDriver
 from workbench.tui.text import PlainNotify, content_markup, visible
 
 
@@ -127,14 +127,14 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     """The live parser: the episode options of ``hecg run`` (built by the same function)."""
-    from hecg.cli import _episode_options
+    from hecg.cli import episode_options
     from hecg.policy import VARIANTS
 
     p = _Parser(prog="hecg-tui", description="The HECG workbench: step a plan graph, inspect "
                 "each decision, answer L4 escalations; `hecg-tui replay SESSION` replays one.")
     p.add_argument("--task", default=None, help="task id (see `hecg tasks`); without it a task "
                    "picker opens")
-    _episode_options(p)
+    episode_options(p)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--variant", default="full", choices=VARIANTS)
     p.add_argument("--threshold-scale", type=float, default=1.0)
@@ -169,15 +169,16 @@ def make_app(argv: list[str]) -> HecgApp:
         args = build_replay_parser().parse_args(argv[1:])
         return HecgApp(replay=ReplayDriver(args.session), screenshot_dir=args.screenshots,
                        fork_dir=args.sessions)
-    from hecg import commands
+    from hecg.envs.registry import check_task
+    from hecg.llm.episode import llm_options
 
     args = build_parser().parse_args(argv)
     record = not args.no_session
     # the LLM options resolved once, as `hecg run` does (a missing server fails here)
-    llm = commands.llm_options(args) if hasattr(commands, "llm_options") else {}
+    llm = llm_options(args, resolve=True)
 
     def start(task_id: str) -> LiveDriver:
-        commands._check_task(task_id, *([args.env] if hasattr(args, "env") else []))
+        check_task(args.env, task_id)
         return LiveDriver.start(config_from_args(args, task_id, **llm), args.sessions,
                                 record=record)
 

@@ -11,9 +11,10 @@ from textual.binding import Binding
 from textual.screen import Screen
 from textual.widgets import Footer, Header
 
+from hecg.envs.base import OffersWorkbenchActions
 from hecg.events import AWAITING_HUMAN, HumanAnswer
 from hecg.exceptions import HECGError
-from workbench.tui.driver import Frame, LiveDriver
+from workbench.driver import Frame, LiveDriver
 from workbench.tui.screens.choice import ChoiceScreen, PromptScreen
 from workbench.tui.screens.escalation import EscalationScreen
 from workbench.tui.text import PlainNotify, line, text, visible
@@ -24,23 +25,23 @@ from workbench.tui.widgets.step_view import StepView
 def env_actions(driver: LiveDriver) -> list[tuple[str, str, object]]:
     """Environment-specific actions: ``(key, description, callback(app))``.
 
-    An environment offers them with a ``workbench_actions()`` method (for example a 3D view
+    An environment offers them as :class:`~hecg.envs.base.OffersWorkbenchActions` (a 3D view
     of a tabletop scene); the live screen binds each key and lists it in the footer and the
     command palette. A callback runs in a worker thread, under the driver's lock
-    (:meth:`~workbench.tui.driver.LiveDriver.env_action`): it may use the environment's
+    (:meth:`~workbench.driver.LiveDriver.env_action`): it may use the environment's
     simulator as the steps do, and ``app.notify`` (thread-safe), but nothing else of the UI.
     """
-    get = getattr(driver.ex.env, "workbench_actions", None)
-    if get is None:
+    env = driver.ex.env
+    if not isinstance(env, OffersWorkbenchActions):
         return []
     try:
-        return list(get())
+        return list(env.workbench_actions())
     except (AttributeError, TypeError):
         return []
 
 
 class LiveScreen(PlainNotify, Screen):
-    """Panels of the current step; keys drive :class:`~workbench.tui.driver.LiveDriver`."""
+    """Panels of the current step; keys drive :class:`~workbench.driver.LiveDriver`."""
 
     BINDINGS = [
         Binding("s", "step", "step"),

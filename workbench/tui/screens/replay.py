@@ -10,7 +10,7 @@ from textual.widgets import Footer, Header
 from hecg.annotations import LABELS
 from hecg.error_types import ErrorType
 from hecg.exceptions import HECGError
-from workbench.tui.driver import ReplayDriver
+from workbench.driver import ReplayDriver
 from workbench.tui.screens.choice import ChoiceScreen, PromptScreen
 from workbench.tui.text import PlainNotify, text, visible
 from workbench.tui.widgets.panel import LinePanel

@@ -5,7 +5,7 @@ from __future__ import annotations
 from textual.containers import Horizontal, Vertical
 from textual.widget import Widget
 
-from workbench.tui.driver import Frame
+from workbench.driver import Frame
 from workbench.tui.widgets.edge_table import EdgeTable
 from workbench.tui.widgets.emc_panel import EmcPanel
 from workbench.tui.widgets.plan_graph import PlanGraphPanel

@@ -1,11 +1,14 @@
-"""``Replayer``: a slider over the steps of a recorded session, with the Stepper's panels,
-the annotation form, export buttons and *fork here*.
+"""``ReplayWidget``: a slider over the steps of a recorded session, with the Stepper's
+panels, the annotation form, export buttons and *fork here*.
 
-The session is re-executed from its log (:class:`hecg.replay.Replayer`, every world-state
-hash checked) so that the goal progress and the object names of each step are those of the
-replayed world; the panels show the numbers the log recorded. Annotations are appended
-beside the session (:mod:`hecg.annotations`); the export buttons call the code behind
-``hecg export annotations`` and ``hecg export mcap`` (:mod:`hecg.export`).
+A view over :class:`workbench.driver.ReplayDriver`, the driver of the TUI's replay screen:
+the session is re-executed from its log there (:class:`hecg.replay.SessionReplayer`, every
+world-state hash checked) so that the goal progress and the object names of each step are
+those of the replayed world, and the slider shows that step's frame (the numbers the log
+recorded). Annotations are appended beside the session (:mod:`hecg.annotations`); the
+export buttons call the code behind ``hecg export annotations`` and ``hecg export mcap``
+(:mod:`hecg.export`); *fork here* continues live in a :class:`Stepper` over the driver's
+fork.
 
 Examples
 --------
@@ -13,7 +16,7 @@ Examples
 >>> src = pathlib.Path("sessions/examples/27_2-full-s3-faults0.3.jsonl")
 >>> path = pathlib.Path(tempfile.mkdtemp()) / src.name
 >>> _ = shutil.copy(src, path)
->>> rp = Replayer(path)
+>>> rp = ReplayWidget(path)
 >>> rp.slider.value = 4
 >>> rp.event.node, rp.event.chosen
 ('n4', 'n4>n4:corr/retry')
@@ -22,7 +25,6 @@ Examples
 from __future__ import annotations
 
 import os
-import time
 from pathlib import Path
 from typing import Any
 
@@ -30,13 +32,11 @@ import ipywidgets as w
 
 from hecg import annotations as ann
 from hecg import export
-from hecg.episodes import Episode, EpisodeConfig
 from hecg.error_types import ErrorType
 from hecg.events import StepEvent
 from hecg.exceptions import HECGError
-from hecg.replay import Replayer as SessionReplayer
-from hecg.session import Session, read_session
-from workbench import panels
+from hecg.session import Session
+from workbench.driver import ReplayDriver
 from workbench.notebook import views
 from workbench.notebook.panel_view import PanelView
 from workbench.notebook.stepper import Stepper
@@ -44,8 +44,8 @@ from workbench.notebook.stepper import Stepper
 EXPORT_FORMATS = ("csv", "jsonl", "parquet")
 
 
-class Replayer:
-    """An ipywidgets UI over a recorded session.
+class ReplayWidget:
+    """An ipywidgets UI over a recorded session (a :class:`~workbench.driver.ReplayDriver`).
 
     Parameters
     ----------
@@ -57,28 +57,27 @@ class Replayer:
 
     Attributes
     ----------
+    driver : the :class:`~workbench.driver.ReplayDriver`.
     events : the logged StepEvents, in order.
-    goals : per step, the goal report of the replayed world after it (``None`` without
+    goals : per step, the goal progress of the replayed world after it (``None`` without
         ``check`` or past a replay mismatch).
-    replay_error : why the re-execution stopped early, if it did.
     widget : the ``VBox`` to display.
     """
 
     def __init__(self, session: str | os.PathLike[str] | Session, check: bool = True,
                  author: str | None = None, fork_dir: str | os.PathLike[str] | None = None):
-        self.session = session if isinstance(session, Session) else read_session(session)
-        self.path = Path(self.session.path)
+        try:
+            self.driver = ReplayDriver(session, check=check)
+        except HECGError as exc:    # the log cannot be re-executed: show what it recorded
+            self.driver = ReplayDriver(session, check=False)
+            self.driver.problem = f"{type(exc).__name__}: {exc}"
+        self.session = self.driver.session
+        self.path = self.driver.path
         self.author = author
         self.fork_dir = fork_dir
         self.forked: Stepper | None = None
-        from hecg.replay import step_events
-
-        self.events = step_events(self.session)   # every step record checked (one error)
-        self.goals: list[Any] = [None] * len(self.events)
-        self.replay_error: str | None = None
-        self._name_of = None
-        if check:
-            self._replay()
+        self.events = self.driver.events
+        self.goals: list[Any] = [f.goal for f in self.driver.frames]
 
         n = len(self.events)
         self.slider = w.IntSlider(description="step", min=0, max=max(n - 1, 0), value=0,
@@ -104,17 +103,10 @@ class Replayer:
                               self.export_box, self.message, self.fork_box])
         self.refresh()
 
-    # -- the replayed world -----------------------------------------------------------------
-    def _replay(self) -> None:
-        try:
-            r = SessionReplayer.from_session(self.session)
-            ex = r.executor
-            self._name_of = panels.object_names(ex.env).get
-            for i, rec in enumerate(self.session.steps):
-                r.replay_one(rec, check=True)
-                self.goals[i] = ex.goal_report()
-        except HECGError as exc:
-            self.replay_error = f"{type(exc).__name__}: {exc}"
+    @property
+    def replay_error(self) -> str | None:
+        """Why the re-execution stopped early (or could not start), if it did."""
+        return self.driver.problem
 
     def _ipython_display_(self):
         from IPython.display import display
@@ -147,8 +139,7 @@ class Replayer:
 
     def refresh(self) -> None:
         k = self.step
-        self.panels.show(self.events[:k + 1], self.goals[k] if self.events else None,
-                         self._name_of)
+        self.panels.show(self.driver.go(k) if self.events else self.driver.frame())
         self.prev_button.disabled = k <= 0
         self.next_button.disabled = k >= len(self.events) - 1
         self.annotations.value = self._annotations_html()
@@ -178,20 +169,18 @@ class Replayer:
         ev = self.event
         if ev is None:
             return None
-        kw = {} if self.author is None else {"author": self.author}
+        label = self.label.value
         try:
-            a = ann.Annotation(self.session.session_id, ev.index, ev.node, self.label.value,
-                               right_class=self.right_class.value
-                               if self.label.value == "emc_wrong" else None,
-                               comment=self.comment.value.strip(), **kw)
-            ann.append_annotation(self.path, a)
+            written = self.driver.annotate(label, self.right_class.value
+                                           if label == "emc_wrong" else None,
+                                           self.comment.value.strip(), author=self.author)
         except HECGError as exc:
             self._say(f"{type(exc).__name__}: {exc}")
             return None
         self.comment.value = ""
-        self._say(f"annotated step {ev.index} ({a.label}) in {ann.annotations_path(self.path).name}")
+        self._say(f"annotated step {ev.index} ({label}) in {Path(written).name}")
         self.annotations.value = self._annotations_html()
-        return a
+        return self.step_annotations()[-1]
 
     def step_annotations(self) -> list[ann.Annotation]:
         """The annotations of the step shown, in the order written."""
@@ -199,7 +188,7 @@ class Replayer:
         if ev is None:
             return []
         try:
-            return [a for a in ann.read_annotations(self.path)
+            return [a for a in self.driver.annotations()
                     if a.step == ev.index and a.node == ev.node]
         except HECGError as exc:
             self._say(f"{type(exc).__name__}: {exc}")
@@ -278,25 +267,21 @@ class Replayer:
         """Continue live from the step shown as a new session (the *fork here* button).
 
         The steps up to the one shown are kept (the new session links to its parent); a
-        :class:`~workbench.notebook.Stepper` over the forked executor appears below, with
+        :class:`~workbench.notebook.Stepper` over the driver's fork appears below, with
         escalations left to its form. Returns it (also in :attr:`forked`).
         """
-        from hecg.replay import fork
-
         if not self.events:
             return None
         try:
-            ex, writer = fork(self.path, self.step + 1, self.fork_dir)
+            live = self.driver.fork(self.fork_dir)
         except HECGError as exc:
             self._say(f"{type(exc).__name__}: {exc}")
             return None
-        ex.human = None
-        cfg = EpisodeConfig.from_json(self.session.header["config"])
-        self.forked = Stepper(ex, episode=Episode(cfg, ex, writer, None, time.perf_counter()))
+        self.forked = Stepper(driver=live)
         self.fork_box.children = [
-            w.HTML(views.title_html(f"forked at step {self.step}: {writer.path.name}")),
+            w.HTML(views.title_html(f"forked at step {self.step}: {live.session_path.name}")),
             self.forked.widget]
-        self._say(f"forked at step {self.step} into {writer.path}")
+        self._say(f"forked at step {self.step} into {live.session_path}")
         return self.forked
 
     def _say(self, line: str) -> None:

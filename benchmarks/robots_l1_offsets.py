@@ -20,6 +20,7 @@ from common import run  # beside this script
 
 from hecg.executor import AutoHuman, Executor
 from hecg.graph import CORR, MAIN, PlanGraph
+from hecg.human import run_answered
 from hecg.policy import TransitionPolicy
 from robots.env import TabletopEnv
 from robots.plan import tabletop_plan
@@ -39,8 +40,8 @@ def episode(task: str, seed: int, variant: str, cut=None, noise: float | None = 
     graph = tabletop_plan(env)
     if cut is not None:
         graph = cut(graph)
-    ex = Executor(graph, env, TransitionPolicy(variant), human=AutoHuman())
-    ex.run()
+    ex = Executor(graph, env, TransitionPolicy(variant))
+    list(run_answered(ex, AutoHuman()))
     ok = env.goal_report().success
     grasp_attempts = sum(1 for ev in ex.events if ev.kind == "action" and "GRASP" in ev.action)
     first_fail = next((ev for ev in ex.events if ev.kind == "action" and ev.failed), None)

@@ -23,6 +23,7 @@ from collections import defaultdict
 from common import run  # beside this script
 
 from hecg.executor import AutoHuman, Executor
+from hecg.human import run_answered
 from hecg.policy import TransitionPolicy
 from robots.env import TabletopEnv
 from robots.plan import tabletop_plan
@@ -32,8 +33,8 @@ VARIANTS = ("flat", "no_transition", "no_risk", "no_llm", "full")
 
 def episode(variant: str, seed: int, task: str = "occluded_mug") -> dict:
     env = TabletopEnv(task, seed=seed)
-    ex = Executor(tabletop_plan(env), env, TransitionPolicy(variant), human=AutoHuman())
-    ex.run()
+    ex = Executor(tabletop_plan(env), env, TransitionPolicy(variant))
+    list(run_answered(ex, AutoHuman()))
     first = next((ev for ev in ex.events if ev.kind == "action" and ev.failed
                   and ev.node == "grasp_mug"), None)
     chosen = [ev.chosen.rsplit(":", 1)[-1] for ev in ex.events

@@ -22,6 +22,7 @@ import pinocchio as pin
 from common import run  # beside this script
 
 from hecg.executor import AutoHuman, Executor
+from hecg.human import run_answered
 from hecg.policy import TransitionPolicy
 from robots.env import TabletopEnv
 from robots.kinematics import PandaKinematics, top_down
@@ -66,9 +67,9 @@ def main(argv=None) -> int:
     for k in range(args.episodes):
         task = ("occluded_mug", "pick_place")[k % 2]
         env = TabletopEnv(task, seed=k)
-        ex = Executor(tabletop_plan(env), env, TransitionPolicy("full"), human=AutoHuman())
+        ex = Executor(tabletop_plan(env), env, TransitionPolicy("full"))
         steps0, t0 = env.scene.steps, time.perf_counter()
-        ex.run()
+        list(run_answered(ex, AutoHuman()))
         wall = time.perf_counter() - t0
         sim = (env.scene.steps - steps0) / 240.0
         ratios.append(sim / wall)

@@ -32,8 +32,8 @@ from textual.binding import Binding
 from textual.widgets import Footer, Static
 
 from hecg.episodes import EpisodeConfig
+from workbench.driver import LiveDriver
 from workbench.tui.app import HecgApp
-from workbench.tui.driver import LiveDriver
 from workbench.tui.screens.live import LiveScreen
 
 SIZE = (120, 40)

@@ -9,7 +9,7 @@ no environment by name. The policy's numbers are ``cfg.policy``
 Examples
 --------
 >>> ep = start_episode(EpisodeConfig("27_2", "full", seed=1, fault_rate=0.3), record=False)
->>> _ = ep.executor.run()
+>>> _ = ep.run()                       # escalations answered by ep.human (AutoHuman)
 >>> res = ep.close()
 >>> res.state, res.goal["success"]
 ('DONE', True)
@@ -171,7 +171,12 @@ class Episode:
     writer: SessionWriter | None
     gold: list[Action] | None
     t0: float
-    human: Human | None = None      # answers L4 through resume in run_episode (batch runs)
+    human: Human | None = None      # answers L4 through resume in run() (batch runs)
+
+    def run(self) -> list[StepEvent]:
+        """Step to the end, each L4 escalation answered by :attr:`human` through
+        ``Executor.resume`` (without one, stop at the first escalation)."""
+        return list(run_answered(self.executor, self.human))
 
     def result(self) -> EpisodeResult:
         if self.gold is None:

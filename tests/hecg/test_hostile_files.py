@@ -291,7 +291,7 @@ def test_quitting_the_workbench_during_a_long_step_leaves_a_readable_session(tmp
     worker is still inside a step: the step is not recorded, the footer is last."""
     pytest.importorskip("textual")
     from hecg.episodes import EpisodeConfig
-    from workbench.tui.driver import LiveDriver
+    from workbench.driver import LiveDriver
 
     d = LiveDriver.start(EpisodeConfig(TASK, seed=1, fault_rate=0.3), tmp_path)
     d.step()

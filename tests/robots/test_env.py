@@ -10,6 +10,7 @@ from hecg.envs.base import BLOCKED, Action, Environment
 from hecg.exceptions import ConfigError, UnknownTaskError
 from hecg.executor import AutoHuman, Executor, measure
 from hecg.graph import validate
+from hecg.human import run_answered
 from hecg.policy import TransitionPolicy
 from robots.env import TabletopEnv
 from robots.plan import tabletop_plan
@@ -21,8 +22,8 @@ EMC = ErrorMatrix.default()
 def run(task: str, variant: str = "full", seed: int = 0, **kw):
     env = TabletopEnv(task, seed=seed, **kw)
     graph = tabletop_plan(env)
-    ex = Executor(graph, env, TransitionPolicy(variant), human=AutoHuman(), hash_states=True)
-    ex.run()
+    ex = Executor(graph, env, TransitionPolicy(variant), hash_states=True)
+    list(run_answered(ex, AutoHuman()))
     return env, ex
 
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from hecg.envs.base import Action, Environment
+from hecg.envs.base import Action, Environment, is_room
 from hecg.graph import (
     CORR,
     DEFAULT_EPS,
@@ -41,8 +41,12 @@ MANIPULATION = frozenset({"GRAB", "PUTBACK", "PUTIN", "PUTOBJBACK", "DROP", "POU
 LOCAL_RULES = ("retry", "wait_retry", "reinit_sensors", "recalibrate")
 
 
-def _near_object(action: Action) -> tuple[str, int] | None:
-    """The object the agent must be close to for ``action`` (the destination for puts)."""
+def near_object(action: Action) -> tuple[str, int] | None:
+    """The object the agent must be close to for ``action`` (the destination for puts).
+
+    >>> near_object(Action("PUTBACK", (("cup", 7), ("table", 2)))), near_object(Action("STANDUP"))
+    (('table', 2), None)
+    """
     if not action.args:
         return None
     if action.name.startswith("PUT") and len(action.args) > 1:
@@ -53,13 +57,6 @@ def _near_object(action: Action) -> tuple[str, int] | None:
 def subtask_name(action: Action) -> str:
     objs = " ".join(c for c, _ in action.args)
     return f"{action.name.lower()} {objs}".strip()
-
-
-def _is_room(env: Environment | None, obj_id: int) -> bool:
-    if env is None:
-        return False
-    room = env.room_of(obj_id)
-    return room is not None and room.id == obj_id
 
 
 def make_node(node_id: str, action: Action, env: Environment | None, *, origin: str = "plan",
@@ -112,8 +109,8 @@ def from_actions(actions: Sequence[Action], env: Environment | None = None, *, t
 def _add_derived(g: PlanGraph, nid: str, action: Action, nxt: str | None,
                  env: Environment | None, eps: float, eps_max: float, alternatives: bool) -> None:
     g.add_edge(nid, nid, CORR, "retry")
-    near = _near_object(action)
-    if near is not None and action.name not in MOTION and not _is_room(env, near[1]):
+    near = near_object(action)
+    if near is not None and action.name not in MOTION and not is_room(env, near[1]):
         _correction(g, nid, "reposition", Action("WALK", (near,)), env, eps, eps_max)
         if action.name in MANIPULATION:
             _correction(g, nid, "refind", Action("FIND", (action.args[0],)), env, eps, eps_max)
@@ -123,8 +120,8 @@ def _add_derived(g: PlanGraph, nid: str, action: Action, nxt: str | None,
             _correction(g, nid, "reroute", Action("WALK", ((room.class_name, room.id),)), env,
                         eps, eps_max, kind=OPT)
     if alternatives and env is not None and near is not None and action.args:
-        obj_class, obj_id = action.args[0]
-        if not _is_room(env, obj_id):
+        obj_id = action.args[0][1]
+        if not is_room(env, obj_id):
             alts = env.alternatives(obj_id)
             if alts:
                 alt = alts[0]

@@ -61,7 +61,7 @@ def memory_mb() -> dict[str, float]:
     return out
 
 
-class _ContextRecorder(PrevTracker):
+class ContextRecorder(PrevTracker):
     """A retriever that keeps every failure context it is asked about and returns nothing."""
 
     def __init__(self):
@@ -156,7 +156,7 @@ def _one_real(task_id: str, seed: int, fault_rate: float):
     from hecg.runner import EpisodeConfig, start_episode
 
     ep = start_episode(EpisodeConfig(task_id, "full", seed, fault_rate=fault_rate), record=False)
-    rec = _ContextRecorder()
+    rec = ContextRecorder()
     ep.executor.retriever = rec
     ep.executor.observers.append(rec)
     ep.executor.run()

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 from hecg.emc import ErrorReport
 from hecg.exceptions import ConfigError
+from hecg.jsonvalues import decode_float
 from hecg.policy import EdgeScore
 
 RUNNING, AWAITING_HUMAN, DONE, FAILED = "RUNNING", "AWAITING_HUMAN", "DONE", "FAILED"
@@ -141,10 +142,24 @@ class StepEvent:
         return cls(**d)
 
 
+@runtime_checkable
+class Observer(Protocol):
+    """What the executor calls after every step (its ``observers``)."""
+
+    def on_step(self, event: StepEvent, executor: Any = None) -> None:
+        """Called with each step's event, once the step is complete."""
+
+
+@runtime_checkable
+class HashingObserver(Protocol):
+    """An observer that needs every step's world-state hash (a session recorder): with
+    ``wants_hashes`` true, the executor hashes the world after each step."""
+
+    wants_hashes: bool
+
+
 def _float(x):
-    if isinstance(x, str):
-        return float(x)
-    return x
+    return decode_float(x) if isinstance(x, str) else x
 
 
 def _floats(d: dict[str, Any]) -> dict[str, Any]:

@@ -56,7 +56,12 @@ def _need(results: Sequence[EpisodeResult], name: str) -> None:
         raise ValueError(f"{name} needs at least one episode result")
 
 
-def _mean(values: Iterable[float]) -> float:
+def mean(values: Iterable[float]) -> float:
+    """The mean, summed exactly (``math.fsum``); an empty sequence raises ``ZeroDivisionError``.
+
+    >>> mean([0.1] * 10)
+    0.1
+    """
     values = list(values)
     return math.fsum(values) / len(values)
 
@@ -81,7 +86,7 @@ def tsr(results: Sequence[EpisodeResult]) -> float:
     0.75
     """
     _need(results, "tsr")
-    return _mean(r.goal_ratio for r in results)
+    return mean(r.goal_ratio for r in results)
 
 
 def tsr_r(results: Sequence[EpisodeResult]) -> float:
@@ -103,7 +108,7 @@ def tsr_r(results: Sequence[EpisodeResult]) -> float:
     0.75
     """
     failed = [r for r in results if r.had_failure]
-    return _mean(r.goal_ratio for r in failed) if failed else 0.0
+    return mean(r.goal_ratio for r in failed) if failed else 0.0
 
 
 def _corrected_only(r: EpisodeResult) -> bool:
@@ -209,7 +214,7 @@ def cv(results: Sequence[EpisodeResult]) -> float:
     for r in results:
         by_seed[r.seed].append(r.goal_success)
     rates = [sum(v) / len(v) for v in by_seed.values()]
-    mu = _mean(rates)
+    mu = mean(rates)
     if mu == 0:
         return 0.0
     return statistics.pstdev(rates) / mu
@@ -243,7 +248,7 @@ def aa(results: Sequence[EpisodeResult]) -> float:
     0.75
     """
     _need(results, "aa")
-    return _mean(_aa_one(r) for r in results)
+    return mean(_aa_one(r) for r in results)
 
 
 def _efficiency_one(r: EpisodeResult) -> float:
@@ -268,7 +273,7 @@ def efficiency(results: Sequence[EpisodeResult]) -> float:
     0.75
     """
     _need(results, "efficiency")
-    return _mean(_efficiency_one(r) for r in results)
+    return mean(_efficiency_one(r) for r in results)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -293,7 +298,7 @@ def episode_goal_compliance(r: EpisodeResult) -> dict[str, float]:
         total = int(r.goal.get(f"{kind}_total", 0))
         if total > 0:
             kinds.append(int(r.goal.get(f"{kind}_met", 0)) / total)
-    recall = _mean(kinds) if kinds else 1.0
+    recall = mean(kinds) if kinds else 1.0
     if r.succeeded:
         precision = lcs_length(r.succeeded, r.gold) / len(r.succeeded)
         penalty = min(1.0, len(r.gold) / len(r.succeeded))
@@ -340,7 +345,7 @@ def goal_compliance(results: Sequence[EpisodeResult]) -> dict[str, float]:
     """
     _need(results, "goal_compliance")
     per = [episode_goal_compliance(r) for r in results]
-    return {k: _mean(p[k] for p in per) for k in per[0]}
+    return {k: mean(p[k] for p in per) for k in per[0]}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -446,7 +451,7 @@ def emc_macro_accuracy(pairs: Iterable[tuple[Any, Any]]) -> float | None:
         hits[t] += t == p
     if not totals:
         return None
-    return _mean(hits[t] / totals[t] for t in totals)
+    return mean(hits[t] / totals[t] for t in totals)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -508,10 +513,10 @@ def summarize(results: Sequence[EpisodeResult]) -> dict[str, Any]:
         "goal_sr": goal_sr(results),
         "exec_sr": exec_sr(results),
         "cv": cv(results),
-        "recovery_steps": _mean(r.recovery_steps for r in results),
-        "llm_calls": _mean(r.llm_calls for r in results),
+        "recovery_steps": mean(r.recovery_steps for r in results),
+        "llm_calls": mean(r.llm_calls for r in results),
         **per_completed(results),
-        "steps": _mean(r.steps for r in results),
+        "steps": mean(r.steps for r in results),
         "escalations": sum(r.escalations for r in results),
         "replans": sum(r.replans for r in results),
         "corrections": corrections,
@@ -523,7 +528,7 @@ def summarize(results: Sequence[EpisodeResult]) -> dict[str, Any]:
     }
 
 
-__all__ = ["EpisodeResult", "LEVELS", "STATES", "lcs_length", "tsr", "tsr_r", "tsr_c", "er",
-           "goal_sr", "exec_sr", "cv", "aa", "efficiency", "episode_goal_compliance",
+__all__ = ["EpisodeResult", "LEVELS", "STATES", "mean", "lcs_length", "tsr", "tsr_r", "tsr_c",
+           "er", "goal_sr", "exec_sr", "cv", "aa", "efficiency", "episode_goal_compliance",
            "goal_compliance", "error_ratios", "emc_confusion", "emc_macro_accuracy",
            "per_completed", "summarize"]

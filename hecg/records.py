@@ -33,8 +33,7 @@ from collections.abc import Iterable, Mapping
 from typing import Any
 
 from hecg.exceptions import HECGError
-
-_FLOAT_NAMES = ("inf", "-inf", "nan")
+from hecg.jsonvalues import FLOAT_NAMES
 
 _WORDS = {"str": "a string", "int": "an integer", "num": "a finite number",
           "float": "a number", "bool": "true or false", "dict": "an object",
@@ -100,7 +99,7 @@ def is_kind(value: Any, kind: str) -> bool:
                 and math.isfinite(value))
     if kind == "float":
         if isinstance(value, str):
-            return value in _FLOAT_NAMES
+            return value in FLOAT_NAMES
         return isinstance(value, int | float) and not isinstance(value, bool)
     if kind == "dict":
         return isinstance(value, dict)

@@ -39,7 +39,18 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
-from hecg.metrics import LEVELS, EpisodeResult, aa, efficiency, er, goal_sr, tsr, tsr_c, tsr_r
+from hecg.metrics import (
+    LEVELS,
+    EpisodeResult,
+    aa,
+    efficiency,
+    er,
+    goal_sr,
+    mean,
+    tsr,
+    tsr_c,
+    tsr_r,
+)
 from hecg.policy import VARIANTS
 from hecg.termtext import text
 
@@ -224,9 +235,13 @@ def _of_variants(episodes: Sequence[dict[str, Any]], variants: Iterable[str]
     return {v: found[v] for v in wanted if found[v]}
 
 
-def _mean(values: Iterable[float]) -> float:
-    values = list(values)
-    return math.fsum(values) / len(values)
+def _too_few_variants(name: str, title: str, cols: list[Column], variants: Sequence[str],
+                      per: dict[str, list[dict[str, Any]]]) -> Report | None:
+    """The skipped report of an ablation that ran fewer than two of its ``variants``."""
+    if len(per) >= 2:
+        return None
+    return Report(name, title, cols,
+                  note=f"needs at least two of {', '.join(variants)} ({len(per)} ran)")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -277,7 +292,7 @@ def original_performance(episodes: Sequence[dict[str, Any]]) -> Report:
     return _per_task_and_model(
         episodes, "flat", "table2", title, cols,
         lambda rs: {"success_rate": goal_sr(rs), "action_accuracy": aa(rs),
-                    "steps": _mean(r.steps for r in rs)})
+                    "steps": mean(r.steps for r in rs)})
 
 
 def task_success(episodes: Sequence[dict[str, Any]]) -> Report:
@@ -331,16 +346,15 @@ def correction_ablation(episodes: Sequence[dict[str, Any]]) -> Report:
     title = "Correction level ablation"
     eps, scale = nominal_episodes(episodes)
     per = _of_variants(eps, CORRECTION_VARIANTS)
-    if len(per) < 2:
-        return Report("correction_levels", title, cols,
-                      note=f"needs at least two of {', '.join(CORRECTION_VARIANTS)} "
-                           f"({len(per)} ran)")
+    skipped = _too_few_variants("correction_levels", title, cols, CORRECTION_VARIANTS, per)
+    if skipped is not None:
+        return skipped
     rows = []
     for v, group in per.items():
         rs = _results(group)
         row: dict[str, Any] = {"variant": v, "episodes": len(rs)}
         for lvl in LEVELS:
-            row[lvl] = _mean(int(r.corrections.get(lvl, 0)) for r in rs)
+            row[lvl] = mean(int(r.corrections.get(lvl, 0)) for r in rs)
         row["tsr"] = tsr(rs)
         rows.append(row)
     return Report("correction_levels", title, cols, rows,
@@ -376,10 +390,9 @@ def policy_ablation(episodes: Sequence[dict[str, Any]], by_task: bool = False) -
     title = "Policy component ablation (paper Tables 4-5)"
     eps, scale = nominal_episodes(episodes)
     per = _of_variants(eps, POLICY_VARIANTS)
-    if len(per) < 2:
-        return Report("policy_components", title, cols,
-                      note=f"needs at least two of {', '.join(POLICY_VARIANTS)} "
-                           f"({len(per)} ran)")
+    skipped = _too_few_variants("policy_components", title, cols, POLICY_VARIANTS, per)
+    if skipped is not None:
+        return skipped
     blocks: list[tuple[str, dict[str, list[dict[str, Any]]]]] = []
     if by_task:
         names = list(dict.fromkeys(task_label(e["task_id"]) for g in per.values() for e in g))
@@ -395,7 +408,7 @@ def policy_ablation(episodes: Sequence[dict[str, Any]], by_task: bool = False) -
                 continue
             rs = _results(group)
             rows.append({"task": name, "variant": v, "episodes": len(rs), "tsr": tsr(rs),
-                         "recovery_steps": _mean(r.recovery_steps for r in rs),
+                         "recovery_steps": mean(r.recovery_steps for r in rs),
                          "efficiency": efficiency(rs)})
     return Report("policy_components", title, cols, rows, f"{_rates_text(eps)} pooled, {scale}",
                   group="task" if by_task else None)

@@ -31,7 +31,6 @@ import pinocchio as pin
 ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
 TCP_FRAME = "panda_hand_tcp"
-HAND_FRAME = "panda_hand"
 # a comfortable configuration above the table, the hand pointing down
 Q_HOME = np.array([0.0, -0.829, 0.0, -2.476, 0.0, 1.647, 0.785398])  # tool at (0.30, 0, 0.45)
 

@@ -28,11 +28,12 @@ from hecg.exceptions import ConfigError, HECGError
 def export_session(session: str | Path, out: str | Path, meshes: str = "visual") -> int:
     """Replay ``session`` (checking every state hash) and export it; returns the frames."""
     from hecg.replay import Replayer
+    from robots.env import TabletopEnv
     from robots.meshcat_view import MeshcatView
 
     r = Replayer.open(session)
     env = r.executor.env
-    if not hasattr(env, "scene"):
+    if not isinstance(env, TabletopEnv):
         raise ConfigError(f"{session} is not a tabletop session (its environment has no scene)")
     try:
         with MeshcatView(env.scene, meshes=meshes) as view:

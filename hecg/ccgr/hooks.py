@@ -3,9 +3,23 @@ and ``R`` (:class:`ExperienceRisk`)."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 from hecg.ccgr.scoring import EVIDENCE_PRIOR, STEP_DISCOUNT
 from hecg.graph import Edge
 from hecg.policy import Context, FailureRisk, ProgressValue
+
+
+def _of_handler(edge: Edge, ctx: Context) -> Iterator[tuple[dict, dict, float]]:
+    """``(result, recovery, n)`` of each retrieved result whose recovery has ``edge``'s kind
+    and handler, and whose case count ``n`` is not ``<= 0``."""
+    for r in (ctx.extra.get("retrieved") or []) if ctx.extra else []:
+        rec = r.get("recovery") if isinstance(r, dict) else None
+        if not rec or rec.get("handler") != edge.handler or rec.get("kind") != edge.kind:
+            continue
+        m = float(rec.get("n") or 0)
+        if not m <= 0:
+            yield r, rec, m
 
 
 def handler_evidence(edge: Edge, ctx: Context,
@@ -24,16 +38,9 @@ def handler_evidence(edge: Edge, ctx: Context,
     >>> handler_evidence(Edge("n0", "n0", CORR, "retry"), ctx)
     (0.8, 0.5)
     """
-    results = (ctx.extra.get("retrieved") or []) if ctx.extra else []
     n = acc = 0.0
     rel = 0.0
-    for r in results:
-        rec = r.get("recovery") if isinstance(r, dict) else None
-        if not rec or rec.get("handler") != edge.handler or rec.get("kind") != edge.kind:
-            continue
-        m = float(rec.get("n") or 0)
-        if m <= 0:
-            continue
+    for r, rec, m in _of_handler(edge, ctx):
         n += m
         acc += m * float(rec.get("success_rate") or 0.0)
         rel = max(rel, min(max(float(r.get("score") or 0.0), 0.0), 1.0))
@@ -45,11 +52,7 @@ def handler_evidence(edge: Edge, ctx: Context,
 def handler_steps(edge: Edge, ctx: Context) -> float:
     """Mean steps the retrieved recoveries of ``edge``'s handler took (1 when unknown)."""
     n = acc = 0.0
-    for r in (ctx.extra.get("retrieved") or []) if ctx.extra else []:
-        rec = r.get("recovery") if isinstance(r, dict) else None
-        if not rec or rec.get("handler") != edge.handler or rec.get("kind") != edge.kind:
-            continue
-        m = float(rec.get("n") or 0)
+    for _, rec, m in _of_handler(edge, ctx):
         if m > 0 and rec.get("mean_steps") is not None:
             n += m
             acc += m * float(rec["mean_steps"])

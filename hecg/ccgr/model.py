@@ -38,6 +38,7 @@ from hecg.ccgr.schema import (
 )
 from hecg.envs.base import Action
 from hecg.exceptions import ConfigError, HECGError
+from hecg.jsonvalues import decode_float
 from hecg.safeio import atomic_write, locked
 from hecg.safeio import load as load_json
 
@@ -70,12 +71,6 @@ def parse_script(script: str | None) -> tuple[str, tuple[str, ...]]:
     return a.name, tuple(c for c, _ in a.args)
 
 
-def _float(x: Any) -> float:
-    if isinstance(x, str):
-        return float(x)
-    return float(x or 0.0)
-
-
 def attempt_bucket(attempt: int) -> int:
     """The attempt count as matched: 0, 1, 2, or 3 for three and more."""
     return min(int(attempt), 3)
@@ -106,10 +101,10 @@ class _Step:
         if isinstance(ev, dict):
             rep = ev.get("report") or {}
             kind = str(ev.get("kind", ""))
-            e = _float(ev.get("e", 0.0))
+            e = decode_float(ev.get("e")) or 0.0
             ans = ev.get("answer")
             return cls(kind, str(ev.get("node", "")), ev.get("action"),
-                       kind == "action" and e > _float(ev.get("eps", 0.0)),
+                       kind == "action" and e > (decode_float(ev.get("eps")) or 0.0),
                        str(rep.get("type", NO_ERROR)), str(rep.get("level", "-")),
                        str(rep.get("handler", "-")), str(rep.get("severity", "none")), e,
                        ev.get("chosen"), ev.get("handler"), ev.get("correction"),

@@ -8,10 +8,26 @@ simulator's message, the state diff). It also answers post-condition queries
 The ground truth (goal status, injected fault labels) is reachable only through
 :meth:`Environment.goal_report` and ``Observation.injected``; the error matrix never
 reads either.
+
+Optional hooks
+--------------
+What only some environments offer is declared here as a protocol of its own, and a caller
+asks ``isinstance(env, Hook)`` (never ``getattr`` for a name):
+
+* :class:`MeasuresError`: the environment measures a step's error itself (continuous
+  deviations, e.g. millimetres off on the tabletop) instead of counting unmet conditions;
+* :class:`Perturbable`: faults may edit its world after an action (``perturb``), about the
+  acting character ``character_id``;
+* :class:`OffersWorkbenchActions`: keys the workbench binds on its live screen (a 3D view);
+* :class:`DescribesTask`: the task comes with a description in words (for a prompt).
+
+A wrapper such as :class:`hecg.envs.faults.FaultInjector` offers a hook when the environment
+it wraps does.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
@@ -207,7 +223,8 @@ class Environment(Protocol):
     """What the executor needs of a world.
 
     Implementations: :class:`hecg.envs.virtualhome.VirtualHomeEnv` (and its
-    :class:`hecg.envs.faults.FaultInjector` wrapper), ``robots.tabletop.TabletopEnv``.
+    :class:`hecg.envs.faults.FaultInjector` wrapper), ``robots.env.TabletopEnv``. The
+    optional hooks are the protocols below.
     """
 
     task_id: str
@@ -254,3 +271,59 @@ class Environment(Protocol):
 
     def state_hash(self) -> str:
         """A stable hash of the world state (hex)."""
+
+
+@runtime_checkable
+class MeasuresError(Protocol):
+    """An environment that measures the local error ``e`` of an executed action itself.
+
+    :func:`hecg.measure.measure` calls it for an action that ran (status ``ok``, sensors up)
+    instead of counting the unmet post-conditions.
+    """
+
+    def measure_error(self, obs: Observation, o_hat: list[Condition]
+                      ) -> tuple[float, list[Condition] | None, bool]:
+        """``(e, unmet conditions, sensors_ok)`` of an executed action."""
+
+
+@runtime_checkable
+class Perturbable(Protocol):
+    """An environment whose world faults may edit after an action (a slip, stopping short).
+
+    Attributes
+    ----------
+    character_id : the acting character, as conditions such as ``CLOSE(character, x)`` name it.
+    """
+
+    character_id: int
+
+    def perturb(self, remove: Iterable[Condition] = (), add: Iterable[Condition] = ()
+                ) -> dict[str, list]:
+        """Remove and add conditions in the world; returns the diff it made."""
+
+
+@runtime_checkable
+class OffersWorkbenchActions(Protocol):
+    """An environment with actions of its own for the workbench (e.g. open a 3D view)."""
+
+    def workbench_actions(self) -> list[tuple[str, str, Callable[[Any], None]]]:
+        """``(key, description, callback(app))`` for each action."""
+
+
+@runtime_checkable
+class DescribesTask(Protocol):
+    """An environment whose task comes with a description in words (a prompt shows it)."""
+
+    task_description: str
+
+
+def is_room(env: Environment | None, object_id: int) -> bool:
+    """Whether ``object_id`` is a room of ``env``'s scene (``False`` without an environment).
+
+    >>> is_room(None, 7)
+    False
+    """
+    if env is None:
+        return False
+    room = env.room_of(object_id)
+    return room is not None and room.id == object_id

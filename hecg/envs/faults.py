@@ -26,8 +26,9 @@ hardware_fault          any                         not executed; status ``fault
 ======================  ==========================  ===========================================
 
 Faults that change the world after the action (slip, stopping short, reverting) need the
-wrapped environment to offer ``perturb(remove, add)`` (as :class:`VirtualHomeEnv` does); a
-kind that needs it, or that has nothing to act on (the action was refused), does not fire.
+wrapped environment to be :class:`~hecg.envs.base.Perturbable` (as :class:`VirtualHomeEnv`
+is); a kind that needs it, or that has nothing to act on (the action was refused), does not
+fire.
 
 Examples
 --------
@@ -58,7 +59,9 @@ from hecg.envs.base import (
     Environment,
     GoalReport,
     Observation,
+    Perturbable,
     SceneObject,
+    is_room,
 )
 from hecg.error_types import ErrorType
 from hecg.exceptions import ConfigError
@@ -227,7 +230,7 @@ class FaultInjector:
     def applicable(self, action: Action) -> list[str]:
         """The fault kinds that can hit this action (in :data:`FAULT_KINDS` order)."""
         name, ids = action.name, action.object_ids
-        can_perturb = callable(getattr(self.env, "perturb", None))
+        can_perturb = isinstance(self.env, Perturbable)
         kinds = []
         for kind in FAULT_KINDS:
             if kind == GRASP_SLIP:
@@ -236,7 +239,7 @@ class FaultInjector:
                 ok = name in _MISMATCH_ACTIONS and bool(ids) and bool(self._stand_in(ids[0]))
             elif kind == POSITIONING_ERROR:
                 ok = (name in ("WALK", "FIND") and bool(ids) and can_perturb
-                      and not self._is_room(ids[0]))
+                      and not is_room(self.env, ids[0]))
             elif kind == COLLISION:
                 ok = name == "WALK"
             elif kind == STATE_REVERTED:
@@ -250,10 +253,6 @@ class FaultInjector:
     def _stand_in(self, object_id: int) -> SceneObject | None:
         others = self.env.alternatives(object_id)
         return others[0] if others else None
-
-    def _is_room(self, object_id: int) -> bool:
-        room = self.env.room_of(object_id)
-        return room is not None and room.id == object_id
 
     def _draw(self, action: Action) -> str | None:
         """Which fault (if any) hits this step; consumes the RNG the same way every time."""
@@ -308,7 +307,7 @@ class FaultInjector:
         return self._finish(obs, None)
 
     def _aftermath(self, kind: str, action: Action) -> tuple[list[Condition], list[Condition]]:
-        ch = getattr(self.env, "character_id", 65)
+        ch = self.env.character_id
         x = action.object_ids[0]
         if kind == GRASP_SLIP:
             return [Condition("HOLDS_RH", ch, x), Condition("HOLDS_LH", ch, x)], []
@@ -369,7 +368,8 @@ class FaultInjector:
         return self.env.state_hash()
 
     def __getattr__(self, name: str):
-        # anything else (e.g. ``executed``, ``task``) comes from the wrapped environment
+        # anything else (e.g. ``executed``, ``task``) comes from the wrapped environment, the
+        # optional hooks of hecg.envs.base too: the wrapper offers those the environment does
         if name == "env" or name.startswith("__"):
             raise AttributeError(name)
         return getattr(self.env, name)

@@ -139,6 +139,11 @@ class VirtualHomeEnv:
         self._vocabulary = dict(action_vocabulary())
         self.reset()
 
+    @property
+    def task_description(self) -> str:
+        """The dataset's description of the task (:class:`~hecg.envs.base.DescribesTask`)."""
+        return self.task.description
+
     # episode ---------------------------------------------------------------
 
     def reset(self) -> None:

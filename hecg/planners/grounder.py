@@ -20,13 +20,12 @@ from functools import lru_cache
 
 from hecg.build import MOTION, PERCEPTION
 from hecg.envs.base import Action, Environment, SceneObject
+from hecg.envs.virtualhome_data import CHARACTER_ID
 from hecg.grounding import correct_action_name
 from hecg.planners.eai_format import MAX_NAME_CHARS, PromptInfo
 
 UNKNOWN_ID = -1
 """The id of an object name that could not be grounded (the environment refuses it)."""
-
-CHARACTER_ID = 65
 
 # Relation and state names that models write as action keys -> the action that makes them hold.
 RELATION_ACTIONS = {

@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from hecg.build import add_fallbacks, from_actions, make_node
-from hecg.envs.base import Action, Environment
+from hecg.envs.base import Action, DescribesTask, Environment
 from hecg.events import LLMExchange
 from hecg.graph import CORR, MAIN, OPT, PlanGraph
 from hecg.llm.base import LLMBackend, Message
@@ -105,7 +105,7 @@ def object_names(prompt: PromptInfo | None, env: Environment) -> list[str]:
 def describe_task(task: str, env: Environment, prompt: PromptInfo | None) -> str:
     """The task, objects, initial state and goals, compactly (small models have small windows)."""
     lines = [f"Task: {task}"]
-    desc = getattr(getattr(env, "task", None), "description", "")
+    desc = env.task_description if isinstance(env, DescribesTask) else ""
     if desc:
         lines.append(f"Description: {desc}")
     if prompt is not None and prompt.objects:

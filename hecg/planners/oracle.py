@@ -7,7 +7,7 @@ rejected. It is the L3 of the gold-program benchmarks and of the w/o-LLM ablatio
 
 from __future__ import annotations
 
-from hecg.build import MOTION, _near_object
+from hecg.build import MOTION, near_object
 from hecg.envs.base import Action
 from hecg.events import LLMExchange
 
@@ -32,7 +32,7 @@ class OraclePlanner:
         if not rest:
             return [], []
         first = rest[0]
-        near = _near_object(first)
+        near = near_object(first)
         prefix = []
         if near is not None and first.name not in MOTION:
             room = request.env.room_of(near[1])

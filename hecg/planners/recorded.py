@@ -42,8 +42,9 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
-from hecg.build import MOTION, _near_object
-from hecg.envs.base import Action, Condition, Environment
+from hecg.build import MOTION, near_object
+from hecg.envs.base import Action, Condition, Environment, is_room
+from hecg.envs.virtualhome_data import CHARACTER_ID
 from hecg.events import LLMExchange
 from hecg.planners.eai_format import (
     PromptInfo,
@@ -52,7 +53,7 @@ from hecg.planners.eai_format import (
     model_name,
     parse_answer,
 )
-from hecg.planners.grounder import CHARACTER_ID, PUTS, Grounder
+from hecg.planners.grounder import PUTS, Grounder
 
 
 @dataclass
@@ -348,8 +349,8 @@ class RecordedPlanner:
             steps.append(Action("PLUGIN", (plug,)))
         if face is not None:
             steps.append(Action("TURNTO", (face,)))
-        near = _near_object(action)
-        if near is not None and action.name not in MOTION and not _is_room(env, near[1]):
+        near = near_object(action)
+        if near is not None and action.name not in MOTION and not is_room(env, near[1]):
             before = len(steps)
             walk(near)
             if len(steps) > before and at == near and before == 0:
@@ -361,8 +362,8 @@ class RecordedPlanner:
 
     def _approach(self, action: Action, env) -> list[Action]:
         """Re-approach the object of ``action`` (via its room), as after a control error."""
-        near = _near_object(action)
-        if near is None or action.name in MOTION or _is_room(env, near[1]):
+        near = near_object(action)
+        if near is None or action.name in MOTION or is_room(env, near[1]):
             return []
         out = []
         room = env.room_of(near[1])
@@ -391,8 +392,3 @@ def _planning(failure: dict) -> bool:
     """Whether a failure-history entry is the plan's fault (not a fault of the world)."""
     return failure.get("source") in PLANNING_SOURCES or failure.get("type") in (
         "ActionNameMismatch", "ActionExecutionError.unrecoverable", "ScriptParsingError")
-
-
-def _is_room(env, oid: int) -> bool:
-    room = env.room_of(oid)
-    return room is not None and room.id == oid

@@ -16,7 +16,7 @@ from hecg.ccgr import (
     brute_force_retrieve,
     make_retriever,
 )
-from hecg.ccgr_bench import _ContextRecorder
+from hecg.ccgr_bench import ContextRecorder
 from hecg.ccgr_bench import main as bench_main
 from hecg.ccgr_bench import run as bench_run
 from hecg.emc import ErrorReport
@@ -36,7 +36,7 @@ def _run(cfg, recorder=False):
     ep = start_episode(cfg, record=False)
     rec = None
     if recorder:
-        rec = _ContextRecorder()
+        rec = ContextRecorder()
         ep.executor.retriever = rec
         ep.executor.observers.append(rec)
     ep.executor.run()

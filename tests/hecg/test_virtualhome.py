@@ -256,13 +256,19 @@ def test_expected_outcome_table():
     assert described(Action("SLEEP")) == []
 
 
-def test_holds_resolves_the_either_hand_pseudo_relation():
-    env = VirtualHomeEnv("27_2")
-    program = gold_program("27_2")
+def holding_after_first_grab(task_id: str) -> tuple[VirtualHomeEnv, Action, int]:
+    """The task's environment once its gold program ran up to its first GRAB: the
+    environment, that GRAB and the object it holds."""
+    env = VirtualHomeEnv(task_id)
+    program = gold_program(task_id)
     grab = next(a for a in program if a.name == "GRAB")
     for action in program[: program.index(grab) + 1]:
         env.execute(action)
-    x = grab.object_ids[0]
+    return env, grab, grab.object_ids[0]
+
+
+def test_holds_resolves_the_either_hand_pseudo_relation():
+    env, _, x = holding_after_first_grab("27_2")
     assert env.holds(Condition(HOLDS, CHARACTER_ID, x))
     assert not env.holds(Condition(HOLDS, CHARACTER_ID, x, negate=True))
     assert env.holds(Condition("HOLDS_RH", CHARACTER_ID, x)) != env.holds(
@@ -377,12 +383,7 @@ def test_state_hash_is_order_independent_and_cheap():
 
 
 def test_perturb_reports_its_diff_and_undoes_a_grab_cleanly():
-    env = VirtualHomeEnv("27_2")
-    program = gold_program("27_2")
-    grab = next(a for a in program if a.name == "GRAB")
-    for action in program[: program.index(grab) + 1]:
-        env.execute(action)
-    x = grab.object_ids[0]
+    env, grab, x = holding_after_first_grab("27_2")
     diff = env.perturb(remove=[Condition(HOLDS, CHARACTER_ID, x)])
     assert {(c["relation"], c["to_id"]) for c in diff["removed"]} & {
         ("HOLDS_RH", x), ("HOLDS_LH", x)}

@@ -18,9 +18,9 @@ import time
 
 from common import run  # beside this script
 
-from hecg.executor import AutoHuman, Executor
+from hecg.executor import Executor
 from hecg.graph import CORR, MAIN, PlanGraph
-from hecg.human import run_answered
+from hecg.human import AutoHuman, run_answered
 from hecg.policy import TransitionPolicy
 from robots.env import TabletopEnv
 from robots.plan import tabletop_plan

@@ -22,8 +22,8 @@ from collections import defaultdict
 
 from common import run  # beside this script
 
-from hecg.executor import AutoHuman, Executor
-from hecg.human import run_answered
+from hecg.executor import Executor
+from hecg.human import AutoHuman, run_answered
 from hecg.policy import TransitionPolicy
 from robots.env import TabletopEnv
 from robots.plan import tabletop_plan

@@ -21,8 +21,8 @@ import numpy as np
 import pinocchio as pin
 from common import run  # beside this script
 
-from hecg.executor import AutoHuman, Executor
-from hecg.human import run_answered
+from hecg.executor import Executor
+from hecg.human import AutoHuman, run_answered
 from hecg.policy import TransitionPolicy
 from robots.env import TabletopEnv
 from robots.kinematics import PandaKinematics, top_down

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Collection
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 from hecg.emc import LEVELS
 from hecg.error_types import ErrorType
@@ -29,11 +29,19 @@ from hecg.events import StepEvent
 from hecg.exceptions import ConfigError
 from hecg.termtext import visible
 
-if TYPE_CHECKING:
-    from hecg.executor import Executor
+
+class Position(Protocol):
+    """Where a run is, as a breakpoint sees it: an :class:`~hecg.executor.Executor`."""
+
+    @property
+    def done(self) -> bool: ...
+
+    @property
+    def current(self) -> str | None: ...
+
 
 #: a predicate of the step just taken: true (or the reason, a string) to stop after it
-StopAfter = Callable[[StepEvent, "Executor"], "str | bool | None"]
+StopAfter = Callable[[StepEvent, Position], "str | bool | None"]
 #: what ``run(until=...)`` takes: node ids (stop once the next node is one) or a predicate
 Until = Collection[str] | StopAfter
 
@@ -87,7 +95,7 @@ class Breakpoints:
             return f"breakpoint: node {next_node} reached"
         return None
 
-    def __call__(self, ev: StepEvent, executor: Executor) -> str | None:
+    def __call__(self, ev: StepEvent, executor: Position) -> str | None:
         return self.hit(ev, executor.current)
 
 
@@ -105,7 +113,7 @@ def as_predicate(until: Until | None) -> StopAfter:
         return until
     nodes = frozenset(until)
 
-    def reached(ev: StepEvent, ex: Executor) -> str | None:
+    def reached(ev: StepEvent, ex: Position) -> str | None:
         nxt = None if ex.done else ex.current
         return f"breakpoint: node {nxt} reached" if nxt in nodes else None
 
@@ -122,4 +130,4 @@ def as_flag(stop: Any) -> Callable[[], bool]:
     return stop
 
 
-__all__ = ["Breakpoints", "StopAfter", "Until", "as_flag", "as_predicate"]
+__all__ = ["Breakpoints", "Position", "StopAfter", "Until", "as_flag", "as_predicate"]

@@ -70,7 +70,6 @@ from hecg.exceptions import ExecutorStateError
 from hecg.executor_state import ExecutorState, Snapshot, StateField
 from hecg.graph import CORR, FB, HUMAN, HUMAN_NODE, MAIN, OPT, REPLAN, REPLAN_NODE, PlanGraph
 from hecg.grounding import repair_action
-from hecg.human import AutoHuman
 from hecg.measure import PARSE_ERROR_STATUS, measure
 from hecg.policy import Context, TransitionPolicy
 from hecg.repair import repair_actions
@@ -587,5 +586,5 @@ class Executor:
         return ev
 
 
-__all__ = ["Executor", "AutoHuman", "ReplanRequest", "measure", "HumanAnswer",
+__all__ = ["Executor", "ReplanRequest", "measure", "HumanAnswer",
            "StepEvent", "RUNNING", "AWAITING_HUMAN", "DONE", "FAILED", "HUMAN", "REPLAN"]

@@ -19,15 +19,25 @@ Examples
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 from hecg.events import Escalation, HumanAnswer, StepEvent
 
-if TYPE_CHECKING:
-    from hecg.executor import Executor
-
 #: what answers an escalation: a function of it
 Human = Callable[[Escalation], HumanAnswer]
+
+
+class Resumable(Protocol):
+    """What :func:`run_answered` drives: an :class:`~hecg.executor.Executor`."""
+
+    @property
+    def done(self) -> bool: ...
+
+    def step(self) -> StepEvent: ...
+
+    def resume(self, answer: HumanAnswer) -> StepEvent: ...
+
+    def pending_escalation(self) -> Escalation | None: ...
 
 
 class AutoHuman:
@@ -53,7 +63,7 @@ class AutoHuman:
         return HumanAnswer("skip", by="auto")
 
 
-def run_answered(executor: Executor, human: Human | None) -> Iterator[StepEvent]:
+def run_answered(executor: Resumable, human: Human | None) -> Iterator[StepEvent]:
     """Step ``executor`` to the end, answering each escalation with ``human`` through
     :meth:`~hecg.executor.Executor.resume`; yield every event as it happens.
 
@@ -69,4 +79,4 @@ def run_answered(executor: Executor, human: Human | None) -> Iterator[StepEvent]
             yield executor.resume(human(esc))
 
 
-__all__ = ["AutoHuman", "Human", "run_answered"]
+__all__ = ["AutoHuman", "Human", "Resumable", "run_answered"]

@@ -8,9 +8,9 @@ import pytest
 from hecg.emc import ErrorMatrix
 from hecg.envs.base import BLOCKED, Action, Environment
 from hecg.exceptions import ConfigError, UnknownTaskError
-from hecg.executor import AutoHuman, Executor, measure
+from hecg.executor import Executor, measure
 from hecg.graph import validate
-from hecg.human import run_answered
+from hecg.human import AutoHuman, run_answered
 from hecg.policy import TransitionPolicy
 from robots.env import TabletopEnv
 from robots.plan import tabletop_plan

@@ -187,10 +187,6 @@ class SessionReplayer:
         return ev
 
 
-#: the old name of :class:`SessionReplayer` (kept while callers move to the new one)
-Replayer = SessionReplayer
-
-
 def answers_in_budget(s: Session) -> int:
     """How many of the first steps of ``s`` were written when a ``human`` record counted
     against the executor's step budget: every step of a version-1 session, the steps a fork

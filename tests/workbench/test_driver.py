@@ -42,10 +42,7 @@ def test_the_tui_and_the_notebook_drive_the_same_driver():
 
     assert stepper.LiveDriver is live.LiveDriver is app.LiveDriver is LiveDriver
     assert replay_widget.ReplayDriver is replay.ReplayDriver is app.ReplayDriver is ReplayDriver
-    # the old path still names the same classes while callers move
-    from workbench.tui import driver as old
-
-    assert old.LiveDriver is LiveDriver and old.ReplayDriver is ReplayDriver
+    assert not (ROOT / "workbench" / "tui" / "driver.py").exists()   # one place, not two
 
 
 @pytest.mark.parametrize("module", ["notebook/stepper.py", "notebook/replay_widget.py",

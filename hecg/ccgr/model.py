@@ -295,7 +295,7 @@ class ExperienceGraph:
         worked = recovered = False
         clean, cost, answer, replanned = True, 0, None, False
         for t in steps[i + 1:]:
-            cost += 1
+            cost += t.kind != "human"      # a human's answer is no step of its own
             if t.kind != "action":
                 answer = answer or t.answer
                 replanned = replanned or (t.kind == "replan" and t.new_plan > 0)

@@ -314,5 +314,108 @@ def _strerror(exc: OSError) -> str:
     return exc.strerror or str(exc)
 
 
+# -- into analysis tools --------------------------------------------------------------------
+#: the sweep-wide configuration of a ``bench --json`` file that becomes columns
+BENCH_CONFIG_COLUMNS = ("plans", "prompts", "retrieval", "hardware_rate", "faults", "runner")
+#: outcome columns, after the configuration ones
+OUTCOME_COLUMNS = ("state", "success", "goal_ratio", "goals_met", "goals_total", "steps",
+                   "failures", "replans", "escalations", "recovery_steps", "exec_success",
+                   "unrecoverable", "llm_calls", "llm_tokens", "llm_s", "wall_s")
+
+
+def episode_rows(path: str | os.PathLike[str]) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """The episode rows of a results file (``bench --results``) or of a ``bench --json``
+    file, each checked, and the file's sweep-wide configuration.
+
+    Raises
+    ------
+    ConfigError
+        The file is neither, or a row is damaged (the message names the file and the row).
+    """
+    path = Path(path)
+    data = safeio.read_bytes(path, kind="results", error=ConfigError,
+                             what=f"results file {path}")
+    first = data.split(b"\n", 1)[0]
+    if FORMAT.encode() in first:
+        r = read_results(path)
+        return [r.episode_row(k) for k in r.rows], {
+            "sessions": r.header.get("sessions"),
+            "experience": (r.header.get("experience") or {}).get("sha256")}
+    doc = safeio.loads(data, error=ConfigError, what=f"results file {path}")
+    if not isinstance(doc, dict) or not isinstance(doc.get("episodes"), list):
+        raise ConfigError(f"{path} is neither a results file (bench --results) nor a "
+                          "bench --json file")
+    cfg = doc.get("config") if isinstance(doc.get("config"), dict) else {}
+    rows = [check_row(row, f"{path}: episodes[{i}]", required=ROW_REQUIRED)
+            for i, row in enumerate(doc["episodes"])]
+    return rows, {k: cfg.get(k) for k in BENCH_CONFIG_COLUMNS}
+
+
+def flat_row(row: dict[str, Any], config: dict[str, Any] | None = None) -> dict[str, Any]:
+    """One row of plain values: the episode's configuration (its key, the digest of the rest
+    of its configuration, the file's sweep-wide options), its outcome, then the counts of
+    ``corrections_L*``, ``transitions_*``, ``errors_<type>`` and ``category_<name>``; lists
+    as their lengths (``n_executed``...) or as JSON text (``goal_unmet``, ``emc_pairs``).
+
+    >>> flat_row({"key": "27_2/full/s3/f0.3/t1/abc", "task_id": "27_2", "seed": 3,
+    ...           "goal": {"success": True, "node_met": 2, "node_total": 2},
+    ...           "corrections": {"L1": 2}})["corrections_L1"]
+    2
+    """
+    goal = row.get("goal") or {}
+    key = row.get("key", "")
+    out: dict[str, Any] = {"key": key, "config_digest": key.rsplit("/", 1)[-1] if key else None}
+    for k in ("task_id", "variant", "seed", "fault_rate", "threshold_scale", "plan_source"):
+        out[k] = row.get(k)
+    for k, v in (config or {}).items():
+        out[k] = json.dumps(v, sort_keys=True) if isinstance(v, dict | list) else v
+    parts = ("node", "edge", "action")
+    out.update(state=row.get("state"), success=goal.get("success"),
+               goal_ratio=goal.get("ratio"),
+               goals_met=sum(goal.get(f"{p}_met", 0) for p in parts),
+               goals_total=sum(goal.get(f"{p}_total", 0) for p in parts))
+    for k in OUTCOME_COLUMNS[5:]:
+        out[k] = row.get(k)
+    out["session"] = row.get("session")
+    for k in ("executed", "succeeded", "gold"):
+        out[f"n_{k}"] = len(row.get(k, []))
+    out["goal_unmet"] = json.dumps(goal.get("unmet", []))
+    out["emc_pairs"] = json.dumps(row.get("emc_pairs", []))
+    for lvl in ("L1", "L2", "L3", "L4"):
+        out[f"corrections_{lvl}"] = (row.get("corrections") or {}).get(lvl, 0)
+    for kind in ("main", "opt", "corr", "fb"):
+        out[f"transitions_{kind}"] = (row.get("transitions") or {}).get(kind, 0)
+    for name, prefix in (("errors_by_type", "errors_"), ("errors_by_category", "category_")):
+        for k, v in sorted((row.get(name) or {}).items()):
+            out[prefix + k] = v
+    return out
+
+
+def to_dataframe(path: str | os.PathLike[str]):
+    """A :class:`pandas.DataFrame` of a results file (``bench --results``) or a ``bench
+    --json`` file: one row per episode, its configuration as columns (see :func:`flat_row`;
+    a count column missing from a row is 0). Needs pandas (``pip install
+    'hecg-workbench[export]'``).
+
+    Raises
+    ------
+    ConfigError
+        pandas is not installed, or the file cannot be read (one line).
+    """
+    try:
+        import pandas as pd
+    except ImportError:
+        raise ConfigError("to_dataframe needs pandas (pip install "
+                          "'hecg-workbench[export]')") from None
+    rows, config = episode_rows(path)
+    flat = [flat_row(r, config) for r in rows]
+    columns = list(dict.fromkeys(c for r in flat for c in r))
+    counts = [c for c in columns if c.startswith(("errors_", "category_"))]
+    frame = pd.DataFrame(flat, columns=columns)
+    if counts:
+        frame[counts] = frame[counts].fillna(0).astype("int64")
+    return frame
+
+
 __all__ = ["episode_key", "comparable", "read_results", "Results", "ResultsWriter", "FORMAT",
-           "VERSION"]
+           "VERSION", "episode_rows", "flat_row", "to_dataframe"]

@@ -32,13 +32,14 @@ from hecg.graph import (
     Node,
     PlanGraph,
 )
+from hecg.vocab import Handler
 
 MOTION = frozenset({"WALK", "RUN"})
 PERCEPTION = frozenset({"FIND", "TURNTO", "LOOKAT", "LOOKAT_SHORT", "LOOKAT_MEDIUM",
                         "LOOKAT_LONG", "WATCH", "POINTAT"})
 MANIPULATION = frozenset({"GRAB", "PUTBACK", "PUTIN", "PUTOBJBACK", "DROP", "POUR", "PUTON",
                           "PUTOFF", "WIPE", "MOVE", "PUSH", "PULL"})
-LOCAL_RULES = ("retry", "wait_retry", "reinit_sensors", "recalibrate")
+LOCAL_RULES = (Handler.RETRY, Handler.WAIT_RETRY, Handler.REINIT_SENSORS, Handler.RECALIBRATE)
 
 
 def near_object(action: Action) -> tuple[str, int] | None:
@@ -108,16 +109,17 @@ def from_actions(actions: Sequence[Action], env: Environment | None = None, *, t
 
 def _add_derived(g: PlanGraph, nid: str, action: Action, nxt: str | None,
                  env: Environment | None, eps: float, eps_max: float, alternatives: bool) -> None:
-    g.add_edge(nid, nid, CORR, "retry")
+    g.add_edge(nid, nid, CORR, Handler.RETRY)
     near = near_object(action)
     if near is not None and action.name not in MOTION and not is_room(env, near[1]):
-        _correction(g, nid, "reposition", Action("WALK", (near,)), env, eps, eps_max)
+        _correction(g, nid, Handler.REPOSITION, Action("WALK", (near,)), env, eps, eps_max)
         if action.name in MANIPULATION:
-            _correction(g, nid, "refind", Action("FIND", (action.args[0],)), env, eps, eps_max)
+            _correction(g, nid, Handler.REFIND, Action("FIND", (action.args[0],)), env, eps,
+                        eps_max)
     if action.name in MOTION and near is not None and env is not None:
         room = env.room_of(near[1])
         if room is not None and room.id != near[1]:
-            _correction(g, nid, "reroute", Action("WALK", ((room.class_name, room.id),)), env,
+            _correction(g, nid, Handler.REROUTE, Action("WALK", ((room.class_name, room.id),)), env,
                         eps, eps_max, kind=OPT)
     if alternatives and env is not None and near is not None and action.args:
         obj_id = action.args[0][1]
@@ -131,11 +133,11 @@ def _add_derived(g: PlanGraph, nid: str, action: Action, nxt: str | None,
                                  eps=eps, eps_max=eps_max)
                 node.terminal = nxt is None
                 g.add_node(node)
-                g.add_edge(nid, aid, OPT, "alternative", substitute=((obj_id, alt.id),))
+                g.add_edge(nid, aid, OPT, Handler.ALTERNATIVE, substitute=((obj_id, alt.id),))
                 if nxt is not None:
                     g.add_edge(aid, nxt, MAIN)
                 add_fallbacks(g, aid)
-                g.add_edge(aid, aid, CORR, "retry")
+                g.add_edge(aid, aid, CORR, Handler.RETRY)
     add_fallbacks(g, nid)
 
 
@@ -146,7 +148,7 @@ def _correction(g: PlanGraph, nid: str, handler: str, action: Action, env, eps, 
                          corrects=nid))
     g.add_edge(nid, cid, kind, handler)
     g.add_edge(cid, nid, MAIN)
-    g.add_edge(cid, cid, CORR, "retry")
+    g.add_edge(cid, cid, CORR, Handler.RETRY)
     add_fallbacks(g, cid)
 
 
@@ -160,5 +162,5 @@ def add_control_nodes(g: PlanGraph) -> PlanGraph:
 
 def add_fallbacks(g: PlanGraph, nid: str) -> None:
     """The fb edges every action node has: to L3 replanning and to an L4 human."""
-    g.add_edge(nid, REPLAN_NODE, FB, "replan")
-    g.add_edge(nid, HUMAN_NODE, FB, "human")
+    g.add_edge(nid, REPLAN_NODE, FB, Handler.REPLAN)
+    g.add_edge(nid, HUMAN_NODE, FB, Handler.HUMAN)

@@ -35,9 +35,10 @@ from hecg.envs.base import Action, Condition
 from hecg.exceptions import PlanError, PlanValidationError
 from hecg.records import check as check_fields
 from hecg.records import short
+from hecg.vocab import EdgeKind
 
-MAIN, OPT, CORR, FB = "main", "opt", "corr", "fb"
-EDGE_KINDS = (MAIN, OPT, CORR, FB)
+MAIN, OPT, CORR, FB = EdgeKind.MAIN, EdgeKind.OPT, EdgeKind.CORR, EdgeKind.FB
+EDGE_KINDS = tuple(EdgeKind)
 
 ACTION, REPLAN, HUMAN = "action", "replan", "human"
 NODE_KINDS = (ACTION, REPLAN, HUMAN)

@@ -23,9 +23,9 @@ from typing import Any
 
 from hecg.episode_result import EpisodeResult, label
 from hecg.error_types import ErrorType, EvalCategory
+from hecg.vocab import LEVELS, Level, Status
 
-LEVELS = ("L1", "L2", "L3", "L4")
-STATES = ("DONE", "FAILED", "AWAITING_HUMAN", "RUNNING")
+STATES = (Status.DONE, Status.FAILED, Status.AWAITING_HUMAN, Status.RUNNING)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -113,8 +113,8 @@ def tsr_r(results: Sequence[EpisodeResult]) -> float:
 
 def _corrected_only(r: EpisodeResult) -> bool:
     c = r.corrections
-    return (c.get("L1", 0) + c.get("L2", 0) > 0 and c.get("L3", 0) == 0 and c.get("L4", 0) == 0
-            and r.replans == 0 and r.escalations == 0)
+    return (c.get(Level.L1, 0) + c.get(Level.L2, 0) > 0 and c.get(Level.L3, 0) == 0
+            and c.get(Level.L4, 0) == 0 and r.replans == 0 and r.escalations == 0)
 
 
 def tsr_c(results: Sequence[EpisodeResult]) -> float:

@@ -33,6 +33,7 @@ from hecg.report import (
     threshold_sensitivity,
     transition_shares,
 )
+from hecg.vocab import EdgeKind
 
 DPI = 150
 THRESHOLD_SIZE = (8.0, 5.0)
@@ -44,8 +45,10 @@ TRANSITION_EXTRA_WIDTH = 3.5
 CONFUSION_SIZE = (9.0, 7.5)
 """Inches of ``emc_confusion.png`` (1350 x 1125 pixels)."""
 
-KIND_LABELS = {"main": "main", "opt": "option", "corr": "correction", "fb": "fallback"}
-KIND_COLORS = {"main": "#4c72b0", "opt": "#55a868", "corr": "#dd8452", "fb": "#c44e52"}
+KIND_LABELS = {EdgeKind.MAIN: "main", EdgeKind.OPT: "option", EdgeKind.CORR: "correction",
+               EdgeKind.FB: "fallback"}
+KIND_COLORS = {EdgeKind.MAIN: "#4c72b0", EdgeKind.OPT: "#55a868", EdgeKind.CORR: "#dd8452",
+               EdgeKind.FB: "#c44e52"}
 MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
 LINESTYLES = ("-", "--", "-.", ":")
 RC = {"font.size": 11, "axes.titlesize": 12, "axes.labelsize": 12, "legend.fontsize": 10,

@@ -40,7 +40,6 @@ from rich.console import Console
 from rich.table import Table
 
 from hecg.metrics import (
-    LEVELS,
     EpisodeResult,
     aa,
     efficiency,
@@ -53,8 +52,9 @@ from hecg.metrics import (
 )
 from hecg.policy import VARIANTS
 from hecg.termtext import text
+from hecg.vocab import LEVELS, EdgeKind
 
-TRANSITION_KINDS = ("main", "opt", "corr", "fb")
+TRANSITION_KINDS = tuple(EdgeKind)
 CORRECTION_VARIANTS = ("flat", "no_transition", "full")
 POLICY_VARIANTS = ("full", "no_value", "no_cost", "no_risk", "no_llm")
 ALL_TASKS = "all tasks"
@@ -457,8 +457,9 @@ def transition_distribution(episodes: Sequence[dict[str, Any]]) -> Report:
     """
     cols = [Column("regime", "error regime"), Column("fault_rate", "fault rate", "g"),
             Column("variant", "variant"), Column("decisions", "decisions", "d"),
-            Column("main", "main (%)", ".1f"), Column("opt", "option (%)", ".1f"),
-            Column("corr", "correction (%)", ".1f"), Column("fb", "fallback (%)", ".1f")]
+            Column(EdgeKind.MAIN, "main (%)", ".1f"), Column(EdgeKind.OPT, "option (%)", ".1f"),
+            Column(EdgeKind.CORR, "correction (%)", ".1f"),
+            Column(EdgeKind.FB, "fallback (%)", ".1f")]
     title = "Transition types by error regime (paper Table 6)"
     eps, scale = nominal_episodes(episodes)
     names = regime_names(float(e["fault_rate"]) for e in eps)

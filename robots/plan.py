@@ -44,6 +44,7 @@ from hecg.graph import (
     Node,
     PlanGraph,
 )
+from hecg.vocab import Handler
 
 STEP_COST = 0.4
 # a placed object may end up anywhere on the table (one metre: 40 tolerances) and still be
@@ -55,8 +56,8 @@ def _node(g: PlanGraph, env, nid: str, action: Action, *, origin: str = "plan",
           corrects: str | None = None, index: int | None = None, terminal: bool = False) -> str:
     g.add_node(Node(nid, action, f"{action.name.lower()} {action.args[0][0]}",
                     env.expected_outcome(action), eps_max=EPS_MAX.get(action.name, DEFAULT_EPS_MAX),
-                    rules=("retry", "reinit_sensors"), origin=origin, corrects=corrects,
-                    index=index, terminal=terminal))
+                    rules=(Handler.RETRY, Handler.REINIT_SENSORS), origin=origin,
+                    corrects=corrects, index=index, terminal=terminal))
     return nid
 
 
@@ -70,12 +71,12 @@ def _pick(g: PlanGraph, env, obj: tuple[str, int], nxt_after_lift: str | None, k
     _node(g, env, lift, Action("LIFT", (obj,)), index=k + 2,
           terminal=last and nxt_after_lift is None)
     g.add_edge(move, grasp, MAIN)
-    g.add_edge(move, move, CORR, "retry")
+    g.add_edge(move, move, CORR, Handler.RETRY)
     _node(g, env, f"{move}.reroute", Action("MOVE_OVER", (obj,)), origin="correction",
           corrects=move)
-    g.add_edge(move, f"{move}.reroute", OPT, "reroute", cost=STEP_COST)
+    g.add_edge(move, f"{move}.reroute", OPT, Handler.REROUTE, cost=STEP_COST)
     g.add_edge(f"{move}.reroute", grasp, MAIN)
-    g.add_edge(f"{move}.reroute", f"{move}.reroute", CORR, "retry")
+    g.add_edge(f"{move}.reroute", f"{move}.reroute", CORR, Handler.RETRY)
     add_fallbacks(g, f"{move}.reroute")
     add_fallbacks(g, move)
 
@@ -86,15 +87,15 @@ def _pick(g: PlanGraph, env, obj: tuple[str, int], nxt_after_lift: str | None, k
     _node(g, env, clear, Action("CLEAR_OBSTACLE", (obj,)), origin="correction", corrects=grasp)
     for src in (grasp, offset):
         g.add_edge(src, lift, MAIN)
-        g.add_edge(src, look, OPT, "reposition", cost=2 * STEP_COST)
-        g.add_edge(src, clear, FB, "clear", cost=2 * STEP_COST)
+        g.add_edge(src, look, OPT, Handler.REPOSITION, cost=2 * STEP_COST)
+        g.add_edge(src, clear, FB, Handler.CLEAR, cost=2 * STEP_COST)
         add_fallbacks(g, src)
-    g.add_edge(grasp, grasp, CORR, "retry")
-    g.add_edge(grasp, offset, CORR, "reposition", cost=STEP_COST)
-    g.add_edge(offset, offset, CORR, "retry")
+    g.add_edge(grasp, grasp, CORR, Handler.RETRY)
+    g.add_edge(grasp, offset, CORR, Handler.REPOSITION, cost=STEP_COST)
+    g.add_edge(offset, offset, CORR, Handler.RETRY)
     for src in (look, clear):
         g.add_edge(src, grasp, MAIN)
-        g.add_edge(src, src, CORR, "retry")
+        g.add_edge(src, src, CORR, Handler.RETRY)
         add_fallbacks(g, src)
 
     if nxt_after_lift is not None:
@@ -105,7 +106,7 @@ def _pick(g: PlanGraph, env, obj: tuple[str, int], nxt_after_lift: str | None, k
 
 def _regrasp(g: PlanGraph, env, nid: str, obj: tuple[str, int], relift: bool = False) -> None:
     """A lift or place that lost the object: grasp it again (and lift) and come back."""
-    g.add_edge(nid, nid, CORR, "reinit_sensors")
+    g.add_edge(nid, nid, CORR, Handler.REINIT_SENSORS)
     re = f"{nid}.regrasp"
     _node(g, env, re, Action("GRASP_OFFSET", (obj,)), origin="correction", corrects=nid)
     chain = [re]
@@ -113,10 +114,10 @@ def _regrasp(g: PlanGraph, env, nid: str, obj: tuple[str, int], relift: bool = F
         _node(g, env, f"{nid}.relift", Action("LIFT", (obj,)), origin="correction",
               corrects=nid)
         chain.append(f"{nid}.relift")
-    g.add_edge(nid, re, CORR, "retry", cost=STEP_COST * len(chain))
+    g.add_edge(nid, re, CORR, Handler.RETRY, cost=STEP_COST * len(chain))
     for a, b in zip(chain, chain[1:] + [nid], strict=True):
         g.add_edge(a, b, MAIN)
-        g.add_edge(a, a, CORR, "retry")
+        g.add_edge(a, a, CORR, Handler.RETRY)
         add_fallbacks(g, a)
     add_fallbacks(g, nid)
 

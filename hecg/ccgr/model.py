@@ -41,6 +41,7 @@ from hecg.exceptions import ConfigError, HECGError
 from hecg.jsonvalues import decode_float
 from hecg.safeio import atomic_write, locked
 from hecg.safeio import load as load_json
+from hecg.vocab import StepKind
 
 _STOP = frozenset({"a", "an", "the", "to", "of", "in", "on", "and", "with", "for", "at",
                    "into", "from", "up", "off", "some", "my", "your", "it"})
@@ -104,7 +105,7 @@ class _Step:
             e = decode_float(ev.get("e")) or 0.0
             ans = ev.get("answer")
             return cls(kind, str(ev.get("node", "")), ev.get("action"),
-                       kind == "action" and e > (decode_float(ev.get("eps")) or 0.0),
+                       kind == StepKind.ACTION and e > (decode_float(ev.get("eps")) or 0.0),
                        str(rep.get("type", NO_ERROR)), str(rep.get("level", "-")),
                        str(rep.get("handler", "-")), str(rep.get("severity", "none")), e,
                        ev.get("chosen"), ev.get("handler"), ev.get("correction"),
@@ -249,7 +250,7 @@ class ExperienceGraph:
         prev_name, prev_err = START, NO_ERROR
         failures: Counter = Counter()
         for i, s in enumerate(steps):
-            if s.kind != "action":
+            if s.kind != StepKind.ACTION:
                 continue
             name, objs = parse_script(s.action)
             error = s.error if s.failed else NO_ERROR
@@ -280,13 +281,13 @@ class ExperienceGraph:
             prev_state, prev_ok = st, (None if s.failed else out)
             prev_name, prev_err = name, error
         for i, s in enumerate(steps):
-            if s.kind == "action" and s.failed:
+            if s.kind == StepKind.ACTION and s.failed:
                 self._add_case(f"ep{ep}/o{i}")
         return ep
 
     def _recovery(self, ep: int, i: int, s: _Step, steps: list[_Step]) -> str | None:
         chosen, handler, level, by = s.chosen, s.handler, s.correction, "policy"
-        if i + 1 < len(steps) and steps[i + 1].kind == "override":
+        if i + 1 < len(steps) and steps[i + 1].kind == StepKind.OVERRIDE:
             o = steps[i + 1]
             chosen, handler, level, by = o.chosen, o.handler, o.correction, "human"
         kind, key_handler = _edge_kind(chosen)
@@ -295,10 +296,10 @@ class ExperienceGraph:
         worked = recovered = False
         clean, cost, answer, replanned = True, 0, None, False
         for t in steps[i + 1:]:
-            cost += t.kind != "human"      # a human's answer is no step of its own
-            if t.kind != "action":
+            cost += t.kind != StepKind.HUMAN      # a human's answer is no step of its own
+            if t.kind != StepKind.ACTION:
                 answer = answer or t.answer
-                replanned = replanned or (t.kind == "replan" and t.new_plan > 0)
+                replanned = replanned or (t.kind == StepKind.REPLAN and t.new_plan > 0)
                 continue
             if _corrects(t.node, s.node):
                 clean = clean and not t.failed

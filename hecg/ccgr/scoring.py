@@ -10,6 +10,7 @@ from typing import Any
 
 from hecg.ccgr.model import Case, attempt_bucket, parse_script, tokens
 from hecg.ccgr.schema import NO_ERROR
+from hecg.vocab import StepKind
 
 # Match weights (semantic: task tokens, objects, action; structural: the rest).
 W_TASK, W_OBJ, W_ACT = 1.0, 1.0, 1.0
@@ -176,6 +177,6 @@ class PrevTracker:
     def on_step(self, event, executor=None) -> None:
         if getattr(event, "index", None) == 0:
             self._prev = None
-        if getattr(event, "kind", None) == "action":
+        if getattr(event, "kind", None) == StepKind.ACTION:
             err = event.report.type if event.failed else NO_ERROR
             self._prev = (event.index, parse_script(event.action)[0], err)

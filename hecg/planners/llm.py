@@ -34,6 +34,7 @@ from hecg.planners.answers import AnswerReading, read_answer
 from hecg.planners.eai_format import PromptInfo, load_prompts
 from hecg.planners.grounder import Grounder
 from hecg.planners.recorded import PLANNING_SOURCES
+from hecg.vocab import Handler
 
 MAX_STEPS = 10
 MAX_TOKENS = 320
@@ -361,10 +362,10 @@ def add_alternatives(g: PlanGraph, env: Environment, reading: AnswerReading,
             nxt = g.main_successor(nid)
             node.terminal = nxt is None
             g.add_node(node)
-            g.add_edge(nid, aid, OPT, "alternative", substitute=((own, ids[0]),))
+            g.add_edge(nid, aid, OPT, Handler.ALTERNATIVE, substitute=((own, ids[0]),))
             if nxt is not None:
                 g.add_edge(aid, nxt, MAIN)
-            g.add_edge(aid, aid, CORR, "retry")
+            g.add_edge(aid, aid, CORR, Handler.RETRY)
             add_fallbacks(g, aid)
             taken.add(ids[0])
             added.append(aid)

@@ -310,8 +310,7 @@ def test_replanner_never_reads_gold_programs_nor_returns_rejected_actions(monkey
         ep = start_episode(cfg, record=False)
         monkeypatch.setattr(vh, "gold_program", no_gold)
         monkeypatch.setattr(vh_data, "gold_program", no_gold)
-        while not ep.executor.done:
-            ep.executor.step()
+        ep.run()                   # escalations answered by the episode's human
         monkeypatch.undo()
         monkeypatch.setattr(RecordedPlanner, "replan", spy)
     assert plans, "no episode replanned"

@@ -153,13 +153,13 @@ def build(nodes: int, real: int = 342, fault_rate: float = 0.2, seed: int = 0,
 
 def _one_real(task_id: str, seed: int, fault_rate: float):
     """One real episode: ``((task, compact events, success), its failure contexts)``."""
-    from hecg.runner import EpisodeConfig, start_episode
+    from hecg.episodes import EpisodeConfig, start_episode
 
     ep = start_episode(EpisodeConfig(task_id, "full", seed, fault_rate=fault_rate), record=False)
     rec = ContextRecorder()
     ep.executor.retriever = rec
     ep.executor.observers.append(rec)
-    ep.executor.run()
+    ep.run()
     one = (ep.executor.graph.task, [_compact(e) for e in ep.executor.events],
            ep.executor.goal_report().success)
     return one, rec.contexts

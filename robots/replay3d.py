@@ -1,6 +1,6 @@
 """A recorded tabletop session as a self-contained meshcat animation (HTML).
 
-The session is replayed from its log (:class:`hecg.replay.Replayer`: the same environment,
+The session is replayed from its log (:class:`hecg.replay.SessionReplayer`: the same environment,
 seed and plan graph, every world-state hash checked) with a :class:`MeshcatView` recording
 the scene, then written out: one HTML file that plays the episode in any browser.
 
@@ -27,11 +27,11 @@ from hecg.exceptions import ConfigError, HECGError
 
 def export_session(session: str | Path, out: str | Path, meshes: str = "visual") -> int:
     """Replay ``session`` (checking every state hash) and export it; returns the frames."""
-    from hecg.replay import Replayer
+    from hecg.replay import SessionReplayer
     from robots.env import TabletopEnv
     from robots.meshcat_view import MeshcatView
 
-    r = Replayer.open(session)
+    r = SessionReplayer.open(session)
     env = r.executor.env
     if not isinstance(env, TabletopEnv):
         raise ConfigError(f"{session} is not a tabletop session (its environment has no scene)")

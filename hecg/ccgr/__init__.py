@@ -36,9 +36,9 @@ policy's ``Q`` and ``R``.
 
 Examples
 --------
->>> from hecg.runner import EpisodeConfig, start_episode
+>>> from hecg.episodes import EpisodeConfig, start_episode
 >>> ep = start_episode(EpisodeConfig("27_2", "full", 1, faults={"timeout": 0.4}), record=False)
->>> _ = ep.executor.run()
+>>> _ = ep.run()
 >>> xg = ExperienceGraph()
 >>> xg.add_episode(ep.executor.events, "27_2 Wash clothes", success=True)
 0

@@ -20,11 +20,11 @@ from hecg.ccgr_bench import ContextRecorder
 from hecg.ccgr_bench import main as bench_main
 from hecg.ccgr_bench import run as bench_run
 from hecg.emc import ErrorReport
+from hecg.episodes import EpisodeConfig, build_plan, make_env, run_episode, start_episode
 from hecg.exceptions import ConfigError
 from hecg.executor import Executor
 from hecg.graph import CORR, FB, OPT, Edge
 from hecg.policy import Context, FailureRisk, ProgressValue, TransitionPolicy
-from hecg.runner import EpisodeConfig, build_plan, make_env, run_episode, start_episode
 
 TIMEOUTS = EpisodeConfig("27_2", "full", 1, faults={"timeout": 0.4})
 COLLISIONS = EpisodeConfig("6_1", "full", 1, faults={"collision": 0.5})
@@ -39,7 +39,7 @@ def _run(cfg, recorder=False):
         rec = ContextRecorder()
         ep.executor.retriever = rec
         ep.executor.observers.append(rec)
-    ep.executor.run()
+    ep.run()
     return ep.executor, (rec.contexts if rec else None)
 
 

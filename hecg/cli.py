@@ -184,11 +184,17 @@ def build_parser() -> argparse.ArgumentParser:
 
     sub.add_parser("emc", help="print the error signature table and the error matrix")
 
-    g = sub.add_parser("graph", help="build and export a task's plan graph")
-    g.add_argument("--task", required=True)
+    g = sub.add_parser("graph", help="build and export a task's plan graph, or draw a "
+                                     "session's with its node statuses")
+    g.add_argument("--task", default=None, help="the task whose plan graph to build")
+    g.add_argument("--session", type=Path, default=None, metavar="SESSION",
+                   help="a recorded session: its plan graph, node statuses from the log")
+    g.add_argument("--step", type=int, default=None, metavar="K",
+                   help="with --session: the graph after step K (default: the last)")
     g.add_argument("--env", default="virtualhome", metavar="NAME",
                    help="environment of the task (default virtualhome)")
-    g.add_argument("--format", choices=("json", "dot", "mermaid"), default="json")
+    g.add_argument("--format", choices=("json", "dot", "mermaid", "svg", "png"),
+                   default="json")
     g.add_argument("--out", type=Path, default=None)
 
     v = sub.add_parser("validate", help="validate a plan graph JSON file")
@@ -204,6 +210,36 @@ def build_parser() -> argparse.ArgumentParser:
     xm = xs.add_parser("mcap", help="a session and its annotations as MCAP (JSON messages)")
     xm.add_argument("session", type=Path, metavar="SESSION")
     xm.add_argument("--out", type=Path, required=True, metavar="PATH")
+    xr = xs.add_parser("results", help="a results file or bench --json file as a table, one "
+                                       "row per episode (needs pandas)")
+    xr.add_argument("results", type=Path, metavar="RESULTS")
+    xr.add_argument("--format", choices=("csv", "parquet"), default="csv")
+    xr.add_argument("--out", type=Path, required=True, metavar="PATH")
+
+    d = sub.add_parser("diff", help="compare two sessions of one task: the first step where "
+                                    "they part, and how their outcomes differ")
+    d.add_argument("a", type=Path, metavar="A")
+    d.add_argument("b", type=Path, metavar="B")
+    d.add_argument("--json", type=Path, default=None, metavar="OUT",
+                   help="write the comparison here as JSON")
+
+    pl = sub.add_parser("plot", help="the error timeline of a session: e per step against "
+                                     "eps and eps_max (PNG or SVG)")
+    pl.add_argument("session", type=Path, metavar="SESSION")
+    pl.add_argument("--out", type=Path, required=True, metavar="FILE.png|svg")
+    pl.add_argument("--format", choices=("png", "svg"), default=None,
+                    help="default: from the suffix of --out")
+
+    ss = sub.add_parser("sessions", help="list the recorded sessions of a folder, filtered")
+    ss.add_argument("folder", type=Path, nargs="?", default=Path("sessions"), metavar="DIR",
+                    help="the folder (and its sub-folders; default sessions/)")
+    ss.add_argument("--task", default=None, metavar="ID")
+    ss.add_argument("--variant", default=None, metavar="V")
+    ss.add_argument("--world", default=None, metavar="W",
+                    help="a world profile or environment family")
+    ss.add_argument("--outcome", default=None, metavar="success|failure|aborted|interrupted",
+                    help="one outcome or a comma list")
+    ss.add_argument("--json", action="store_true", help="print JSON instead of a table")
     return p
 
 

@@ -287,6 +287,12 @@ def cmd_graph(args) -> int:
     from hecg.episodes import EpisodeConfig, build_plan, make_env
     from hecg.graph import to_dot, to_mermaid
 
+    # a session's graph, or a picture: hecg.research_cli
+    if getattr(args, "session", None) is not None or getattr(args, "format", "") in (
+            "svg", "png") or getattr(args, "task", None) is None:
+        from hecg.research_cli import graph_command
+
+        return graph_command(args)
     _refuse_recorded("--out", args.out)
     if args.out is not None and not args.out.absolute().parent.is_dir():
         raise ConfigError(f"cannot write --out {args.out}: its folder does not exist")
@@ -321,6 +327,10 @@ def cmd_validate(args) -> int:
 def cmd_export(args) -> int:
     from hecg.export import export_annotations, export_mcap
 
+    if args.export_what == "results":
+        from hecg.research_cli import export_results
+
+        return export_results(args)
     if args.export_what == "annotations":
         n = export_annotations(args.sessions, args.format, args.out)
         out.print(line(f"{args.out}: {n} annotated steps from {len(args.sessions)} session(s)"))
@@ -328,6 +338,24 @@ def cmd_export(args) -> int:
         n = export_mcap(args.session, args.out)
         out.print(line(f"{args.out}: {n} MCAP messages"))
     return 0
+
+
+def cmd_diff(args) -> int:
+    from hecg.research_cli import diff_command
+
+    return diff_command(args)
+
+
+def cmd_plot(args) -> int:
+    from hecg.research_cli import plot_command
+
+    return plot_command(args)
+
+
+def cmd_sessions(args) -> int:
+    from hecg.research_cli import sessions_command
+
+    return sessions_command(args)
 
 
 def _refuse_recorded(option: str, path: Path | None) -> None:

@@ -341,10 +341,13 @@ def episode_rows(path: str | os.PathLike[str]) -> tuple[list[dict[str, Any]], di
         return [r.episode_row(k) for k in r.rows], {
             "sessions": r.header.get("sessions"),
             "experience": (r.header.get("experience") or {}).get("sha256")}
-    doc = safeio.loads(data, error=ConfigError, what=f"results file {path}")
+    neither = f"{path} is neither a results file (bench --results) nor a bench --json file"
+    try:
+        doc = safeio.loads(data, error=ConfigError, what=f"results file {path}")
+    except ConfigError as exc:
+        raise ConfigError(f"{neither}: {str(exc).rsplit(': ', 1)[-1]}") from None
     if not isinstance(doc, dict) or not isinstance(doc.get("episodes"), list):
-        raise ConfigError(f"{path} is neither a results file (bench --results) nor a "
-                          "bench --json file")
+        raise ConfigError(neither)
     cfg = doc.get("config") if isinstance(doc.get("config"), dict) else {}
     rows = [check_row(row, f"{path}: episodes[{i}]", required=ROW_REQUIRED)
             for i, row in enumerate(doc["episodes"])]
@@ -410,7 +413,9 @@ def to_dataframe(path: str | os.PathLike[str]):
     rows, config = episode_rows(path)
     flat = [flat_row(r, config) for r in rows]
     columns = list(dict.fromkeys(c for r in flat for c in r))
-    counts = [c for c in columns if c.startswith(("errors_", "category_"))]
+    counts = sorted(c for c in columns if c.startswith("errors_")) + sorted(
+        c for c in columns if c.startswith("category_"))
+    columns = [c for c in columns if c not in counts] + counts
     frame = pd.DataFrame(flat, columns=columns)
     if counts:
         frame[counts] = frame[counts].fillna(0).astype("int64")

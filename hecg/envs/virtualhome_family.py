@@ -75,11 +75,11 @@ class VirtualHomeFamily:
             graph = from_actions(planner.plan(), env, task=task)
             check(graph, env.action_vocabulary())
             return graph, planner
-        from hecg.planners.recorded import RecordedPlanner, load_recorded_plan
+        from hecg.planners.recorded import RecordedAnswerPlanner, load_recorded_plan
 
         plan = load_recorded_plan(cfg.plans, cfg.prompts, cfg.task_id, env,
                                   strict=cfg.variant == "flat")
-        planner = RecordedPlanner(plan)
+        planner = RecordedAnswerPlanner(plan)
         if plan.parse_error is not None or not plan.actions:
             return unreadable_plan(task, env, plan.parse_error), planner
         return from_actions(plan.actions, env, task=task), planner

@@ -21,9 +21,10 @@ rules: instances the prompt lists come first; a step that changes an object (``G
 one in focus if possible, else the nearest (same room as the previous object); a walk, find
 or look goes to the instance the next such step will use.
 
-:class:`RecordedPlanner` replans (L3) without a language model and without the gold program:
-the rest of the recorded plan from the failed node, less the rejected actions and the
-actions that cannot run, with the preconditions the failure history shows missing put first.
+:class:`RecordedAnswerPlanner` replans (L3) without a language model and without the gold
+program: the rest of the recorded plan from the failed node, less the rejected actions and
+the actions that cannot run, with the preconditions the failure history shows missing put
+first.
 
 Examples
 --------
@@ -197,7 +198,7 @@ _INSIDE_CLOSED = re.compile(_NODE + r" is inside other closed thing")
 _UNPLUGGED = re.compile(_NODE + r" is unplugged")
 
 
-class RecordedPlanner:
+class RecordedAnswerPlanner:
     """Serves a recorded plan and replans over it at L3 (no LLM, no gold program).
 
     Parameters
@@ -206,7 +207,7 @@ class RecordedPlanner:
 
     Examples
     --------
-    >>> p = RecordedPlanner(RecordedPlan([Action("WALK", (("sink", 9),))], model="m"))
+    >>> p = RecordedAnswerPlanner(RecordedPlan([Action("WALK", (("sink", 9),))], model="m"))
     >>> p.name, [a.script() for a in p.plan()]
     ('m', ['[WALK] <sink> (9)'])
     """

@@ -18,7 +18,7 @@ from hecg.episodes import EpisodeConfig, run_episode, start_episode
 from hecg.exceptions import ConfigError, PlanError
 from hecg.planners.eai_format import load_outputs, load_prompts, parse_answer
 from hecg.planners.grounder import UNKNOWN_ID
-from hecg.planners.recorded import RecordedPlan, RecordedPlanner, load_recorded_plan
+from hecg.planners.recorded import RecordedAnswerPlanner, RecordedPlan, load_recorded_plan
 
 DATA = Path(os.environ.get("HECG_EAI_DATA", "/work/shared/data/eai-action-sequencing"))
 PROMPTS = DATA / "helm_prompts.json"
@@ -266,7 +266,7 @@ def test_replanner_puts_the_missing_steps_first_and_leaves_rejected_actions_out(
     env = VirtualHomeEnv("27_2")
     m = ("washing_machine", 1001)
     plan = [Action("SWITCHON", (m,)), Action("OPEN", (m,)), Action("CLOSE", (m,))]
-    planner = RecordedPlanner(RecordedPlan(plan, model="m"))
+    planner = RecordedAnswerPlanner(RecordedPlan(plan, model="m"))
     obs = env.execute(plan[0])
     history = [{"node": "n0", "action": plan[0].script(), "type": "x", "message": obs.message,
                 "source": "missing_precondition"}]
@@ -293,7 +293,7 @@ def test_replanner_never_reads_gold_programs_nor_returns_rejected_actions(monkey
     import hecg.envs.virtualhome_data as vh_data
 
     plans = []
-    real = RecordedPlanner.replan
+    real = RecordedAnswerPlanner.replan
 
     def spy(self, request):
         out = real(self, request)
@@ -303,7 +303,7 @@ def test_replanner_never_reads_gold_programs_nor_returns_rejected_actions(monkey
     def no_gold(task_id):
         raise AssertionError("the gold program was read")
 
-    monkeypatch.setattr(RecordedPlanner, "replan", spy)
+    monkeypatch.setattr(RecordedAnswerPlanner, "replan", spy)
     kw = dict(plans=str(outputs(SONNET)), prompts=str(PROMPTS))
     for task, seed in [("27_2", 1), ("417_1", 2), ("160_1", 3), ("11_1", 4)]:
         cfg = EpisodeConfig(task, "full", seed, fault_rate=0.4, **kw)
@@ -312,7 +312,7 @@ def test_replanner_never_reads_gold_programs_nor_returns_rejected_actions(monkey
         monkeypatch.setattr(vh_data, "gold_program", no_gold)
         ep.run()                   # escalations answered by the episode's human
         monkeypatch.undo()
-        monkeypatch.setattr(RecordedPlanner, "replan", spy)
+        monkeypatch.setattr(RecordedAnswerPlanner, "replan", spy)
     assert plans, "no episode replanned"
     for actions, rejected in plans:
         assert not {a.script() for a in actions} & rejected
@@ -328,7 +328,7 @@ def test_replanner_opens_the_closed_container_an_object_is_in():
     history = [{"node": "n1", "action": plan[1].script(), "message": obs.message,
                 "type": "ActionExecutionError.recoverable", "source": "missing_precondition"}]
     rejected = {"[OPEN] <cup> (1000)"}        # the simulator's own hint: open the cup itself
-    new, _ = RecordedPlanner(RecordedPlan(plan)).replan(
+    new, _ = RecordedAnswerPlanner(RecordedPlan(plan)).replan(
         _Request(env, plan, "n1", history, rejected))
     assert [a.script() for a in new] == [     # the agent stands at the cupboard already
         "[OPEN] <cupboard> (229)", "[GRAB] <cup> (1000)", "[DRINK] <cup> (1000)"]

@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from hecg.envs.base import Action
-from hecg.envs.registry import get_env
+from hecg.envs.registry import BUILTIN, get_env
 from hecg.events import StepEvent
 from hecg.exceptions import ConfigError
 from hecg.executor import Executor
@@ -62,7 +62,7 @@ class EpisodeConfig:
     model: str | None = None
     ollama_host: str | None = None
     llm_timeout: float | None = None  # seconds per LLM call (unset: the backend's default)
-    env: str = "virtualhome"        # an environment family (hecg.envs.registry)
+    env: str = BUILTIN              # an environment family (hecg.envs.registry)
     # the policy's numbers: PolicyParams, a policy file's path or its JSON object (unset:
     # the defaults with ``temperature``); a PolicyParams once constructed, and
     # ``temperature`` is its temperature

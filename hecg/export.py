@@ -39,7 +39,7 @@ from typing import Any
 from hecg import safeio
 from hecg.annotations import annotations_path, latest_by_step, read_annotations
 from hecg.exceptions import ConfigError, SessionCorruptError
-from hecg.jsonvalues import decode_float
+from hecg.jsonvalues import float_or_none
 from hecg.records import check
 from hecg.session import Session, read_session
 from hecg.step_records import step_event
@@ -58,15 +58,6 @@ ANNOTATION_COLUMNS = (
     "e", "eps", "eps_max", "emc_type", "emc_source", "emc_severity", "emc_level", "injected",
     "chosen", "chosen_by", "correction", "emc", "right_class", "transition", "comments",
     "n_annotations", "authors", "annotated_at")
-
-
-def _num(x: Any) -> float | None:
-    if x is None:
-        return None
-    try:
-        return float(decode_float(x))
-    except (TypeError, ValueError):
-        return None
 
 
 def _events(session: Session) -> list[dict[str, Any]]:
@@ -117,8 +108,8 @@ def annotation_rows(sessions: list[str | os.PathLike[str]]) -> list[dict[str, An
                 "session_id": s.session_id, "session": str(path), "task_id": h.get("task_id"),
                 "variant": h.get("variant"), "seed": h.get("seed"), "step": step,
                 "node": node, "kind": ev.get("kind"), "action": ev.get("action"),
-                "e": _num(ev.get("e")), "eps": _num(ev.get("eps")),
-                "eps_max": _num(ev.get("eps_max")), "emc_type": rep.get("type"),
+                "e": float_or_none(ev.get("e")), "eps": float_or_none(ev.get("eps")),
+                "eps_max": float_or_none(ev.get("eps_max")), "emc_type": rep.get("type"),
                 "emc_source": rep.get("source"), "emc_severity": rep.get("severity"),
                 "emc_level": rep.get("level"), "injected": ev.get("injected"),
                 "chosen": ev.get("chosen"), "chosen_by": ev.get("chosen_by"),
@@ -206,7 +197,7 @@ def _ns(iso: str | None) -> int:
 
 def _step_ns(session: Session, k: int, ev: dict[str, Any]) -> int:
     """The wall time of step ``k`` in nanoseconds (at least 1), checked."""
-    wall = _num(ev.get("wall_s"))
+    wall = float_or_none(ev.get("wall_s"))
     if wall is None:
         return 1
     if not math.isfinite(wall) or wall < 0 or wall > MAX_NS / 1e9:

@@ -117,6 +117,18 @@ def decode_float(value: Any) -> float | None:
     raise ValueError(f"not a float: {value!r}")
 
 
+def float_or_none(value: Any) -> float | None:
+    """:func:`decode_float`, with ``None`` for what it cannot read (a reader of damaged files).
+
+    >>> float_or_none("-inf"), float_or_none("x"), float_or_none(True)
+    (-inf, None, None)
+    """
+    try:
+        return decode_float(value)
+    except ValueError:
+        return None
+
+
 def encode_line(record: dict[str, Any]) -> bytes:
     r"""One session line (without its newline) as UTF-8 bytes.
 

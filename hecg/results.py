@@ -38,6 +38,7 @@ from typing import Any
 from hecg import safeio
 from hecg.exceptions import ConfigError
 from hecg.records import check, type_name
+from hecg.vocab import LEVELS, EdgeKind
 
 FORMAT = "hecg-bench-results"
 VERSION = 1
@@ -384,9 +385,9 @@ def flat_row(row: dict[str, Any], config: dict[str, Any] | None = None) -> dict[
         out[f"n_{k}"] = len(row.get(k, []))
     out["goal_unmet"] = json.dumps(goal.get("unmet", []))
     out["emc_pairs"] = json.dumps(row.get("emc_pairs", []))
-    for lvl in ("L1", "L2", "L3", "L4"):
+    for lvl in LEVELS:
         out[f"corrections_{lvl}"] = (row.get("corrections") or {}).get(lvl, 0)
-    for kind in ("main", "opt", "corr", "fb"):
+    for kind in EdgeKind:
         out[f"transitions_{kind}"] = (row.get("transitions") or {}).get(kind, 0)
     for name, prefix in (("errors_by_type", "errors_"), ("errors_by_category", "category_")):
         for k, v in sorted((row.get(name) or {}).items()):

@@ -289,7 +289,8 @@ def cmd_graph(args) -> int:
 
     # a session's graph, or a picture: hecg.research_cli
     if getattr(args, "session", None) is not None or getattr(args, "format", "") in (
-            "svg", "png") or getattr(args, "task", None) is None:
+            "svg", "png") or getattr(args, "task", None) is None \
+            or getattr(args, "step", None) is not None:
         from hecg.research_cli import graph_command
 
         return graph_command(args)

@@ -239,7 +239,8 @@ def layered_layout(graph: PlanGraph, anchors: dict[str, int] | None = None
     its first node (else the row after the main path's first node). Every other node sits
     in the row of the node it corrects (``corrects``) or that reaches it by an option or
     correction edge, in the columns to the right of its chain. The framework's replan and
-    human nodes stand left of the main path (a third and two thirds down), anything left
+    human nodes stand left of the main path (a third and two thirds of the way down),
+    anything left
     over in a last row.
 
     Examples
@@ -248,8 +249,8 @@ def layered_layout(graph: PlanGraph, anchors: dict[str, int] | None = None
     >>> from hecg.envs.base import Action
     >>> g = from_actions([Action("WALK", (("kitchen", 205),)), Action("GRAB", (("cup", 7),))])
     >>> pos = layered_layout(g)
-    >>> pos["n0"], pos["n1"], pos["n1.refind"][1] == pos["n1"][1], pos["fb.human"]
-    ((0.0, 0.0), (0.0, -1.0), True, (-1.3, -1.0))
+    >>> pos["n0"], pos["n1"], pos["n1.refind"][1] == pos["n1"][1], pos["fb.human"][0]
+    ((0.0, 0.0), (0.0, -1.0), True, -1.3)
     """
     anchors = anchors or {}
     row: dict[str, int] = {}
@@ -293,7 +294,7 @@ def layered_layout(graph: PlanGraph, anchors: dict[str, int] | None = None
                 pos[sid] = (float(base[ci] + 1 + j), float(-row[nid]))
     deepest = max(row.values(), default=0)
     for j, nid in enumerate(n for n in (REPLAN_NODE, HUMAN_NODE) if graph.has_node(n)):
-        pos[nid] = (-1.3, float(-round(deepest * (j + 1) / 3)))   # left of the main path
+        pos[nid] = (-1.3, -(deepest + 1) * (j + 1) / 3)   # left of the main path
     bottom = -(deepest + 1.5)
     last = sorted((n.id for n in graph.nodes() if n.id not in pos), key=_natural)
     for j, nid in enumerate(last):
@@ -447,18 +448,18 @@ def draw_graph(drawing: GraphDrawing, ax=None, *, fallbacks: str = "plan"):
         if e.loop:
             x, y = where[e.source]
             ax.add_patch(Arc((x + 0.36, y + 0.2), 0.22, 0.3, theta1=-60, theta2=240,
-                             color=e.colour, ls=e.style, lw=lw, gid=f"edge:{e.key}"))
+                             color=e.colour, ls=e.style, lw=lw, gid=visible(f"edge:{e.key}")))
             continue
         (x0, y0), (x1, y1) = where[e.source], where[e.target]
         rad = 0.0 if e.kind == MAIN and x0 == x1 and y1 < y0 else (0.25 if y1 >= y0 else 0.12)
-        ax.annotate("", xy=(x1, y1), xytext=(x0, y0), gid=f"edge:{e.key}",
+        ax.annotate("", xy=(x1, y1), xytext=(x0, y0), gid=visible(f"edge:{e.key}"),
                     arrowprops={"arrowstyle": "-|>", "color": e.colour, "ls": e.style,
                                 "lw": lw, "alpha": alpha, "shrinkA": 16, "shrinkB": 16,
                                 "connectionstyle": f"arc3,rad={rad}"})
     for n in drawing.nodes:
         box = "round,pad=0.35" if n.kind == "action" else "sawtooth,pad=0.35"
         ax.text(n.x, n.y, n.label, ha="center", va="center", fontsize=7, zorder=4,
-                parse_math=False, gid=f"node:{n.id}",
+                parse_math=False, gid=visible(f"node:{n.id}"),
                 bbox={"boxstyle": box, "fc": n.colour,
                       "ec": "black", "lw": 1.8 if n.terminal else 0.8})
     ax.set_xlim(min(xs) - 0.6, max(xs) + 0.6)

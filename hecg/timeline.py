@@ -217,7 +217,7 @@ def timeline_figure(points: list[TimelinePoint], title: str = ""):
     for (etype, kind), idx in sorted(groups.items(), key=lambda kv: (kv[0][0], str(kv[0][1]))):
         ax.scatter([xs[i] for i in idx], [vals["e"][i] for i in idx], s=46, zorder=3,
                    c=colours[etype], marker=EDGE_MARKERS.get(kind, "X"),
-                   edgecolors="black", linewidths=0.5, gid=f"e:{etype}:{kind}")
+                   edgecolors="black", linewidths=0.5, gid=visible(f"e:{etype}:{kind}"))
     last_label = -2
     for i, p in enumerate(points):
         if p.measured and p.failed and (p.correction or p.handler):

@@ -40,7 +40,7 @@ FORMATS = ("png", "svg")
 #: marker of the kind of edge taken at a step (``None``: no edge chosen)
 EDGE_MARKERS = {"main": "o", "opt": "s", "corr": "^", "fb": "D", None: "X"}
 EDGE_NAMES = {"main": "main", "opt": "option", "corr": "correction", "fb": "fallback",
-              None: "no edge"}
+              None: "none taken"}
 #: colour of the steps that measured no error, and of the thresholds
 NO_ERROR_COLOUR = "#8c8c8c"
 EPS_COLOUR, EPS_MAX_COLOUR = "#2ca02c", "#d62728"

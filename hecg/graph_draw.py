@@ -79,9 +79,14 @@ def _failed(ev: dict[str, Any]) -> bool:
     return ev.get("kind") == "action" and e is not None and eps is not None and e > eps
 
 
-def statuses_of(events: list[dict[str, Any]]) -> dict[str, str]:
-    """The status of each node the logged ``events`` touched (see the module docstring),
-    and the current or awaited node after the last of them."""
+def statuses_of(events: list) -> dict[str, str]:
+    """The status of each node the ``events`` touched (see the module docstring), and the
+    current or awaited node after the last of them.
+
+    ``events``: logged step events (dicts, as in a session) or live
+    :class:`~hecg.events.StepEvent` objects (``executor.events`` of a running episode).
+    """
+    events = [ev.to_json() if hasattr(ev, "to_json") else ev for ev in events]
     status: dict[str, str] = {}
     escalated = None
     for ev in events:

@@ -119,6 +119,13 @@ def timeline_point(ev: dict[str, Any], index: int) -> TimelinePoint:
         answer=(ev.get("answer") or {}).get("kind"))
 
 
+def timeline_points(events: list) -> list[TimelinePoint]:
+    """The timeline of live :class:`~hecg.events.StepEvent` objects (``executor.events``)
+    or of event dicts, for a front end stepping an episode."""
+    return [timeline_point(ev.to_json() if hasattr(ev, "to_json") else ev, k)
+            for k, ev in enumerate(events)]
+
+
 def error_timeline(session: Session) -> list[TimelinePoint]:
     """One :class:`TimelinePoint` per step record of ``session``, in order.
 
@@ -306,6 +313,7 @@ def write_timeline(session: Session, out: str | os.PathLike[str],
     return atomic_write(out, figure_bytes(fig, fmt), error=ConfigError)
 
 
-__all__ = ["TimelinePoint", "EDGE_MARKERS", "edge_kind", "timeline_point", "error_timeline",
+__all__ = ["TimelinePoint", "EDGE_MARKERS", "edge_kind", "timeline_point", "timeline_points",
+           "error_timeline",
            "sparkline", "type_colours", "plotted_values", "inf_row", "timeline_figure",
            "session_title", "figure_bytes", "figure_format", "write_timeline", "FORMATS"]

@@ -171,3 +171,19 @@ def test_bad_inputs_are_one_line(replanned, tmp_path):
         assert p.returncode == 2, args
         one_error_line(p)
     assert not (tmp_path / "x.png").exists() and not (tmp_path / "x.svg").exists()
+
+
+def test_live_events_give_the_logged_statuses(tmp_path):
+    from hecg.episodes import start_episode
+    from hecg.graph_draw import statuses_of
+
+    ep = start_episode(EpisodeConfig("11_1", "full", 0, 0.5, hardware_rate=0.05),
+                       session_dir=tmp_path)
+    ex, s = ep.executor, None
+    while not ex.done:          # after every step, live and logged statuses agree
+        esc = ex.pending_escalation()
+        ev = ex.step() if esc is None else ex.resume(ep.human(esc))
+        s = read_session(ep.writer.path)
+        logged = {k: v for k, v in node_status(s, ev.index).items() if v != "pending"}
+        assert statuses_of(ex.events) == logged, ev.index
+    ep.close()

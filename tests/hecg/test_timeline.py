@@ -124,3 +124,15 @@ def test_bad_inputs_are_one_line(session, tmp_path):
         p = hecg(*args, cwd=tmp_path)
         assert p.returncode == 2
         one_error_line(p)
+
+
+def test_live_events_give_the_logged_timeline(tmp_path):
+    from hecg.episodes import start_episode
+    from hecg.human import run_answered
+    from hecg.timeline import timeline_points
+
+    ep = start_episode(EpisodeConfig("27_2", "full", 1, 0.3), session_dir=tmp_path)
+    for _ in run_answered(ep.executor, ep.human):
+        pass
+    res = ep.close()
+    assert timeline_points(ep.executor.events) == error_timeline(read_session(res.session))

@@ -22,7 +22,7 @@ from hecg.bench import bench, read_task_file
 from hecg.ccgr import ExperienceGraph
 from hecg.cli import seed_list
 from hecg.envs.virtualhome import task_ids, task_name
-from hecg.runner import EpisodeConfig, start_episode
+from hecg.episodes import EpisodeConfig, start_episode
 
 
 def dev_tasks() -> list[str]:
@@ -43,7 +43,7 @@ def collect(tasks, seeds, fault_rate, faults=None) -> ExperienceGraph:
         for s in seeds:
             ep = start_episode(EpisodeConfig(t, "full", s, fault_rate, dict(faults or {}),
                                              sample_policy=True), record=False)
-            ep.executor.run()
+            ep.run()
             xg.add_executor(ep.executor)
     return xg
 

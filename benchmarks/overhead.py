@@ -30,7 +30,7 @@ from bare_sim import bare_episode  # noqa: E402
 from common import run  # noqa: E402
 
 from hecg.envs.virtualhome import task_ids  # noqa: E402
-from hecg.runner import EpisodeConfig, start_episode  # noqa: E402
+from hecg.episodes import EpisodeConfig, start_episode  # noqa: E402
 
 COLD = False
 
@@ -43,7 +43,7 @@ def hecg_episode(task_id: str, session_dir: str | None) -> float:
     t0 = time.perf_counter()
     ep = start_episode(EpisodeConfig(task_id, "full"), session_dir=session_dir,
                        record=session_dir is not None)
-    ep.executor.run()
+    ep.run()
     ep.close()
     return time.perf_counter() - t0
 

@@ -39,8 +39,8 @@ from common import run  # beside this script
 from hecg.bench import check_tasks, episode_configs, parse_variants, read_task_file
 from hecg.cli import seed_list
 from hecg.envs import virtualhome, virtualhome_data
-from hecg.results import comparable
 from hecg.pool import LocalPool, RayRunner
+from hecg.results import comparable
 from hecg.sweep import run_sweep
 
 HERE = Path(__file__).resolve().parent

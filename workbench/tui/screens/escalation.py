@@ -10,9 +10,13 @@ from textual.widgets import Input, Label, OptionList, Static
 from textual.widgets.option_list import Option
 
 from hecg.events import HumanAnswer
+from hecg.vocab import AnswerKind
 from workbench.tui.text import PlainNotify, line, text
 
-ANSWER_KEYS = {"retry": "r", "skip": "s", "alternative": "a", "replan": "p", "abort": "x"}
+#: the key of each answer, and its description in the footer
+ANSWER_KEYS = {AnswerKind.RETRY: ("r", "retry"), AnswerKind.SKIP: ("s", "skip"),
+               AnswerKind.ALTERNATIVE: ("a", "alternative edge"),
+               AnswerKind.REPLAN: ("p", "replan with hint"), AnswerKind.ABORT: ("x", "abort")}
 
 
 class EscalationScreen(PlainNotify, ModalScreen[HumanAnswer]):
@@ -22,10 +26,8 @@ class EscalationScreen(PlainNotify, ModalScreen[HumanAnswer]):
     ``p`` replan with a hint (type it, Enter), ``x`` abort.
     """
 
-    BINDINGS = [Binding("r", "answer('retry')", "retry"), Binding("s", "answer('skip')", "skip"),
-                Binding("a", "answer('alternative')", "alternative edge"),
-                Binding("p", "answer('replan')", "replan with hint"),
-                Binding("x", "answer('abort')", "abort"),
+    BINDINGS = [*(Binding(key, f"answer('{kind}')", desc)
+                  for kind, (key, desc) in ANSWER_KEYS.items()),
                 Binding("escape", "cancel_sub", "back", show=False)]
 
     def __init__(self, lines: dict[str, list[str]], alternatives: list[tuple[str, str]]):
@@ -45,7 +47,7 @@ class EscalationScreen(PlainNotify, ModalScreen[HumanAnswer]):
                     body = self.lines.get(key) or ["-"]
                     yield Static(Text("\n").join([text(title, "b"), *map(text, body)]),
                                  classes="esc-section")
-            keys = [line((ANSWER_KEYS[o], "b"), f" {o}") for o in opts if o in ANSWER_KEYS]
+            keys = [line((ANSWER_KEYS[o][0], "b"), f" {o}") for o in opts if o in ANSWER_KEYS]
             yield Static(Text("answer: ").append_text(Text("  ").join(keys)), id="esc-keys")
             yield OptionList(*[Option(text(label), id=key) for key, label in self.alternatives],
                              id="esc-alternatives")
@@ -65,21 +67,21 @@ class EscalationScreen(PlainNotify, ModalScreen[HumanAnswer]):
         if kind not in self.lines.get("options", []):
             self.notify(f"{kind} is not possible here", severity="warning")
             return
-        if kind == "alternative":
+        if kind == AnswerKind.ALTERNATIVE:
             if not self.alternatives:
                 self.notify("no alternative edge", severity="warning")
                 return
-            self.mode = "alternative"
+            self.mode = AnswerKind.ALTERNATIVE
             ol = self.query_one("#esc-alternatives", OptionList)
             ol.display = True
             ol.focus()
-        elif kind == "replan":
-            self.mode = "replan"
+        elif kind == AnswerKind.REPLAN:
+            self.mode = AnswerKind.REPLAN
             inp = self.query_one("#esc-hint", Input)
             inp.display = True
             inp.focus()
         else:
-            self.dismiss(HumanAnswer(kind))
+            self.dismiss(HumanAnswer(AnswerKind(kind)))
 
     def action_cancel_sub(self) -> None:
         self.mode = "choose"
@@ -89,8 +91,8 @@ class EscalationScreen(PlainNotify, ModalScreen[HumanAnswer]):
 
     def on_option_list_option_selected(self, event: OptionList.OptionSelected) -> None:
         event.stop()
-        self.dismiss(HumanAnswer("alternative", edge=event.option.id))
+        self.dismiss(HumanAnswer(AnswerKind.ALTERNATIVE, edge=event.option.id))
 
     def on_input_submitted(self, event: Input.Submitted) -> None:
         event.stop()
-        self.dismiss(HumanAnswer("replan", hint=event.value.strip() or None))
+        self.dismiss(HumanAnswer(AnswerKind.REPLAN, hint=event.value.strip() or None))

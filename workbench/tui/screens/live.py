@@ -8,16 +8,15 @@ from collections.abc import Callable
 from rich.text import Text
 from textual import work
 from textual.binding import Binding
-from textual.screen import Screen
-from textual.widgets import Footer, Header
 
 from hecg.envs.base import OffersWorkbenchActions
 from hecg.events import AWAITING_HUMAN, HumanAnswer
 from hecg.exceptions import HECGError
 from workbench.driver import Frame, LiveDriver
+from workbench.tui.screens.base import APP_KEYS, StepScreen
 from workbench.tui.screens.choice import ChoiceScreen, PromptScreen
 from workbench.tui.screens.escalation import EscalationScreen
-from workbench.tui.text import PlainNotify, line, text, visible
+from workbench.tui.text import line, text, visible
 from workbench.tui.widgets.panel import LinePanel
 from workbench.tui.widgets.step_view import StepView
 
@@ -40,7 +39,7 @@ def env_actions(driver: LiveDriver) -> list[tuple[str, str, object]]:
         return []
 
 
-class LiveScreen(PlainNotify, Screen):
+class LiveScreen(StepScreen):
     """Panels of the current step; keys drive :class:`~workbench.driver.LiveDriver`."""
 
     BINDINGS = [
@@ -49,9 +48,7 @@ class LiveScreen(PlainNotify, Screen):
         Binding("p", "pause", "pause"),
         Binding("b", "breakpoints", "breakpoints"),
         Binding("o", "override", "override"),
-        Binding("w", "app.screenshot_svg", "SVG"),
-        Binding("question_mark,f1", "app.toggle_help", "help"),
-        Binding("q", "app.quit", "quit"),
+        *APP_KEYS,
     ]
 
     def __init__(self, driver: LiveDriver):
@@ -59,14 +56,7 @@ class LiveScreen(PlainNotify, Screen):
         self.driver = driver
         self.busy_since: float | None = None
         self.last_frame: Frame | None = None
-        self.painted = 0            # frames painted (the latency benchmark waits on it)
         self._env_actions = env_actions(driver)
-
-    def compose(self):
-        yield Header(show_clock=False)
-        yield LinePanel(id="status")
-        yield StepView()
-        yield Footer()
 
     def on_mount(self) -> None:
         self.sub_title = self._where()
@@ -197,12 +187,16 @@ class LiveScreen(PlainNotify, Screen):
             "recorded as a human override"), self._override)
 
     def _override(self, key: str | None) -> None:
-        if key is None:
-            return
+        if key is not None:
+            self._paint_result(self.driver.override, key)
+
+    def _paint_result(self, call: Callable[..., Frame], arg) -> None:
+        """Paint the frame of ``call(arg)`` (an override, an answer), or say why it failed."""
         try:
-            self.paint(self.driver.override(key))
+            self.paint(call(arg))
         except HECGError as exc:
             self.notify(str(exc), severity="error")
+            self.paint(self.driver.frame(str(exc)))
 
     def ask_human(self, frame: Frame | None) -> None:
         esc = self.driver.escalation()
@@ -214,13 +208,8 @@ class LiveScreen(PlainNotify, Screen):
                                               alts), self._answered)
 
     def _answered(self, answer: HumanAnswer | None) -> None:
-        if answer is None:
-            return
-        try:
-            self.paint(self.driver.resume(answer))
-        except HECGError as exc:
-            self.notify(str(exc), severity="error")
-            self.paint(self.driver.frame(str(exc)))
+        if answer is not None:
+            self._paint_result(self.driver.resume, answer)
 
     def action_env_action(self, i: int) -> None:
         """An environment's action, off the UI thread and never during a step (the keys

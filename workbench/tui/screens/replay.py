@@ -4,15 +4,14 @@ from __future__ import annotations
 
 from rich.text import Text
 from textual.binding import Binding
-from textual.screen import Screen
-from textual.widgets import Footer, Header
 
 from hecg.annotations import LABELS
 from hecg.error_types import ErrorType
 from hecg.exceptions import HECGError
 from workbench.driver import ReplayDriver
+from workbench.tui.screens.base import APP_KEYS, StepScreen
 from workbench.tui.screens.choice import ChoiceScreen, PromptScreen
-from workbench.tui.text import PlainNotify, text, visible
+from workbench.tui.text import text, visible
 from workbench.tui.widgets.panel import LinePanel
 from workbench.tui.widgets.step_view import StepView
 
@@ -23,7 +22,7 @@ EXPORTS = [("jsonl", "annotations as JSONL"), ("csv", "annotations as CSV"),
            ("parquet", "annotations as Parquet"), ("mcap", "the session as MCAP (Foxglove)")]
 
 
-class ReplayScreen(PlainNotify, Screen):
+class ReplayScreen(StepScreen):
     """The same panels as live, from the log alone."""
 
     BINDINGS = [
@@ -35,22 +34,13 @@ class ReplayScreen(PlainNotify, Screen):
         Binding("a", "annotate", "annotate"),
         Binding("f", "fork", "fork here"),
         Binding("e", "export", "export"),
-        Binding("w", "app.screenshot_svg", "SVG"),
-        Binding("question_mark,f1", "app.toggle_help", "help"),
-        Binding("q", "app.quit", "quit"),
+        *APP_KEYS,
     ]
 
     def __init__(self, driver: ReplayDriver, fork_dir=None):
         super().__init__()
         self.driver = driver
         self.fork_dir = fork_dir
-        self.painted = 0
-
-    def compose(self):
-        yield Header(show_clock=False)
-        yield LinePanel(id="status")
-        yield StepView()
-        yield Footer()
 
     def on_mount(self) -> None:
         self.sub_title = visible(f"replay {self.driver.path.name}  |  {self.driver.task}")

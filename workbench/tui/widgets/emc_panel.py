@@ -16,7 +16,7 @@ class EmcPanel(LinePanel):
 
     def show(self, f: EmcFields | None) -> None:
         if f is None:
-            self.set_rows([Text("no step yet", style="dim")])
+            self.placeholder("no step yet")
             return
         rows = []
         for k, v in f.lines():

@@ -54,6 +54,10 @@ class LinePanel(Widget):
         self._rows = rows
         self.changed()
 
+    def placeholder(self, message: str) -> None:
+        """One dim line in place of the content (nothing to show yet)."""
+        self.set_rows([Text(message, style="dim")])
+
     def window(self, height: int) -> list[Text]:
         """The rows shown in ``height`` lines (default: the first ones)."""
         return self._rows[:height]
@@ -103,3 +107,22 @@ class LinePanel(Widget):
             strip = Strip(list(segments)).extend_cell_length(width, style)
             self._strips[key] = strip
         return strip
+
+
+class WindowPanel(LinePanel):
+    """A :class:`LinePanel` over a list of items that shows as many lines as it has room
+    for: :meth:`show` keeps the items, :meth:`lines` makes the lines of ``height`` rows."""
+
+    def __init__(self, **kw):
+        super().__init__(**kw)
+        self.items: list = []
+
+    def show(self, items: list) -> None:
+        self.items = items
+        self.changed()
+
+    def lines(self, items: list, height: int) -> list[Text]:
+        raise NotImplementedError
+
+    def window(self, height: int) -> list[Text]:
+        return self.lines(self.items, height)

@@ -9,7 +9,7 @@ from rich.text import Text
 
 from hecg.termtext import pad, visible
 from workbench.panels import EDGE_COLOUR, EDGE_GLYPH, NodeRow
-from workbench.tui.widgets.panel import LinePanel
+from workbench.tui.widgets.panel import WindowPanel
 
 STATUS_STYLE = {"pending": "dim", "current": "bold reverse", "awaiting": "bold reverse magenta",
                 "ok": "green", "recovered": "yellow", "failed": "red", "retried": "bold red",
@@ -74,18 +74,14 @@ def render_nodes(rows: list[NodeRow], height: int | None = None) -> Text:
     return Text("\n").join(window_rows(rows, height))
 
 
-class PlanGraphPanel(LinePanel):
+class PlanGraphPanel(WindowPanel):
     """Nodes (main path first), status glyphs, outgoing edge kinds by glyph and colour."""
 
     BORDER_TITLE = "plan graph"
 
-    def __init__(self, **kw):
-        super().__init__(**kw)
-        self.rows: list[NodeRow] = []
+    @property
+    def rows(self) -> list[NodeRow]:
+        return self.items
 
-    def show(self, rows: list[NodeRow]) -> None:
-        self.rows = rows
-        self.changed()
-
-    def window(self, height: int) -> list[Text]:
-        return window_rows(self.rows, height)
+    def lines(self, items: list[NodeRow], height: int) -> list[Text]:
+        return window_rows(items, height)

@@ -6,7 +6,7 @@ from rich.text import Text
 
 from hecg.termtext import text, visible
 from workbench.panels import GoalProgress
-from workbench.tui.widgets.panel import LinePanel
+from workbench.tui.widgets.panel import LinePanel, WindowPanel
 
 
 class DiffPanel(LinePanel):
@@ -22,7 +22,7 @@ class GoalPanel(LinePanel):
 
     def show(self, g: GoalProgress | None) -> None:
         if g is None:
-            self.set_rows([Text("unknown (replay stopped matching the log)", style="dim")])
+            self.placeholder("unknown (replay stopped matching the log)")
             return
         width = 10
         filled = round(width * g.met / g.total) if g.total else width
@@ -32,18 +32,10 @@ class GoalPanel(LinePanel):
         self.set_rows([t] + [text(f"unmet {u}", style="dim") for u in g.unmet[:4]])
 
 
-class EventLog(LinePanel):
+class EventLog(WindowPanel):
     """The last steps, newest at the bottom, as many as the panel has lines."""
 
     BORDER_TITLE = "event log"
 
-    def __init__(self, **kw):
-        super().__init__(**kw)
-        self.lines: list[str] = []
-
-    def show(self, lines: list[str]) -> None:
-        self.lines = lines
-        self.changed()
-
-    def window(self, height: int) -> list[Text]:
-        return [text(ln) for ln in self.lines[-height:]] if height else []
+    def lines(self, items: list[str], height: int) -> list[Text]:
+        return [text(ln) for ln in items[-height:]] if height else []

@@ -1,0 +1,33 @@
+"""What the live and replay screens share: the layout of one step and the app-wide keys."""
+
+from __future__ import annotations
+
+from textual.binding import Binding
+from textual.screen import Screen
+from textual.widgets import Footer, Header
+
+from workbench.tui.text import PlainNotify
+from workbench.tui.widgets.panel import LinePanel
+from workbench.tui.widgets.step_view import StepView
+
+#: the keys every step screen ends its footer with
+APP_KEYS = [
+    Binding("w", "app.screenshot_svg", "SVG"),
+    Binding("question_mark,f1", "app.toggle_help", "help"),
+    Binding("q", "app.quit", "quit"),
+]
+
+
+class StepScreen(PlainNotify, Screen):
+    """A status line over the panels of one step (:class:`StepView`); ``painted`` counts the
+    repaints (the latency benchmark waits on it)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.painted = 0
+
+    def compose(self):
+        yield Header(show_clock=False)
+        yield LinePanel(id="status")
+        yield StepView()
+        yield Footer()

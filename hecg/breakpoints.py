@@ -23,11 +23,11 @@ from collections.abc import Callable, Collection
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-from hecg.emc import LEVELS
 from hecg.error_types import ErrorType
 from hecg.events import StepEvent
 from hecg.exceptions import ConfigError
 from hecg.termtext import visible
+from hecg.vocab import LEVELS, StepKind
 
 
 class Position(Protocol):
@@ -86,7 +86,7 @@ class Breakpoints:
 
     def hit(self, ev: StepEvent, next_node: str | None) -> str | None:
         """Why ``ev`` stops a run, or ``None``."""
-        if ev.kind == "action" and ev.failed and ev.report.type in self.errors:
+        if ev.kind == StepKind.ACTION and ev.failed and ev.report.type in self.errors:
             return f"breakpoint: error {ev.report.type} at {ev.node}"
         if ev.correction in self.levels:
             return f"breakpoint: level {ev.correction} at {ev.node}"

@@ -14,6 +14,7 @@ from hecg.events import StepEvent
 from hecg.exceptions import ConfigError, HECGError
 from hecg.formatting import step_report
 from hecg.termtext import line, pad, text, visible
+from hecg.vocab import AnswerKind
 
 # wide enough for the tables when the output is not a terminal (a file, a pipe); no emoji
 # codes: `:thumbs_up:` in a name is shown as it is
@@ -62,13 +63,13 @@ def terminal_human(esc):
                        "replan HINT): "), end="")
         answer = sys.stdin.readline()
         if not answer:
-            return HumanAnswer("abort")
+            return HumanAnswer(AnswerKind.ABORT)
         kind, _, rest = answer.strip().partition(" ")
         try:
-            if kind == "alternative":
-                return HumanAnswer("alternative", edge=rest.strip())
-            if kind == "replan":
-                return HumanAnswer("replan", hint=rest.strip() or None)
+            if kind == AnswerKind.ALTERNATIVE:
+                return HumanAnswer(AnswerKind.ALTERNATIVE, edge=rest.strip())
+            if kind == AnswerKind.REPLAN:
+                return HumanAnswer(AnswerKind.REPLAN, hint=rest.strip() or None)
             return HumanAnswer(kind)
         except ConfigError as exc:
             err.print(line(str(exc)))

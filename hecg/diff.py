@@ -33,10 +33,11 @@ from collections import Counter
 from typing import Any
 
 from hecg.exceptions import ConfigError
-from hecg.jsonvalues import decode_float
+from hecg.jsonvalues import float_or_none
 from hecg.session import Session
 from hecg.sessions_index import session_meta
 from hecg.step_records import step_event
+from hecg.vocab import LEVELS, StepKind
 
 #: the fields of a step that say what the episode did; two steps differ when one of these
 #: does (the policy's scores, ``chosen_by`` and timings do not count)
@@ -50,14 +51,6 @@ CONFIG_FIELDS = ("variant", "seed", "fault_rate", "faults", "hardware_rate", "pl
 OUTCOME_FIELDS = ("status", "success", "goals_met", "goals_total", "steps", "failures",
                   "corrections", "escalations", "replans", "overrides", "human_answers")
 
-LEVELS = ("L1", "L2", "L3", "L4")
-
-
-def _f(x: Any) -> float | None:
-    try:
-        return decode_float(x)
-    except (TypeError, ValueError):
-        return None
 
 
 def events(session: Session) -> list[dict[str, Any]]:
@@ -85,7 +78,7 @@ def edge_table(ev: dict[str, Any]) -> list[dict[str, Any]]:
         row = {k: s.get(k) for k in ("key", "kind", "target", "handler", "admissible",
                                      "guard")}
         for k in ("Q", "C", "R", "Phi", "logit", "p"):
-            row[k] = _f(s.get(k))
+            row[k] = float_or_none(s.get(k))
         row["chosen"] = s.get("key") == ev.get("chosen")
         rows.append(row)
     return rows
@@ -96,8 +89,9 @@ def step_summary(ev: dict[str, Any], index: int) -> dict[str, Any]:
     rep = ev.get("report") or {}
     answer = ev.get("answer") or {}
     return {"step": ev.get("index", index), "kind": ev.get("kind"), "node": ev.get("node"),
-            "action": ev.get("action"), "e": _f(ev.get("e")), "eps": _f(ev.get("eps")),
-            "eps_max": _f(ev.get("eps_max")), "emc_type": rep.get("type"),
+            "action": ev.get("action"), "e": float_or_none(ev.get("e")),
+            "eps": float_or_none(ev.get("eps")), "eps_max": float_or_none(ev.get("eps_max")),
+            "emc_type": rep.get("type"),
             "emc_level": rep.get("level"), "injected": ev.get("injected"),
             "chosen": ev.get("chosen"), "chosen_by": ev.get("chosen_by"),
             "correction": ev.get("correction"), "handler": ev.get("handler"),
@@ -112,7 +106,7 @@ def differing_fields(ea: dict[str, Any], eb: dict[str, Any]) -> list[str]:
     for name in ALIGN_FIELDS:
         x, y = ea.get(name), eb.get(name)
         if name == "e":       # numbers as logged ("inf" a name); nan is equal to nan here
-            x, y = _f(x), _f(y)
+            x, y = float_or_none(x), float_or_none(y)
             if x is not None and y is not None and x != x and y != y:
                 continue
         if x != y:
@@ -157,17 +151,18 @@ def outcome(session: Session, evs: list[dict[str, Any]] | None = None) -> dict[s
     return {"status": info.status or ("interrupted" if session.footer is None else ""),
             "outcome": info.outcome, "success": info.outcome == "success",
             "goals_met": info.goals_met, "goals_total": info.goals_total,
-            "steps": sum(ev.get("kind") != "human" for ev in evs),
+            "steps": sum(ev.get("kind") != StepKind.HUMAN for ev in evs),
             "failures": sum(ev.get("kind") == "action" and _failed(ev) for ev in evs),
             "corrections": {lvl: corrections.get(lvl, 0) for lvl in LEVELS},
             "escalations": kinds.get("escalate", 0),
-            "replans": sum(ev.get("kind") == "replan" and bool(ev.get("new_nodes"))
+            "replans": sum(ev.get("kind") == StepKind.REPLAN and bool(ev.get("new_nodes"))
                            for ev in evs),
-            "overrides": kinds.get("override", 0), "human_answers": kinds.get("human", 0)}
+            "overrides": kinds.get(StepKind.OVERRIDE, 0),
+            "human_answers": kinds.get(StepKind.HUMAN, 0)}
 
 
 def _failed(ev: dict[str, Any]) -> bool:
-    e, eps = _f(ev.get("e")), _f(ev.get("eps"))
+    e, eps = float_or_none(ev.get("e")), float_or_none(ev.get("eps"))
     return e is not None and eps is not None and e > eps
 
 

@@ -37,8 +37,8 @@ from typing import Any
 from hecg.envs.base import Observation
 from hecg.exceptions import ConfigError
 from hecg.params import PolicyParams
+from hecg.vocab import LEVELS
 
-LEVELS = ("L1", "L2", "L3", "L4")
 MOTION_RELATIONS = frozenset({"CLOSE", "INSIDE"})
 
 

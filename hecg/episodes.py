@@ -38,6 +38,7 @@ from hecg.params import PolicyParams, resolve
 from hecg.policy import VARIANTS, TransitionPolicy
 from hecg.retrieval import RETRIEVALS, experience_models, make_retriever
 from hecg.session import SessionWriter, new_session_path
+from hecg.vocab import LEVELS, Status, StepKind
 
 
 @dataclass
@@ -240,18 +241,18 @@ def episode_result(cfg: EpisodeConfig, ex: Executor, gold: list[Action], wall_s:
     goal = ex.goal_report()
     errors_by_type: dict[str, int] = {}
     errors_by_cat: dict[str, int] = {}
-    corrections = {lvl: 0 for lvl in ("L1", "L2", "L3", "L4")}
+    corrections = {lvl: 0 for lvl in LEVELS}
     emc_pairs = []
     failures = recovery = 0
     in_recovery = False
     transitions: dict[str, int] = {}
     for ev in ex.events:
-        if ev.chosen and ev.kind in ("action", "override"):
+        if ev.chosen and ev.kind in (StepKind.ACTION, StepKind.OVERRIDE):
             kind = ev.chosen.rsplit(":", 1)[-1].split("/", 1)[0]
             transitions[kind] = transitions.get(kind, 0) + 1
-        if ev.kind == "action" and ev.injected:
+        if ev.kind == StepKind.ACTION and ev.injected:
             emc_pairs.append((FAULT_TO_ERROR_TYPE[ev.injected].value, ev.report.type))
-        if ev.kind == "action" and ev.failed:
+        if ev.kind == StepKind.ACTION and ev.failed:
             failures += 1
             errors_by_type[ev.report.type] = errors_by_type.get(ev.report.type, 0) + 1
             cat = ev.report.eval_category
@@ -259,24 +260,24 @@ def episode_result(cfg: EpisodeConfig, ex: Executor, gold: list[Action], wall_s:
             if ev.correction in corrections:
                 corrections[ev.correction] += 1
             in_recovery = True
-        elif ev.kind == "action" and in_recovery and \
+        elif ev.kind == StepKind.ACTION and in_recovery and \
                 ex.graph.has_node(ev.node) and ex.graph.node(ev.node).origin != "correction":
             in_recovery = False   # back on a nominal node, which succeeded
-        if in_recovery and ev.kind != "human":    # a human's answer is not a step
+        if in_recovery and ev.kind != StepKind.HUMAN:    # a human's answer is not a step
             recovery += 1
-    exec_success = ex.state == "DONE" and ex.reached_terminal
+    exec_success = ex.state == Status.DONE and ex.reached_terminal
     calls = initial_calls(ex.planner) + [c for ev in ex.events for c in ev.llm_calls]
     return EpisodeResult(
         task_id=cfg.task_id, variant=cfg.variant, seed=cfg.seed, fault_rate=cfg.fault_rate,
         goal=goal.to_json(), state=ex.state,
-        steps=sum(ev.kind != "human" for ev in ex.events),
+        steps=sum(ev.kind != StepKind.HUMAN for ev in ex.events),
         executed=[a.script() for a in ex.attempted], succeeded=[a.script() for a in ex.executed],
         gold=[a.script() for a in gold], failures=failures, errors_by_type=errors_by_type,
         errors_by_category=errors_by_cat, corrections=corrections, replans=ex.replans,
         escalations=ex.escalations, recovery_steps=recovery,
         llm_calls=len(calls), llm_tokens=sum(c.tokens_in + c.tokens_out for c in calls),
         llm_s=sum(c.latency_s for c in calls), emc_pairs=emc_pairs,
-        wall_s=wall_s, unrecoverable=not goal.success and ex.state == "FAILED",
+        wall_s=wall_s, unrecoverable=not goal.success and ex.state == Status.FAILED,
         exec_success=exec_success, session=session, transitions=transitions,
         plan_source=cfg.plan_source)
 

@@ -9,9 +9,11 @@ from hecg.emc import ErrorReport
 from hecg.exceptions import ConfigError
 from hecg.jsonvalues import decode_float
 from hecg.policy import EdgeScore
+from hecg.vocab import AnswerKind, Status, StepKind
 
-RUNNING, AWAITING_HUMAN, DONE, FAILED = "RUNNING", "AWAITING_HUMAN", "DONE", "FAILED"
-HUMAN_ANSWERS = ("retry", "skip", "alternative", "replan", "abort")
+RUNNING, AWAITING_HUMAN, DONE, FAILED = (Status.RUNNING, Status.AWAITING_HUMAN, Status.DONE,
+                                         Status.FAILED)
+HUMAN_ANSWERS = tuple(AnswerKind)
 
 
 @dataclass
@@ -47,7 +49,7 @@ class HumanAnswer:
     def __post_init__(self):
         if self.kind not in HUMAN_ANSWERS:
             raise ConfigError(f"unknown answer {self.kind!r}; choose from {', '.join(HUMAN_ANSWERS)}")
-        if self.kind == "alternative" and not self.edge:
+        if self.kind == AnswerKind.ALTERNATIVE and not self.edge:
             raise ConfigError("an 'alternative' answer needs the edge to take")
 
     def to_json(self) -> dict[str, Any]:
@@ -114,7 +116,7 @@ class StepEvent:
 
     @property
     def failed(self) -> bool:
-        return self.kind == "action" and self.e > self.eps
+        return self.kind == StepKind.ACTION and self.e > self.eps
 
     def to_json(self) -> dict[str, Any]:
         d = {k: getattr(self, k) for k in self.__dataclass_fields__}

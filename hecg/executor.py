@@ -73,9 +73,10 @@ from hecg.grounding import repair_action
 from hecg.measure import PARSE_ERROR_STATUS, measure
 from hecg.policy import Context, TransitionPolicy
 from hecg.repair import repair_actions
+from hecg.vocab import AnswerKind, Handler, Level, StepKind
 
-LEVEL_OF_KIND = {CORR: "L1", OPT: "L2"}
-LOCAL_RULE_ACTIONS = {"reinit_sensors", "recalibrate"}
+LEVEL_OF_KIND = {CORR: Level.L1, OPT: Level.L2}
+LOCAL_RULE_ACTIONS = {Handler.REINIT_SENSORS, Handler.RECALIBRATE}
 
 
 class Observer(Protocol):
@@ -298,7 +299,7 @@ class Executor:
             self.memory.escalation = None
         self.state = RUNNING
         edge = keys[edge_key]
-        ev = StepEvent(len(self.events), "override", src, chosen=edge_key, chosen_by="human",
+        ev = StepEvent(len(self.events), StepKind.OVERRIDE, src, chosen=edge_key, chosen_by="human",
                        correction=self._level_of(edge), handler=edge.handler)
         self._take(src, edge, None)
         return self._emit(ev, t0)
@@ -327,7 +328,7 @@ class Executor:
         rule = m.pending_rule.pop(node.id, None)
         if rule in LOCAL_RULE_ACTIONS:
             self.env.reinit_sensors()
-        elif rule == "repair_name":
+        elif rule == Handler.REPAIR_NAME:
             repaired = repair_action(action, self.env)
             if repaired is not None and repaired != action:
                 node = replace(node, action=repaired, o_hat=self.env.expected_outcome(repaired))
@@ -363,9 +364,9 @@ class Executor:
                 "message": obs.message})
             if report.type == "ActionExecutionError.unrecoverable":
                 self.rejected.add(action.script())
-        ev = StepEvent(len(self.events), "action", node.id, action.script(), obs.to_json(), e,
+        ev = StepEvent(len(self.events), StepKind.ACTION, node.id, action.script(), obs.to_json(), e,
                        eps, eps_max, report, injected=obs.injected)
-        if failed and report.handler == "repair_precondition" and obs.missing_preconditions:
+        if failed and report.handler == Handler.REPAIR_PRECONDITION and obs.missing_preconditions:
             added = self._add_repair(node, obs.missing_preconditions)
             ev.new_nodes = added
         if node.terminal and not failed:
@@ -402,7 +403,8 @@ class Executor:
     def _replan_step(self) -> StepEvent:
         m = self.memory
         failed = m.fallback_from
-        ev = StepEvent(len(self.events), "replan", REPLAN_NODE, correction="L3", handler="replan")
+        ev = StepEvent(len(self.events), StepKind.REPLAN, REPLAN_NODE, correction=Level.L3,
+                       handler=Handler.REPLAN)
         if self.planner is None or self.replans >= self.max_replans or failed is None:
             ev.note = ("no replanner" if self.planner is None else
                        f"replan budget ({self.max_replans}) spent")
@@ -439,8 +441,8 @@ class Executor:
                          reason=self._escalation_reason(last, failed),
                          history=self.failure_history[-10:], options=self._answer_options(failed))
         self.escalations += 1
-        ev = StepEvent(len(self.events), "escalate", HUMAN_NODE, correction="L4",
-                       handler="human", escalation=esc)
+        ev = StepEvent(len(self.events), StepKind.ESCALATE, HUMAN_NODE, correction=Level.L4,
+                       handler=Handler.HUMAN, escalation=esc)
         m.escalation = esc
         self.state = AWAITING_HUMAN
         return ev
@@ -449,20 +451,20 @@ class Executor:
         m = self.memory
         esc = m.escalation
         failed = esc.node if esc else None
-        ev = StepEvent(len(self.events), "human", HUMAN_NODE, answer=answer,
-                       chosen_by=answer.by, correction="L4", handler=answer.kind)
+        ev = StepEvent(len(self.events), StepKind.HUMAN, HUMAN_NODE, answer=answer,
+                       chosen_by=answer.by, correction=Level.L4, handler=answer.kind)
         m.escalation = None
         self.state = RUNNING
-        if answer.kind == "abort" or not failed:
+        if answer.kind == AnswerKind.ABORT or not failed:
             self.state = FAILED
-            ev.note = "aborted by the human" if answer.kind == "abort" else "nothing to resume"
-        elif answer.kind == "retry":
+            ev.note = "aborted by the human" if answer.kind == AnswerKind.ABORT else "nothing to resume"
+        elif answer.kind == AnswerKind.RETRY:
             self.env.human_reset()
             self.node_failures[failed] = 0
             self.edge_failures[failed].clear()
             m.via.pop(failed, None)
             self.current = failed
-        elif answer.kind == "skip":
+        elif answer.kind == AnswerKind.SKIP:
             node = self.graph.node(failed)
             nxt = self.graph.main_successor(failed)
             if node.corrects:
@@ -472,12 +474,12 @@ class Executor:
                 ev.note = "skipped the last node"
             else:
                 self.current = nxt
-        elif answer.kind == "alternative":
+        elif answer.kind == AnswerKind.ALTERNATIVE:
             edges = {e.key: e for e in self.graph.out_edges(failed)}
             if answer.edge not in edges:
                 raise ExecutorStateError(f"{answer.edge!r} is not an outgoing edge of {failed!r}")
             self._take(failed, edges[answer.edge], None)
-        elif answer.kind == "replan":
+        elif answer.kind == AnswerKind.REPLAN:
             m.hint = answer.hint
             self.replans = min(self.replans, self.max_replans - 1)
             m.fallback_from = failed
@@ -520,9 +522,9 @@ class Executor:
                                           eps=node.eps, eps_max=node.eps_max, corrects=node.id))
         for j in range(len(ids)):
             self.graph.add_edge(ids[j], ids[j + 1] if j + 1 < len(ids) else node.id, MAIN)
-            self.graph.add_edge(ids[j], ids[j], CORR, "retry")
+            self.graph.add_edge(ids[j], ids[j], CORR, Handler.RETRY)
             add_fallbacks(self.graph, ids[j])
-        self.graph.add_edge(node.id, ids[0], CORR, "repair_precondition")
+        self.graph.add_edge(node.id, ids[0], CORR, Handler.REPAIR_PRECONDITION)
         return ids
 
     def _substitute(self, start: str, mapping: dict[int, int]) -> None:
@@ -542,7 +544,7 @@ class Executor:
     @staticmethod
     def _level_of(edge) -> str:
         if edge.kind == FB:
-            return "L4" if edge.handler == "human" or edge.target == HUMAN_NODE else "L3"
+            return Level.L4 if edge.handler == Handler.HUMAN or edge.target == HUMAN_NODE else Level.L3
         return LEVEL_OF_KIND.get(edge.kind, "-") if edge.kind != MAIN else "-"
 
     def _progress(self, node) -> float:
@@ -550,7 +552,7 @@ class Executor:
         return (node.index or 0) / n
 
     def _retrieval_context(self, node, report: ErrorReport) -> dict[str, Any]:
-        prev = next((ev for ev in reversed(self.events) if ev.kind == "action"), None)
+        prev = next((ev for ev in reversed(self.events) if ev.kind == StepKind.ACTION), None)
         return {"task": self.graph.task, "node": node.id, "action": node.action.script(),
                 "objects": [c for c, _ in node.objects], "error": report.type,
                 "history": self.failure_history[-5:], "step": len(self.events),
@@ -564,16 +566,16 @@ class Executor:
         return f"{report.type} at {failed} after {n} failed attempt(s); {report.severity} severity"
 
     def _answer_options(self, failed: str | None) -> list[str]:
-        opts = ["retry", "skip", "replan", "abort"]
+        opts = [AnswerKind.RETRY, AnswerKind.SKIP, AnswerKind.REPLAN, AnswerKind.ABORT]
         if failed and any(e.kind in (OPT, CORR) for e in self.graph.out_edges(failed)):
-            opts.insert(2, "alternative")
+            opts.insert(2, AnswerKind.ALTERNATIVE)
         return opts
 
     def _emit(self, ev: StepEvent, t0: float) -> StepEvent:
         if ev.next_node is None and self.state == RUNNING:
             ev.next_node = self.current
         ev.state = self.state
-        if ev.kind != "human":
+        if ev.kind != StepKind.HUMAN:
             self.memory.decisions += 1      # a human's answer is not a decision
         if self.hash_states:
             ev.state_hash = self.env.state_hash()

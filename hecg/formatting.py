@@ -26,6 +26,7 @@ from hecg.events import StepEvent
 from hecg.graph import CORR
 from hecg.policy import guard
 from hecg.termtext import pad
+from hecg.vocab import Level, StepKind
 
 #: a piece of a printed line: text, or ``(text, style)`` (a Rich style name)
 Segment = str | tuple[str, str]
@@ -83,7 +84,7 @@ def step_line(ev: StepEvent | dict[str, Any]) -> str:
     """One line of the event log for a step."""
     ev = as_event(ev)
     head = f"#{ev.index:<3} {ev.kind:<8} {ev.node}"
-    if ev.kind == "action":
+    if ev.kind == StepKind.ACTION:
         ok = "FAIL" if ev.failed else "ok"
         line = f"{head} {ev.action} e={num(ev.e)} {ok}"
         if ev.report.type != "None":
@@ -91,15 +92,15 @@ def step_line(ev: StepEvent | dict[str, Any]) -> str:
         if ev.chosen:
             line += f" via {ev.chosen}"
         return line
-    if ev.kind == "replan":
+    if ev.kind == StepKind.REPLAN:
         return f"{head} L3 {ev.note}"
-    if ev.kind == "escalate":
+    if ev.kind == StepKind.ESCALATE:
         ans = answered(ev) or " awaiting a human"
         return f"{head} L4 {ev.escalation.reason if ev.escalation else ''}{ans}"
-    if ev.kind == "human":
+    if ev.kind == StepKind.HUMAN:
         hint = f" hint={ev.answer.hint!r}" if ev.answer and ev.answer.hint else ""
         return f"{head} answer {ev.answer.kind if ev.answer else '?'}{hint} {ev.note}".rstrip()
-    if ev.kind == "override":
+    if ev.kind == StepKind.OVERRIDE:
         return f"{head} override -> {ev.chosen} ({ev.chosen_by})"
     return f"{head} {ev.note}"
 
@@ -121,7 +122,7 @@ def step_report(ev: StepEvent | dict[str, Any]) -> list[list[Segment]]:
     ev = as_event(ev)
     head: list[Segment] = [("#" + pad(ev.index, 3), "bold"),
                            f" {pad(ev.kind, 8)} {pad(ev.node, 16)}"]
-    if ev.kind == "action":
+    if ev.kind == StepKind.ACTION:
         ok = ("ok", "green") if not ev.failed else ("FAIL", "red")
         parts = [*head, f" {ev.action}  e={num(ev.e)} (eps {num(ev.eps)}, "
                         f"max {num(ev.eps_max)}) ", ok]
@@ -135,12 +136,12 @@ def step_report(ev: StepEvent | dict[str, Any]) -> list[list[Segment]]:
                      f"->{s.target} p={num(s.p)}" for s in sorted(shown, key=lambda s: -s.p)]
             lines.append(["      edges: " + "  ".join(edges)])
         return lines
-    if ev.kind == "replan":
-        return [[*head, " ", ("L3", "yellow"), f" {ev.note}"]]
-    if ev.kind == "escalate":
+    if ev.kind == StepKind.REPLAN:
+        return [[*head, " ", (Level.L3, "yellow"), f" {ev.note}"]]
+    if ev.kind == StepKind.ESCALATE:
         reason = ev.escalation.reason if ev.escalation else ""
-        return [[*head, " ", ("L4", "magenta"), f" {reason}{answered(ev)}"]]
-    if ev.kind in ("human", "override"):
+        return [[*head, " ", (Level.L4, "magenta"), f" {reason}{answered(ev)}"]]
+    if ev.kind in (StepKind.HUMAN, StepKind.OVERRIDE):
         what = ev.answer.kind if ev.answer else ev.chosen
         return [[*head, f" human: {what} {ev.note}"]]
     return [[*head, f" {ev.note}"]]

@@ -40,11 +40,12 @@ from pathlib import Path
 from typing import Any
 
 from hecg.exceptions import ConfigError, HECGError, SessionCorruptError
-from hecg.graph import FB, HUMAN_NODE, MAIN, REPLAN_NODE, Node, PlanGraph
-from hecg.jsonvalues import decode_float
+from hecg.graph import CORR, FB, HUMAN_NODE, MAIN, REPLAN_NODE, Node, PlanGraph
+from hecg.jsonvalues import float_or_none
 from hecg.session import Session
 from hecg.step_records import step_event
 from hecg.termtext import visible
+from hecg.vocab import AnswerKind, Handler, Status, StepKind
 
 STATUS_COLOUR = {"pending": "#eeeeee", "ok": "#a1d99b", "recovered": "#d9ef8b",
                  "failed": "#fc9272", "retried": "#ef3b2c", "skipped": "#dadaeb",
@@ -72,11 +73,8 @@ def _events(session: Session, step: int | None) -> list[dict[str, Any]]:
 
 
 def _failed(ev: dict[str, Any]) -> bool:
-    try:
-        e, eps = decode_float(ev.get("e", 0.0)), decode_float(ev.get("eps", 0.0))
-    except ValueError:
-        return False
-    return ev.get("kind") == "action" and e is not None and eps is not None and e > eps
+    e, eps = float_or_none(ev.get("e", 0.0)), float_or_none(ev.get("eps", 0.0))
+    return ev.get("kind") == StepKind.ACTION and e is not None and eps is not None and e > eps
 
 
 def statuses_of(events: list) -> dict[str, str]:
@@ -91,26 +89,26 @@ def statuses_of(events: list) -> dict[str, str]:
     escalated = None
     for ev in events:
         kind, node = ev.get("kind"), ev.get("node")
-        if kind == "action":
+        if kind == StepKind.ACTION:
             if _failed(ev):
                 status[node] = "retried" if status.get(node) in ("failed", "retried") \
                     else "failed"
             else:
                 status[node] = "ok" if node not in status else "recovered"
-        elif kind == "replan":
+        elif kind == StepKind.REPLAN:
             status[REPLAN_NODE] = "ok" if ev.get("new_nodes") else "failed"
-        elif kind == "escalate":
+        elif kind == StepKind.ESCALATE:
             escalated = (ev.get("escalation") or {}).get("node")
-        elif kind == "human":
+        elif kind == StepKind.HUMAN:
             answer = (ev.get("answer") or {}).get("kind")
-            status[HUMAN_NODE] = "failed" if answer == "abort" else "ok"
-            if answer == "skip" and escalated:
+            status[HUMAN_NODE] = "failed" if answer == AnswerKind.ABORT else "ok"
+            if answer == AnswerKind.SKIP and escalated:
                 status[escalated] = "skipped"
     if events:
         last = events[-1]
-        if last.get("state") == "AWAITING_HUMAN":
+        if last.get("state") == Status.AWAITING_HUMAN:
             status[last.get("node") or HUMAN_NODE] = "awaiting"
-        elif last.get("state", "RUNNING") == "RUNNING" and last.get("next_node"):
+        elif last.get("state", Status.RUNNING) == Status.RUNNING and last.get("next_node"):
             status[last["next_node"]] = "current"
     return status
 
@@ -198,7 +196,7 @@ def _spliced(graph: PlanGraph, events: list[dict[str, Any]]) -> PlanGraph:
         if not new:
             continue
         plan = ev.get("new_plan") or []
-        replan = ev.get("kind") == "replan"
+        replan = ev.get("kind") == StepKind.REPLAN
         for i, nid in enumerate(new):
             if graph.has_node(nid):
                 continue
@@ -219,7 +217,7 @@ def _spliced(graph: PlanGraph, events: list[dict[str, Any]]) -> PlanGraph:
                 graph.add_edge(nid, nxt, MAIN)
             add_fallbacks(graph, nid)
         if not replan and graph.has_node(str(ev.get("node"))):
-            graph.add_edge(str(ev.get("node")), new[0], "corr", "repair_precondition")
+            graph.add_edge(str(ev.get("node")), new[0], CORR, Handler.REPAIR_PRECONDITION)
     return graph
 
 
@@ -404,9 +402,9 @@ def _replan_anchors(graph: PlanGraph, events: list[dict[str, Any]]) -> dict[str,
     rows = {nid: i for i, nid in enumerate(_chain(graph, graph.root))} if graph.root else {}
     out, last = {}, 0
     for ev in events:
-        if ev.get("kind") == "action" and ev.get("node") in rows:
+        if ev.get("kind") == StepKind.ACTION and ev.get("node") in rows:
             last = rows[ev["node"]]
-        if ev.get("kind") == "replan" and ev.get("new_nodes"):
+        if ev.get("kind") == StepKind.REPLAN and ev.get("new_nodes"):
             out[ev["new_nodes"][0]] = last + 1
     return out
 

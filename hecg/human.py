@@ -22,6 +22,7 @@ from collections.abc import Callable, Iterator
 from typing import Protocol
 
 from hecg.events import Escalation, HumanAnswer, StepEvent
+from hecg.vocab import AnswerKind
 
 #: what answers an escalation: a function of it
 Human = Callable[[Escalation], HumanAnswer]
@@ -59,8 +60,8 @@ class AutoHuman:
     def __call__(self, esc: Escalation) -> HumanAnswer:
         if esc.report.type == "HardwareFault" or esc.node not in self.retried:
             self.retried.add(esc.node)
-            return HumanAnswer("retry", by="auto")
-        return HumanAnswer("skip", by="auto")
+            return HumanAnswer(AnswerKind.RETRY, by="auto")
+        return HumanAnswer(AnswerKind.SKIP, by="auto")
 
 
 def run_answered(executor: Resumable, human: Human | None) -> Iterator[StepEvent]:

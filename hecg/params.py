@@ -42,15 +42,17 @@ from dataclasses import dataclass
 from typing import Any
 
 from hecg.exceptions import ConfigError, HECGError
+from hecg.vocab import Handler
 
 FORMAT = "hecg-policy"
 VERSION = 1
 
 #: execution cost ``C`` of an edge by its handler (a main edge: one nominal step, ``""``)
 HANDLER_COST: dict[str, float] = {
-    "": 0.1, "retry": 0.2, "wait_retry": 0.25, "reinit_sensors": 0.2, "recalibrate": 0.3,
-    "reposition": 0.4, "refind": 0.4, "repair_precondition": 0.4, "reroute": 0.6,
-    "alternative": 0.7, "repair_name": 0.2, "replan": 1.5, "human": 3.0,
+    Handler.NOMINAL: 0.1, Handler.RETRY: 0.2, Handler.WAIT_RETRY: 0.25,
+    Handler.REINIT_SENSORS: 0.2, Handler.RECALIBRATE: 0.3, Handler.REPOSITION: 0.4,
+    Handler.REFIND: 0.4, Handler.REPAIR_PRECONDITION: 0.4, Handler.REROUTE: 0.6,
+    Handler.ALTERNATIVE: 0.7, Handler.REPAIR_NAME: 0.2, Handler.REPLAN: 1.5, Handler.HUMAN: 3.0,
 }
 
 #: the weight each ablation variant sets to zero

@@ -36,9 +36,11 @@ from hecg.emc import ErrorReport
 from hecg.exceptions import ConfigError
 from hecg.graph import CORR, FB, MAIN, OPT, Edge, Node
 from hecg.params import PolicyParams
+from hecg.vocab import Handler, Level
 
 # Handlers that a retry edge carries out (local rules applied before re-executing).
-RETRY_FAMILY = frozenset({"retry", "wait_retry", "reinit_sensors", "recalibrate", "repair_name"})
+RETRY_FAMILY = frozenset({Handler.RETRY, Handler.WAIT_RETRY, Handler.REINIT_SENSORS,
+                          Handler.RECALIBRATE, Handler.REPAIR_NAME})
 
 
 @dataclass
@@ -119,15 +121,17 @@ class ProgressValue:
             return p.q_main
         wanted = rep.handler
         if edge.kind == FB:
-            if edge.handler == "human":
-                return {"L4": p.q_human_l4, "L3": p.q_human_l3}.get(rep.level, p.q_human_other)
-            return {"L3": p.q_replan_l3, "L4": p.q_replan_l4,
-                    "L2": p.q_replan_l2}.get(rep.level, p.q_replan_other)
-        if edge.handler == wanted or (edge.handler == "retry" and wanted in RETRY_FAMILY):
+            if edge.handler == Handler.HUMAN:
+                return {Level.L4: p.q_human_l4,
+                        Level.L3: p.q_human_l3}.get(rep.level, p.q_human_other)
+            return {Level.L3: p.q_replan_l3, Level.L4: p.q_replan_l4,
+                    Level.L2: p.q_replan_l2}.get(rep.level, p.q_replan_other)
+        retry = edge.handler == Handler.RETRY
+        if edge.handler == wanted or (retry and wanted in RETRY_FAMILY):
             return p.q_fit
-        if edge.handler == "retry" and wanted == "reposition" and _repositions(ctx.node):
+        if retry and wanted == Handler.REPOSITION and _repositions(ctx.node):
             return p.q_fit  # the node's own action brings the agent close: retrying repositions
-        if edge.handler == "retry" and rep.level == "L1":
+        if retry and rep.level == Level.L1:
             return p.q_local_retry
         return p.q_other
 
@@ -262,7 +266,7 @@ class TransitionPolicy:
             if ok and force_fallback and edge.kind != FB:
                 ok, why = False, "attempt budget at this node is spent"
             if ok and edge.kind == FB and ctx.e > eps and ctx.e <= eps_max and \
-                    self.variant == "no_transition" and ctx.report.level not in ("L3", "L4") \
+                    self.variant == "no_transition" and ctx.report.level not in (Level.L3, Level.L4) \
                     and not force_fallback:
                 ok, why = False, "fixed priority: fallback only at L3/L4"
             scores.append(EdgeScore(edge.key, edge.kind, edge.target, edge.handler, ok, why))
@@ -294,11 +298,11 @@ class TransitionPolicy:
 
         def rank(item):
             s, e = item
-            fits = e.handler == wanted or (e.handler == "retry" and wanted in RETRY_FAMILY)
+            fits = e.handler == wanted or (e.handler == Handler.RETRY and wanted in RETRY_FAMILY)
             tried = ctx.edge_failures.get(e.key, 0)
             exhausted = tried >= self.params.priority_exhausted_after
             return (exhausted, FIXED_PRIORITY[s.kind] if s.kind != FB else 3 +
-                    (0 if (e.handler == "human") == (ctx.report.level == "L4") else 1),
+                    (0 if (e.handler == Handler.HUMAN) == (ctx.report.level == Level.L4) else 1),
                     not fits, s.key)
 
         best, _ = min(admissible, key=rank)

@@ -42,6 +42,7 @@ from hecg.session import (
     read_session,
 )
 from hecg.step_records import step_event
+from hecg.vocab import StepKind
 
 #: the fields of a session header's ``config`` (an ``EpisodeConfig``) and their kinds
 CONFIG_FIELDS = {
@@ -63,7 +64,7 @@ class RecordedPlanner:
 
     def __init__(self, steps: list[dict[str, Any]]):
         self.plans = [s["event"].get("new_plan") or [] for s in steps
-                      if s["event"].get("kind") == "replan" and s["event"].get("new_nodes")]
+                      if s["event"].get("kind") == StepKind.REPLAN and s["event"].get("new_nodes")]
         self.i = 0
 
     def replan(self, request):
@@ -89,7 +90,7 @@ class RecordedRetriever:
 
     def __init__(self, steps: list[dict[str, Any]]):
         self.results = [s["event"].get("retrieved") or [] for s in steps
-                        if s["event"].get("kind") == "action" and _failed(s["event"])]
+                        if s["event"].get("kind") == StepKind.ACTION and _failed(s["event"])]
         self.i = 0
 
     def retrieve(self, context, k):
@@ -161,17 +162,18 @@ class SessionReplayer:
         ex = self.executor
         answer = chosen = None
         try:
-            if kind == "human" or (kind == "escalate" and logged.get("answer")):
+            if kind == StepKind.HUMAN or (kind == StepKind.ESCALATE
+                                         and logged.get("answer")):
                 answer = HumanAnswer.from_json(logged["answer"])
-            chosen = str(logged["chosen"]) if kind == "override" else None
+            chosen = str(logged["chosen"]) if kind == StepKind.OVERRIDE else None
         except (KeyError, TypeError, HECGError) as exc:
             raise SessionCorruptError(f"{self.session.path}: step {rec.get('index')}: "
                                       f"unreadable {kind} record ({exc})") from None
-        if kind == "human":
+        if kind == StepKind.HUMAN:
             ev = ex.resume(answer)
             if ev.index < self._answers_in_budget:     # written under version 1's budget
                 ex.memory.decisions += 1
-        elif kind == "override":
+        elif kind == StepKind.OVERRIDE:
             ev = ex.override(chosen)
         elif answer is not None:            # version 1: the answer inside the escalate record
             ev = fold_answer(ex, ex.step(), answer)

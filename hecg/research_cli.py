@@ -20,6 +20,7 @@ from rich.console import Console
 from hecg.exceptions import ConfigError
 from hecg.jsonvalues import to_jsonable
 from hecg.termtext import line, pad, visible
+from hecg.vocab import StepKind
 
 out = Console(highlight=False, emoji=False, width=None if sys.stdout.isatty() else 160)
 
@@ -52,7 +53,7 @@ def _step_line(side: str, s: dict[str, Any] | None):
         return line(f"  {side}: ", ("(no such step: the session ended before)", "dim"))
     what = f" {s['action']}" if s.get("action") else ""
     parts = [f"  {side}: #{s['step']} {s['kind']} {s['node']}{what}"]
-    if s["kind"] == "action":
+    if s["kind"] == StepKind.ACTION:
         parts.append(f"  e={_n(s['e'])} (eps {_n(s['eps'])}, eps_max {_n(s['eps_max'])})")
         if s.get("emc_type") not in (None, "None"):
             parts.append(f"  {s['emc_type']} {s.get('emc_level') or ''}".rstrip())

@@ -29,25 +29,27 @@ from pathlib import Path
 from typing import Any
 
 from hecg.exceptions import ConfigError
-from hecg.jsonvalues import decode_float
+from hecg.jsonvalues import float_or_none
 from hecg.session import Session
 from hecg.step_records import step_event
 from hecg.termtext import visible
+from hecg.vocab import EdgeKind, StepKind
 
 DPI = 120
 FORMATS = ("png", "svg")
 
 #: marker of the kind of edge taken at a step (``None``: no edge chosen)
-EDGE_MARKERS = {"main": "o", "opt": "s", "corr": "^", "fb": "D", None: "X"}
-EDGE_NAMES = {"main": "main", "opt": "option", "corr": "correction", "fb": "fallback",
-              None: "none taken"}
+EDGE_MARKERS = {EdgeKind.MAIN: "o", EdgeKind.OPT: "s", EdgeKind.CORR: "^", EdgeKind.FB: "D",
+                None: "X"}
+EDGE_NAMES = {EdgeKind.MAIN: "main", EdgeKind.OPT: "option", EdgeKind.CORR: "correction",
+              EdgeKind.FB: "fallback", None: "none taken"}
 #: colour of the steps that measured no error, and of the thresholds
 NO_ERROR_COLOUR = "#8c8c8c"
 EPS_COLOUR, EPS_MAX_COLOUR = "#2ca02c", "#d62728"
 _PALETTE = ("#1f77b4", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22",
             "#7f7f7f", "#393b79", "#637939", "#8c6d31", "#843c39")
-_MARKS = {"replan": "replan (L3)", "escalate": "escalation (L4)", "human": "human answer",
-          "override": "override"}
+_MARKS = {StepKind.REPLAN: "replan (L3)", StepKind.ESCALATE: "escalation (L4)",
+          StepKind.HUMAN: "human answer", StepKind.OVERRIDE: "override"}
 
 
 @dataclass(frozen=True)
@@ -97,18 +99,15 @@ def edge_kind(key: str | None) -> str | None:
 
 
 def _num(x: Any) -> float:
-    try:
-        v = decode_float(x)
-    except (TypeError, ValueError):
-        return 0.0
-    return 0.0 if v is None else v
+    v = float_or_none(x)
+    return 0.0 if v is None else v      # not ``or 0.0``: a logged -0.0 stays -0.0
 
 
 def timeline_point(ev: dict[str, Any], index: int) -> TimelinePoint:
     """The :class:`TimelinePoint` of one logged step event (a dict, as in the session)."""
     rep = ev.get("report") or {}
     e, eps, eps_max = _num(ev.get("e")), _num(ev.get("eps")), _num(ev.get("eps_max"))
-    measured = ev.get("kind") == "action"
+    measured = ev.get("kind") == StepKind.ACTION
     return TimelinePoint(
         step=ev.get("index", index), kind=str(ev.get("kind")), node=str(ev.get("node")),
         action=ev.get("action"), measured=measured, e=e, eps=eps, eps_max=eps_max,
@@ -235,7 +234,7 @@ def timeline_figure(points: list[TimelinePoint], title: str = ""):
                         textcoords="offset points", ha="center", fontsize=8,
                         annotation_clip=False).set_parse_math(False)
         elif not p.measured:
-            ax.axvline(xs[i], color="#9467bd" if p.kind == "replan" else "#e377c2",
+            ax.axvline(xs[i], color="#9467bd" if p.kind == StepKind.REPLAN else "#e377c2",
                        lw=1.0, alpha=0.6, zorder=1)
             what = _MARKS.get(p.kind, p.kind)
             if p.answer:

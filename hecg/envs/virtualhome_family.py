@@ -30,6 +30,7 @@ from typing import Any
 from hecg.build import from_actions
 from hecg.envs.base import Action
 from hecg.graph import FB, HUMAN_NODE, PARSE_ERROR, REPLAN_NODE, Node, PlanGraph, check
+from hecg.vocab import Handler
 
 
 class VirtualHomeFamily:
@@ -99,8 +100,8 @@ def unreadable_plan(task: str, env, why: str | None) -> PlanGraph:
     graph.add_node(Node("n0", Action(PARSE_ERROR), subtask="read the plan", terminal=True,
                         parse_error=why or "the answer holds no action"))
     from_actions([], env, graph=graph)
-    graph.add_edge("n0", REPLAN_NODE, FB, "replan")
-    graph.add_edge("n0", HUMAN_NODE, FB, "human")
+    graph.add_edge("n0", REPLAN_NODE, FB, Handler.REPLAN)
+    graph.add_edge("n0", HUMAN_NODE, FB, Handler.HUMAN)
     return graph
 
 

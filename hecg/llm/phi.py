@@ -22,36 +22,39 @@ from typing import Any
 
 from hecg import safeio
 from hecg.exceptions import HECGError
-from hecg.graph import Edge, PlanGraph
+from hecg.graph import FB, Edge, PlanGraph
 from hecg.llm.base import LLMBackend
 from hecg.policy import Context
+from hecg.vocab import Handler
 
 RATINGS = list(range(11))
 SYSTEM = ("You judge recovery options of a household robot. Rate how likely each option is "
           "to succeed from 0 (hopeless) to 10 (sure). Answer only with JSON.")
 
 _HANDLER_TEXT = {
-    "retry": "try the same action again",
-    "wait_retry": "wait, then try the same action again",
-    "reinit_sensors": "restart the sensors, then try again",
-    "recalibrate": "recalibrate perception, then try again",
-    "repair_name": "correct the action or object name, then try again",
-    "replan": "make a new plan for the rest of the task",
-    "human": "ask a human for help",
+    Handler.RETRY: "try the same action again",
+    Handler.WAIT_RETRY: "wait, then try the same action again",
+    Handler.REINIT_SENSORS: "restart the sensors, then try again",
+    Handler.RECALIBRATE: "recalibrate perception, then try again",
+    Handler.REPAIR_NAME: "correct the action or object name, then try again",
+    Handler.REPLAN: "make a new plan for the rest of the task",
+    Handler.HUMAN: "ask a human for help",
 }
 
 
 def describe_edge(edge: Edge, graph: PlanGraph | None) -> str:
     """One line a model can judge: what taking ``edge`` does."""
-    if edge.handler in _HANDLER_TEXT and edge.kind in ("fb",) or edge.target == edge.source:
+    if edge.handler in _HANDLER_TEXT and edge.kind in (FB,) or edge.target == edge.source:
         return _HANDLER_TEXT.get(edge.handler, edge.handler)
     target = None
     if graph is not None and graph.has_node(edge.target):
         n = graph.node(edge.target)
         target = n.action.script() if n.action is not None else None
-    what = {"reposition": "move to the object again", "refind": "look for the object again",
-            "reroute": "go there by another way", "alternative": "use another object",
-            "repair_precondition": "first do what the action lacks"}.get(
+    what = {Handler.REPOSITION: "move to the object again",
+            Handler.REFIND: "look for the object again",
+            Handler.REROUTE: "go there by another way",
+            Handler.ALTERNATIVE: "use another object",
+            Handler.REPAIR_PRECONDITION: "first do what the action lacks"}.get(
         edge.handler, edge.handler or edge.kind)
     return f"{what}: {target}" if target else what
 

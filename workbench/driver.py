@@ -323,6 +323,15 @@ class ReplayDriver:
     def back(self) -> Frame:
         return self.go(max(self.position - 1, 0))
 
+    def jump(self, kind: str, direction: int = +1) -> Frame | None:
+        """Go to the next (``direction`` > 0) or previous step of ``kind`` (one of
+        :data:`workbench.jumps.JUMP_KINDS`); ``None``, the position kept, when there is none
+        that way."""
+        from workbench.jumps import next_step
+
+        k = next_step(self, self.position, kind, direction)
+        return None if k is None else self.go(k)
+
     def annotations(self) -> list[Annotation]:
         return read_annotations(self.path)
 

@@ -9,6 +9,7 @@ from hecg.annotations import LABELS
 from hecg.error_types import ErrorType
 from hecg.exceptions import HECGError
 from workbench.driver import ReplayDriver
+from workbench.jumps import JUMP_KINDS, JUMP_LABELS
 from workbench.tui.screens.base import APP_KEYS, StepScreen
 from workbench.tui.screens.choice import ChoiceScreen, PromptScreen
 from workbench.tui.text import text, visible
@@ -31,6 +32,11 @@ class ReplayScreen(StepScreen):
         Binding("home", "go(0)", "first", show=False, priority=True),
         Binding("end", "go(-1)", "last", show=False, priority=True),
         Binding("g", "jump", "go to step"),
+        Binding("bracketright", "find(1)", "next mark", key_display="]"),
+        Binding("bracketleft", "find(-1)", "prev mark", key_display="["),
+        Binding("t", "cycle_mark", "mark"),
+        *(Binding(str(i + 1), f"mark('{kind}')", f"next {JUMP_LABELS[kind]}", show=False)
+          for i, kind in enumerate(JUMP_KINDS)),
         Binding("a", "annotate", "annotate"),
         Binding("f", "fork", "fork here"),
         Binding("e", "export", "export"),
@@ -41,6 +47,7 @@ class ReplayScreen(StepScreen):
         super().__init__()
         self.driver = driver
         self.fork_dir = fork_dir
+        self.mark = JUMP_KINDS[0]     # what ] and [ jump to
 
     def on_mount(self) -> None:
         self.sub_title = visible(f"replay {self.driver.path.name}  |  {self.driver.task}")
@@ -58,7 +65,8 @@ class ReplayScreen(StepScreen):
         self.query_one(StepView).show(f)
         n = len(self.driver)
         parts = [Text.assemble("replay step ", (str(self.driver.position), "bold"),
-                               f" of {n} (0..{n - 1})"), text(f"state {f.state}")]
+                               f" of {n} (0..{n - 1})"), text(f"state {f.state}"),
+                 Text.assemble("[ ] ", (JUMP_LABELS[self.mark], "bold"))]
         try:
             anns = [a for a in self.driver.annotations() if a.step == f.index]
             if anns:
@@ -88,6 +96,28 @@ class ReplayScreen(StepScreen):
 
     def action_go(self, n: int) -> None:
         self._go(self.driver.go, n if n >= 0 else len(self.driver) - 1)
+
+    # -- the steps that matter (workbench.jumps) --------------------------------------------
+    def action_find(self, direction: int) -> None:
+        """Go to the next / previous step of the chosen kind (:attr:`mark`)."""
+        try:
+            found = self.driver.jump(self.mark, direction)
+        except HECGError as exc:
+            self.notify(str(exc), severity="error")
+            return
+        if found is None:
+            way = "after" if direction > 0 else "before"
+            self.notify(f"no {JUMP_LABELS[self.mark]} {way} step {self.driver.position}")
+        self.paint()
+
+    def action_mark(self, kind: str) -> None:
+        """Choose what ``]`` and ``[`` jump to, and jump to the next one."""
+        self.mark = kind
+        self.action_find(1)
+
+    def action_cycle_mark(self) -> None:
+        self.mark = JUMP_KINDS[(JUMP_KINDS.index(self.mark) + 1) % len(JUMP_KINDS)]
+        self.paint()
 
     def action_jump(self) -> None:
         self.app.push_screen(PromptScreen("Go to step", f"0..{len(self.driver) - 1}"),

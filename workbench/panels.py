@@ -31,23 +31,21 @@ from typing import Any
 
 from hecg.events import StepEvent
 from hecg.formatting import as_event, num, step_line, verdict
-from hecg.graph import CORR, FB, MAIN, OPT, PlanGraph
+from hecg.graph import HUMAN_NODE, REPLAN_NODE, PlanGraph
+from hecg.graph_draw import statuses_of
+from hecg.jsonvalues import float_or_none
+from hecg.vocab import EdgeKind, StepKind
 
 #: glyph of each edge kind (told apart without colour too)
-EDGE_GLYPH = {MAIN: "→", OPT: "⇢", CORR: "↺", FB: "⇑"}
+EDGE_GLYPH = {EdgeKind.MAIN: "→", EdgeKind.OPT: "⇢", EdgeKind.CORR: "↺", EdgeKind.FB: "⇑"}
 #: colour name of each edge kind (Rich / CSS colour names)
-EDGE_COLOUR = {MAIN: "green", OPT: "cyan", CORR: "yellow", FB: "magenta"}
+EDGE_COLOUR = {EdgeKind.MAIN: "green", EdgeKind.OPT: "cyan", EdgeKind.CORR: "yellow",
+               EdgeKind.FB: "magenta"}
 #: glyph of each node status in the plan graph panel
 STATUS_GLYPH = {"pending": "·", "current": "▶", "ok": "✓", "failed": "✗", "retried": "↺",
                 "recovered": "+", "skipped": "»", "awaiting": "?"}
 
 EDGE_COLUMNS = ("", "kind", "target", "handler", "Q", "C", "R", "Phi", "logit", "p", "guard")
-
-
-def _f(x: Any) -> float:
-    if isinstance(x, str):
-        return float(x)
-    return float(x or 0.0)
 
 
 # -- edge table -----------------------------------------------------------------------------
@@ -81,7 +79,8 @@ class EdgeRow:
 def edge_rows(ev: StepEvent | dict[str, Any]) -> list[EdgeRow]:
     """The edge table of a decision: every scored edge, admissible ones first by p."""
     ev = as_event(ev)
-    scores = sorted(ev.scores, key=lambda s: (not s.admissible, -_f(s.p), s.key))
+    scores = sorted(ev.scores, key=lambda s: (not s.admissible,
+                                                -(float_or_none(s.p) or 0.0), s.key))
     return [EdgeRow(s.key, s.kind, EDGE_GLYPH.get(s.kind, "?"), EDGE_COLOUR.get(s.kind, "white"),
                     s.target, s.handler, num(s.Q), num(s.C), num(s.R), num(s.Phi), num(s.logit),
                     num(s.p), bool(s.admissible), s.guard, s.key == ev.chosen)
@@ -123,11 +122,11 @@ class EmcFields:
 def emc_panel(ev: StepEvent | dict[str, Any]) -> EmcFields:
     ev = as_event(ev)
     r = ev.report
-    if ev.kind != "action" and ev.escalation is not None:
+    if ev.kind != StepKind.ACTION and ev.escalation is not None:
         r = ev.escalation.report
     return EmcFields(r.type, r.source, r.severity, r.level, r.handler, r.category, num(ev.e),
                      num(ev.eps), num(ev.eps_max),
-                     verdict(ev.e, ev.eps, ev.eps_max) if ev.kind == "action" else "-",
+                     verdict(ev.e, ev.eps, ev.eps_max) if ev.kind == StepKind.ACTION else "-",
                      ev.injected or "-")
 
 
@@ -210,7 +209,7 @@ def world_diff(ev: StepEvent | dict[str, Any], name_of=None) -> list[str]:
     ev = as_event(ev)
     obs = ev.observation or {}
     diff = obs.get("diff")
-    if ev.kind != "action":
+    if ev.kind != StepKind.ACTION:
         return []
     if diff is None:
         return ["(no state reading: sensors gave nothing)"] if obs else []
@@ -265,24 +264,23 @@ class NodeRow:
 
 
 def node_statuses(events: list[StepEvent]) -> dict[str, str]:
-    """The status of each node after ``events``.
+    """The status of each plan node after ``events``: :func:`hecg.graph_draw.statuses_of`
+    (the drawing's statuses), without its mark of the current or awaited node (the driver
+    says where the executor is: :func:`node_rows`) and of the replan and human nodes.
 
     ``ok`` (succeeded at once), ``recovered`` (succeeded after failing), ``failed`` (failed
     once, last try), ``retried`` (failed more than once), ``skipped`` (by a human answer).
     """
-    status: dict[str, str] = {}
-    for ev in events:
-        if ev.kind == "action":
-            if ev.failed:
-                status[ev.node] = "retried" if status.get(ev.node) in ("failed", "retried") \
-                    else "failed"
-            else:
-                status[ev.node] = "ok" if ev.node not in status else "recovered"
-        elif ev.kind == "human" and ev.answer is not None and ev.answer.kind == "skip":
-            esc = next((x.escalation for x in reversed(events) if x.escalation), None)
-            if esc is not None:
-                status[esc.node] = "skipped"
-    return status
+    status = statuses_of([_status_fields(ev) for ev in events])
+    return {n: s for n, s in status.items() if n not in (REPLAN_NODE, HUMAN_NODE)}
+
+
+def _status_fields(ev: StepEvent) -> dict[str, Any]:
+    """What :func:`~hecg.graph_draw.statuses_of` reads of a step, but where it went next."""
+    return {"kind": ev.kind, "node": ev.node, "e": ev.e, "eps": ev.eps,
+            "new_nodes": ev.new_nodes,
+            "escalation": {"node": ev.escalation.node} if ev.escalation else None,
+            "answer": {"kind": ev.answer.kind} if ev.answer else None}
 
 
 def node_rows(graph: PlanGraph, events: list[StepEvent], current: str | None,
@@ -328,7 +326,8 @@ def escalation_lines(ev: StepEvent | dict[str, Any],
     return {"reason": [esc.reason, f"node {esc.node}: {esc.action or '-'}"], "emc": emc,
             "history": hist,
             "retrieved": [f"{it.title}: {it.reason}" for it in
-                          retrieval_items(StepEvent(0, "action", "", retrieved=retrieved or []))],
+                          retrieval_items(StepEvent(0, StepKind.ACTION, "",
+                                                   retrieved=retrieved or []))],
             "options": list(esc.options)}
 
 

@@ -89,3 +89,37 @@ def test_retrieval_items_and_number_format():
     assert "corr/retry" in item.title
     assert panels.emc_panel(ev).e == "inf"
     assert panels.emc_panel(ev).verdict == "e > eps_max"
+
+
+SESSIONS = ["sessions/examples/27_2-full-s3-faults0.3.jsonl",
+            "tests/hecg/data/sessions-v1/v1-answered-budget.jsonl",
+            "tests/hecg/data/sessions-v1/v1-answered-mixed.jsonl",
+            "tests/hecg/data/sessions-v1/v1-batch-folded.jsonl"]
+
+
+@pytest.mark.parametrize("path", SESSIONS)
+def test_node_statuses_are_the_drawings(path):
+    """The plan graph panel's statuses are hecg.graph_draw's, after every step: equal on
+    every node the drawing does not mark as the current or awaited one (the panel marks the
+    driver's current node itself) and the replan and human nodes (not listed with one)."""
+    from hecg.graph import HUMAN_NODE, REPLAN_NODE
+    from hecg.graph_draw import statuses_of
+    from hecg.replay import step_events
+    from hecg.session import read_session
+
+    s = read_session(path)
+    events = step_events(s)
+    logged = [ev.to_json() for ev in events]
+    skipped = 0
+    for k in range(len(events) + 1):
+        mine, drawn = panels.node_statuses(events[:k]), statuses_of(logged[:k])
+        for node, st in drawn.items():
+            if node in (REPLAN_NODE, HUMAN_NODE):
+                assert node not in mine
+            elif st not in ("current", "awaiting"):
+                assert mine[node] == st, (k, node)
+        assert set(mine) <= set(drawn)
+        skipped += list(mine.values()).count("skipped")
+    if path.endswith("mixed.jsonl"):     # a skip stays on the node skipped, later on too
+        assert panels.node_statuses(events)["n0"] == "skipped"
+        assert skipped > 0

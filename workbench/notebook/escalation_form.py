@@ -14,6 +14,7 @@ import ipywidgets as w
 
 from hecg.events import Escalation, HumanAnswer, StepEvent
 from hecg.exceptions import ConfigError
+from hecg.vocab import AnswerKind, StepKind
 from workbench import panels
 from workbench.notebook import views
 
@@ -25,7 +26,8 @@ class EscalationForm:
         self.on_answer = on_answer
         self.escalation: Escalation | None = None
         self.why = w.HTML()
-        self.kind = w.ToggleButtons(description="answer", options=["retry"], value="retry")
+        self.kind = w.ToggleButtons(description="answer", options=[AnswerKind.RETRY],
+                                   value=AnswerKind.RETRY)
         self.edge = w.Dropdown(description="edge", options=[], layout=w.Layout(width="360px"))
         self.hint = w.Text(description="hint", placeholder="what the replanner should know")
         self.answer_button = w.Button(description="answer", icon="check", button_style="warning")
@@ -48,11 +50,11 @@ class EscalationForm:
             return
         self.escalation = esc
         ev = event if event is not None and event.escalation is esc else \
-            StepEvent(0, "escalate", "", escalation=esc)
+            StepEvent(0, StepKind.ESCALATE, "", escalation=esc)
         parts = panels.escalation_lines(ev)
         lines = parts["reason"] + parts["emc"] + [f"  {h}" for h in parts["history"][-5:]]
         self.why.value = views.lines_html(lines, "escalation")
-        options = list(esc.options) or ["retry", "skip", "abort"]
+        options = list(esc.options) or [AnswerKind.RETRY, AnswerKind.SKIP, AnswerKind.ABORT]
         self.kind.options = options
         self.kind.value = options[0]
         self.edge.options = edges
@@ -69,8 +71,9 @@ class EscalationForm:
     def answer(self) -> HumanAnswer:
         """The answer the form holds now."""
         kind = self.kind.value
-        return HumanAnswer(kind, edge=self.edge.value if kind == "alternative" else None,
-                           hint=(self.hint.value.strip() or None) if kind == "replan" else None,
+        return HumanAnswer(kind, edge=self.edge.value if kind == AnswerKind.ALTERNATIVE else None,
+                           hint=(self.hint.value.strip() or None) if kind == AnswerKind.REPLAN
+                           else None,
                            by="human")
 
     def submit(self) -> None:
@@ -85,5 +88,5 @@ class EscalationForm:
         self.on_answer(answer)
 
     def _show_inputs(self) -> None:
-        self.edge.layout.display = "flex" if self.kind.value == "alternative" else "none"
-        self.hint.layout.display = "flex" if self.kind.value == "replan" else "none"
+        self.edge.layout.display = "flex" if self.kind.value == AnswerKind.ALTERNATIVE else "none"
+        self.hint.layout.display = "flex" if self.kind.value == AnswerKind.REPLAN else "none"

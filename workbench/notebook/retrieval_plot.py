@@ -26,6 +26,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from hecg.termtext import visible
+from hecg.vocab import StepKind
 from workbench import panels
 
 #: node colour by the experience graph's node kind
@@ -93,7 +94,7 @@ def retrieval_figure(retrieved: list[dict[str, Any]], width: float = 5.0,
     n = max(1, len(retrieved))
     fig = Figure(figsize=(width * n, height), dpi=dpi)
     FigureCanvasAgg(fig)
-    items = panels.retrieval_items({"index": 0, "kind": "action", "node": "",
+    items = panels.retrieval_items({"index": 0, "kind": StepKind.ACTION, "node": "",
                                     "retrieved": retrieved})
     if not retrieved:
         ax = fig.add_subplot(1, 1, 1)

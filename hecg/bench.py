@@ -133,7 +133,7 @@ def bench(tasks: list[str], variants: list[str], seeds: list[int], fault_rates: 
     ``resume`` and ``learn`` are those of :func:`hecg.sweep.run_sweep`; ``policy`` the
     base parameters of every episode (default :class:`~hecg.params.PolicyParams`).
     """
-    from hecg.pool import LocalPool
+    from hecg.pool import LocalPool, describe
     from hecg.sweep import run_sweep
 
     policy = resolve(policy)
@@ -150,7 +150,7 @@ def bench(tasks: list[str], variants: list[str], seeds: list[int], fault_rates: 
                      "plans": plans, "prompts": prompts, "retrieval": retrieval,
                      "policy": policy.to_json(),
                      "episodes": len(rows), "sessions": str(session_dir) if session_dir else None,
-                     "runner": runner.describe() if hasattr(runner, "describe") else runner.name,
+                     "runner": describe(runner),
                      "results": str(results) if results else None}
     out["episodes"] = rows
     return out

@@ -146,15 +146,15 @@ def outcome(session: Session, evs: list[dict[str, Any]] | None = None) -> dict[s
     evs = events(session) if evs is None else evs
     info = session_meta(session.header, session.path, session.footer)
     corrections = Counter(ev.get("correction") for ev in evs
-                          if ev.get("kind") == "action" and _failed(ev))
+                          if ev.get("kind") == StepKind.ACTION and _failed(ev))
     kinds = Counter(ev.get("kind") for ev in evs)
     return {"status": info.status or ("interrupted" if session.footer is None else ""),
             "outcome": info.outcome, "success": info.outcome == "success",
             "goals_met": info.goals_met, "goals_total": info.goals_total,
             "steps": sum(ev.get("kind") != StepKind.HUMAN for ev in evs),
-            "failures": sum(ev.get("kind") == "action" and _failed(ev) for ev in evs),
+            "failures": sum(ev.get("kind") == StepKind.ACTION and _failed(ev) for ev in evs),
             "corrections": {lvl: corrections.get(lvl, 0) for lvl in LEVELS},
-            "escalations": kinds.get("escalate", 0),
+            "escalations": kinds.get(StepKind.ESCALATE, 0),
             "replans": sum(ev.get("kind") == StepKind.REPLAN and bool(ev.get("new_nodes"))
                            for ev in evs),
             "overrides": kinds.get(StepKind.OVERRIDE, 0),

@@ -40,7 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from hecg.exceptions import ConfigError, HECGError, SessionCorruptError
-from hecg.graph import CORR, FB, HUMAN_NODE, MAIN, REPLAN_NODE, Node, PlanGraph
+from hecg.graph import ACTION, CORR, FB, HUMAN_NODE, MAIN, REPLAN_NODE, Node, PlanGraph
 from hecg.jsonvalues import float_or_none
 from hecg.session import Session
 from hecg.step_records import step_event
@@ -460,7 +460,7 @@ def draw_graph(drawing: GraphDrawing, ax=None, *, fallbacks: str = "plan"):
                                 "lw": lw, "alpha": alpha, "shrinkA": 16, "shrinkB": 16,
                                 "connectionstyle": f"arc3,rad={rad}"})
     for n in drawing.nodes:
-        box = "round,pad=0.35" if n.kind == "action" else "sawtooth,pad=0.35"
+        box = "round,pad=0.35" if n.kind == ACTION else "sawtooth,pad=0.35"
         ax.text(n.x, n.y, n.label, ha="center", va="center", fontsize=7, zorder=4,
                 parse_math=False, gid=visible(f"node:{n.id}"),
                 bbox={"boxstyle": box, "fc": n.colour,

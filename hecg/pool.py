@@ -25,7 +25,7 @@ import socket
 import tempfile
 from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Protocol, runtime_checkable
 
 from hecg.episodes import EpisodeConfig, run_episode
 from hecg.exceptions import ConfigError, HECGError
@@ -63,7 +63,7 @@ def run_chunk(jobs: Sequence[Job], experience: tuple[str, bytes] | None = None
     worker on another machine; it is written once to a local file that the episodes read.
     """
     if experience is not None:
-        local = _local_snapshot(*experience)
+        local = local_snapshot(*experience)
         jobs = [{**j, "config": {**j["config"], "experience": local}}
                 if j["config"].get("experience") else j for j in jobs]
     return [run_job(j) for j in jobs]
@@ -73,7 +73,7 @@ def run_chunk(jobs: Sequence[Job], experience: tuple[str, bytes] | None = None
 _SNAPSHOTS: dict[str, Path] = {}
 
 
-def _local_snapshot(sha: str, content: bytes) -> str:
+def local_snapshot(sha: str, content: bytes) -> str:
     """A local file holding ``content``, the experience snapshot of digest ``sha``.
 
     The file lives in a folder of its own, made by this process (``mkdtemp``: unique name,
@@ -93,6 +93,11 @@ def _local_snapshot(sha: str, content: bytes) -> str:
     atomic_write(path, content, error=ConfigError)
     _SNAPSHOTS[sha] = path
     return str(path)
+
+
+def snapshot_of(sha: str) -> Path | None:
+    """The file :func:`local_snapshot` wrote in this process for digest ``sha``, if any."""
+    return _SNAPSHOTS.get(sha)
 
 
 def _digest(path: Path) -> str | None:
@@ -147,6 +152,19 @@ class Runner(Protocol):
     def run(self, jobs: Sequence[Job]) -> Iterator[dict[str, Any]]: ...
 
     def close(self) -> None: ...
+
+
+@runtime_checkable
+class Describes(Protocol):
+    """A runner that says where it runs in a phrase (``hecg bench`` writes it into its
+    results' ``config.runner``; a runner without it is named by its ``name``)."""
+
+    def describe(self) -> str: ...
+
+
+def describe(runner: Runner) -> str:
+    """The runner's :meth:`Describes.describe`, else its ``name``."""
+    return runner.describe() if isinstance(runner, Describes) else runner.name
 
 
 class LocalPool:
@@ -361,5 +379,6 @@ def make_runner(workers: int = 1, ray: str | None = None) -> LocalPool | RayRunn
     return RayRunner(ray) if ray is not None else LocalPool(workers)
 
 
-__all__ = ["Job", "job", "run_job", "run_chunk", "chunks", "Runner", "LocalPool",
-           "RayRunner", "connect_ray", "make_runner"]
+__all__ = ["Job", "job", "run_job", "run_chunk", "local_snapshot", "snapshot_of", "chunks",
+           "Runner", "Describes", "describe", "LocalPool", "RayRunner", "connect_ray",
+           "make_runner"]

@@ -52,7 +52,6 @@ from hecg import safeio
 from hecg.exceptions import ConfigError, SessionCorruptError, SessionError
 from hecg.jsonvalues import decode_float, encode_line, to_jsonable
 from hecg.records import type_name
-from hecg.step_records import step_event
 
 FORMAT = "hecg-session"
 #: 2: an L4 answer is always its own ``human`` record and no step of the budget (version 1
@@ -86,7 +85,7 @@ def _strerror(e: OSError) -> str:
     return e.strerror or str(e)
 
 
-def _write_all(fd: int, data: bytes) -> None:
+def write_all(fd: int, data: bytes) -> None:
     """Write every byte of ``data`` to ``fd`` (``os.write`` may write fewer), then fsync."""
     view = memoryview(data)
     while view:
@@ -170,7 +169,7 @@ class SessionWriter:
                                f"({_strerror(e)})") from None
         try:
             try:
-                _write_all(fd, line)
+                write_all(fd, line)
             except OSError as e:
                 raise SessionError(f"{self._path}: cannot create session file "
                                    f"({_strerror(e)})") from None
@@ -207,7 +206,7 @@ class SessionWriter:
             raise SessionError(f"{self._path}: cannot create session file "
                                f"({_strerror(e)})") from None
         try:
-            _write_all(fd, line)
+            write_all(fd, line)
         except BaseException as e:
             os.close(fd)
             _unlink(self._path)   # ours: created exclusively just now
@@ -239,7 +238,7 @@ class SessionWriter:
     def _write_line(self, line: bytes) -> None:
         """Append one encoded line; on failure cut the file back and refuse later records."""
         try:
-            _write_all(self._fd, line + b"\n")
+            write_all(self._fd, line + b"\n")
         except OSError as e:
             with contextlib.suppress(OSError):
                 os.ftruncate(self._fd, self._size)   # no torn line left where it can be helped
@@ -549,4 +548,4 @@ def append_only_copy(src_session: Session | str | os.PathLike[str],
 
 __all__ = ["FORMAT", "VERSION", "DEFAULT_FOLDER", "RESERVED_HEADER_KEYS", "Session",
            "SessionWriter", "read_session", "new_session_path", "append_only_copy",
-           "decode_float", "encode_line", "to_jsonable", "step_event"]
+           "decode_float", "encode_line", "to_jsonable"]

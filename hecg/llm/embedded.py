@@ -73,7 +73,7 @@ _LOADED: dict[tuple[str, int], Any] = {}
 # asked again (the same task's plan in another seed or variant) gets the answer it got, with
 # the latency and tokens it cost then.
 _MEMO: dict[tuple, ChatResult] = {}
-_LOCK = threading.RLock()     # loading and generating: one at a time per process
+MODEL_LOCK = threading.RLock()     # loading and generating: one at a time per process
 #: the most characters of answer text one call returns (generation stops there)
 MAX_ANSWER_CHARS = LIMITS["answer"]
 
@@ -142,7 +142,7 @@ def _close_all() -> None:
 def load(name: str, n_ctx: int = 4096):
     """The ``llama_cpp.Llama`` of a packaged model, loaded once per process."""
     key = (name, n_ctx)
-    with _LOCK:
+    with MODEL_LOCK:
         if key not in _LOADED:
             try:
                 import llama_cpp
@@ -203,7 +203,7 @@ class EmbeddedBackend:
         n_out, n_chars, reason = 0, 0, ""
         # one generation at a time per process (llama.cpp state is not shared-safe); the
         # wait for the lock is part of the call's time
-        if not _LOCK.acquire(timeout=max(0.0, deadline - time.monotonic())):
+        if not MODEL_LOCK.acquire(timeout=max(0.0, deadline - time.monotonic())):
             raise self._late()
         try:
             llm = load(self.model, self.n_ctx)
@@ -233,7 +233,7 @@ class EmbeddedBackend:
             latency = time.perf_counter() - t0
             n_in = max(0, int(getattr(llm, "n_tokens", 0)) - n_out)
         finally:
-            _LOCK.release()
+            MODEL_LOCK.release()
         return ChatResult("".join(parts), self.name, latency, n_in, n_out, str(reason))
 
     def _late(self) -> LLMTimeoutError:

@@ -21,7 +21,7 @@ Examples
 from __future__ import annotations
 
 from types import SimpleNamespace
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 from hecg.exceptions import ConfigError
 from hecg.graph import PlanGraph
@@ -100,9 +100,24 @@ def make_phi(cfg, graph: PlanGraph, task: str):
     return LLMPhi(backend, task, graph)
 
 
+@runtime_checkable
+class RecordsInitialCalls(Protocol):
+    """A planner that asked a model for the initial plan (:class:`hecg.planners.llm.LLMPlanner`).
+
+    Attributes
+    ----------
+    initial_calls : the exchanges (:class:`~hecg.events.LLMExchange`) that made the plan.
+    """
+
+    initial_calls: list
+
+
 def initial_calls(planner) -> list:
-    """The exchanges that made the initial plan (they go into the session header)."""
-    return list(getattr(planner, "initial_calls", []) or [])
+    """The exchanges that made the initial plan (they go into the session header): those of
+    a :class:`RecordsInitialCalls` planner, none for any other."""
+    if isinstance(planner, RecordsInitialCalls):
+        return list(planner.initial_calls or [])
+    return []
 
 
 def llm_options(args, resolve: bool = False) -> dict[str, Any]:
@@ -131,4 +146,4 @@ def llm_options(args, resolve: bool = False) -> dict[str, Any]:
 
 
 __all__ = ["PLANNERS", "planner_of", "llm_spec_of", "check_config", "llm_plan", "make_phi",
-           "initial_calls", "backend_of", "llm_options"]
+           "initial_calls", "backend_of", "llm_options", "RecordsInitialCalls"]

@@ -25,7 +25,7 @@ from hecg.exceptions import HECGError
 from hecg.graph import FB, Edge, PlanGraph
 from hecg.llm.base import LLMBackend
 from hecg.policy import Context
-from hecg.vocab import Handler
+from hecg.vocab import Handler, StepKind
 
 RATINGS = list(range(11))
 SYSTEM = ("You judge recovery options of a household robot. Rate how likely each option is "
@@ -173,7 +173,7 @@ class RecordedPhi:
         for s in steps:
             ev = s.get("event") or {}
             scores = [x for x in ev.get("scores") or [] if x.get("admissible")]
-            if ev.get("kind") == "action" and scores:
+            if ev.get("kind") == StepKind.ACTION and scores:
                 self.queue.append((ev.get("node"), {x["key"]: float(x.get("Phi", 0.0))
                                                     for x in scores}))
         self.i = 0

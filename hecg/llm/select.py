@@ -60,12 +60,13 @@ def select_backend(spec: str | None, model: str | None = None, host: str | None 
     kind, named = parse_spec(spec)
     if timeout is not None and timeout <= 0:
         raise ConfigError("--llm-timeout must be positive")
-    return _select(kind, named or model, ollama_backend.resolve_host(host),
+    return make_backend(kind, named or model, ollama_backend.resolve_host(host),
                    None if timeout is None else float(timeout), check)
 
 
 @lru_cache(maxsize=16)
-def _select(kind: str, model: str | None, host: str, timeout: float | None, check: bool):
+def make_backend(kind: str, model: str | None, host: str, timeout: float | None, check: bool):
+    """The backend of a parsed spec, made once per (kind, model, host, timeout, check)."""
     # each backend has its own default timeout: a server answers in seconds, a small model
     # on a busy CPU in minutes
     o_timeout = ollama_backend.DEFAULT_TIMEOUT_S if timeout is None else timeout
@@ -76,7 +77,7 @@ def _select(kind: str, model: str | None, host: str, timeout: float | None, chec
         if ollama_backend.probe(host, min(PROBE_TIMEOUT_S, o_timeout)):
             name = model or _first_model(host, o_timeout)
             if name is not None:
-                return _select("ollama", name, host, timeout, check)
+                return make_backend("ollama", name, host, timeout, check)
         if model and model in embedded.MODELS:
             return embedded.EmbeddedBackend(model, e_timeout)
         if not embedded.available(embedded.DEFAULT_MODEL):
@@ -109,7 +110,7 @@ def _first_model(host: str, timeout: float) -> str | None:
 
 def clear_cache() -> None:
     """Forget the backends made so far (tests start servers on new ports)."""
-    _select.cache_clear()
+    make_backend.cache_clear()
 
 
 __all__ = ["select_backend", "parse_spec", "clear_cache", "KINDS"]

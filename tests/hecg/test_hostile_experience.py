@@ -317,16 +317,17 @@ def test_the_shipped_snapshot_is_private_and_checked_on_reuse(tmp_path):
                                                 retrieval="ccgr", experience="/elsewhere/x")]
         rows = [comparable(r) for r in run_chunk(jobs, (sha, content))]
         assert rows == rows_with(str(EXAMPLE)) != rows_with(str(tmp_path / "empty.json"))
-        from hecg.pool import _SNAPSHOTS, _local_snapshot
+        from hecg.pool import local_snapshot, snapshot_of
 
-        path = _SNAPSHOTS[sha]
+        path = snapshot_of(sha)
+        assert path is not None
         assert path != planted and path.read_bytes() == content
         assert (path.parent.stat().st_mode & 0o777) == 0o700
         path.write_text("{}")                          # changed behind the worker's back
-        again = Path(_local_snapshot(sha, content))
+        again = Path(local_snapshot(sha, content))
         assert again.read_bytes() == content
         with pytest.raises(ConfigError, match="does not match its digest"):
-            _local_snapshot(sha, content + b" ")
+            local_snapshot(sha, content + b" ")
     finally:
         if not planted_before:
             planted.unlink()

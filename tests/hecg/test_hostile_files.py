@@ -268,7 +268,7 @@ def test_closing_while_a_step_is_being_written_puts_the_footer_after_it(tmp_path
     path = tmp_path / "s.jsonl"
     w = SessionWriter(path, {"task_id": "t"})
     inside = threading.Event()
-    real = session_mod._write_all
+    real = session_mod.write_all
 
     def slow_disk(fd, data):
         if b'"type":"step"' in data and not inside.is_set():
@@ -276,7 +276,7 @@ def test_closing_while_a_step_is_being_written_puts_the_footer_after_it(tmp_path
             time.sleep(0.3)          # the step's line is on its way to the disk
         return real(fd, data)
 
-    monkeypatch.setattr(session_mod, "_write_all", slow_disk)
+    monkeypatch.setattr(session_mod, "write_all", slow_disk)
     t = threading.Thread(target=w.write_step, args=({"index": 0},))
     t.start()
     assert inside.wait(5)
@@ -451,7 +451,7 @@ def _no_space(fd, data):
 def _fill_after(monkeypatch, n_lines: int):
     """The session writer's disk: ``n_lines`` lines go through, half of the next one is
     written and then the disk is full."""
-    real, calls = session_mod._write_all, [0]
+    real, calls = session_mod.write_all, [0]
 
     def write_all(fd, data):
         calls[0] += 1
@@ -461,7 +461,7 @@ def _fill_after(monkeypatch, n_lines: int):
             os.write(fd, bytes(data)[: len(data) // 2])
         raise OSError(errno.ENOSPC, "No space left on device")
 
-    monkeypatch.setattr(session_mod, "_write_all", write_all)
+    monkeypatch.setattr(session_mod, "write_all", write_all)
 
 
 def test_hecg_run_on_a_full_disk(capsys, tmp_path, monkeypatch):

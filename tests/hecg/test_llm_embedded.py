@@ -58,5 +58,5 @@ def test_no_server_plans_with_the_embedded_model_and_replays_without_it(tmp_path
 
     clear_cache()
     monkeypatch.setattr(embedded, "load", no_model)
-    monkeypatch.setattr("hecg.llm.select._select", no_model)
+    monkeypatch.setattr("hecg.llm.select.make_backend", no_model)
     assert check_session(path) == len(s.steps)

@@ -101,7 +101,7 @@ def test_embedded_waits_for_the_model_within_its_deadline():
     held, release = threading.Event(), threading.Event()
 
     def other_call():                              # another generation holds the model
-        with embedded._LOCK:
+        with embedded.MODEL_LOCK:
             held.set()
             release.wait(10)
 

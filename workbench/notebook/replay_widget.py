@@ -35,16 +35,21 @@ from hecg import export
 from hecg.error_types import ErrorType
 from hecg.events import StepEvent
 from hecg.exceptions import HECGError
+from hecg.graph_draw import GraphDrawing, session_drawing
 from hecg.session import Session
+from hecg.timeline import TimelinePoint, error_timeline, session_title
 from workbench.driver import ReplayDriver
+from workbench.jumps import JUMP_KINDS, JUMP_LABELS, jump_targets, next_step
 from workbench.notebook import views
 from workbench.notebook.panel_view import PanelView
+from workbench.notebook.research_view import ResearchView
 from workbench.notebook.stepper import Stepper
+from workbench.notebook.widget_base import WidgetView
 
 EXPORT_FORMATS = ("csv", "jsonl", "parquet")
 
 
-class ReplayWidget:
+class ReplayWidget(WidgetView):
     """An ipywidgets UI over a recorded session (a :class:`~workbench.driver.ReplayDriver`).
 
     Parameters
@@ -54,6 +59,9 @@ class ReplayWidget:
         and object names need it; without it only the logged numbers are shown).
     author : the author written into annotations (default: ``$USER``).
     fork_dir : where :meth:`fork` writes the new session (default: beside this one).
+    research : show the error timeline up to the step shown and the plan graph drawn after
+        it, and the jumps to the next / previous failure, escalation, override, EMC
+        mismatch and annotated step (:mod:`workbench.jumps`).
 
     Attributes
     ----------
@@ -61,11 +69,14 @@ class ReplayWidget:
     events : the logged StepEvents, in order.
     goals : per step, the goal progress of the replayed world after it (``None`` without
         ``check`` or past a replay mismatch).
+    research : the :class:`~workbench.notebook.research_view.ResearchView` (``None``
+        without ``research``).
     widget : the ``VBox`` to display.
     """
 
     def __init__(self, session: str | os.PathLike[str] | Session, check: bool = True,
-                 author: str | None = None, fork_dir: str | os.PathLike[str] | None = None):
+                 author: str | None = None, fork_dir: str | os.PathLike[str] | None = None,
+                 research: bool = True):
         try:
             self.driver = ReplayDriver(session, check=check)
         except HECGError as exc:    # the log cannot be re-executed: show what it recorded
@@ -89,6 +100,10 @@ class ReplayWidget:
         self.header = w.HTML(self._header_html())
         self.panels = PanelView()
         self.message = w.HTML()
+        self.research = ResearchView() if research else None
+        self._points: list[TimelinePoint] | None = None
+        self._drawings: dict[int, GraphDrawing | None] = {}
+        self._build_jumps()
         self._build_annotation_form()
         self._build_export()
         self.slider.observe(lambda _c: self.refresh(), names="value")
@@ -99,19 +114,16 @@ class ReplayWidget:
         self.fork_button.on_click(lambda _b: self.fork())
         self.fork_box = w.VBox()
         nav = w.HBox([self.prev_button, self.slider, self.next_button, self.fork_button])
-        self.widget = w.VBox([self.header, nav, self.panels.widget, self.annotation_box,
-                              self.export_box, self.message, self.fork_box])
+        extra = [self.jump_box, self.research.widget] if self.research else [self.jump_box]
+        self.widget = w.VBox([self.header, nav, self.panels.widget, *extra,
+                              self.annotation_box, self.export_box, self.message,
+                              self.fork_box])
         self.refresh()
 
     @property
     def replay_error(self) -> str | None:
         """Why the re-execution stopped early (or could not start), if it did."""
         return self.driver.problem
-
-    def _ipython_display_(self):
-        from IPython.display import display
-
-        display(self.widget)
 
     # -- what is shown ----------------------------------------------------------------------
     @property
@@ -143,6 +155,61 @@ class ReplayWidget:
         self.prev_button.disabled = k <= 0
         self.next_button.disabled = k >= len(self.events) - 1
         self.annotations.value = self._annotations_html()
+        self._show_jumps()
+        if self.research is not None:
+            self._draw_research(k)
+
+    def _draw_research(self, k: int) -> None:
+        if self._points is None:
+            try:
+                self._points = error_timeline(self.session)
+            except HECGError as exc:
+                self._points = []
+                self._say(f"{type(exc).__name__}: {exc}")
+        if k not in self._drawings:
+            try:
+                self._drawings[k] = session_drawing(self.session, k if self.events else -1)
+            except HECGError:       # no readable plan graph: the timeline still shows
+                self._drawings[k] = None
+        shown = self._points[: k + 1] if self.events else []
+        self.research.show(shown, self._drawings[k], shown=k if self.events else None,
+                           title=session_title(self.session))
+
+    # -- jumps ------------------------------------------------------------------------------
+    def _build_jumps(self) -> None:
+        self.jump_kind = w.Dropdown(description="jump to", options=self._jump_options(),
+                                    layout=w.Layout(width="300px"))
+        self.jump_prev = w.Button(description="previous", icon="backward",
+                                  tooltip="the previous step of this kind")
+        self.jump_next = w.Button(description="next", icon="forward",
+                                  tooltip="the next step of this kind")
+        self.jump_prev.on_click(lambda _b: self.jump(self.jump_kind.value, -1))
+        self.jump_next.on_click(lambda _b: self.jump(self.jump_kind.value, +1))
+        self.jump_kind.observe(lambda _c: self._show_jumps(), names="value")
+        self.jump_box = w.HBox([self.jump_kind, self.jump_prev, self.jump_next])
+
+    def _jump_options(self) -> list[tuple[str, str]]:
+        """``(label with the count of such steps, kind)`` of every jump kind."""
+        return [(f"{JUMP_LABELS[k]} ({len(jump_targets(self.driver, k))})", k)
+                for k in JUMP_KINDS]
+
+    def _show_jumps(self) -> None:
+        kind, k = self.jump_kind.value, self.step
+        self.jump_prev.disabled = next_step(self.driver, k, kind, -1) is None
+        self.jump_next.disabled = next_step(self.driver, k, kind, +1) is None
+
+    def jump(self, kind: str, direction: int = +1) -> int | None:
+        """Show the next (``direction`` > 0) or previous step of ``kind`` (one of
+        :data:`workbench.jumps.JUMP_KINDS`); its index, or ``None`` (said in the message
+        line) when there is none that way."""
+        target = next_step(self.driver, self.step, kind, direction)
+        if target is None:
+            way = "after" if direction > 0 else "before"
+            self._say(f"no {JUMP_LABELS[kind]} {way} step {self.step}")
+            return None
+        self._say("")
+        self.slider.value = target
+        return target
 
     # -- annotations ------------------------------------------------------------------------
     def _build_annotation_form(self) -> None:
@@ -179,6 +246,10 @@ class ReplayWidget:
             return None
         self.comment.value = ""
         self._say(f"annotated step {ev.index} ({label}) in {Path(written).name}")
+        kind = self.jump_kind.value
+        self.jump_kind.options = self._jump_options()
+        self.jump_kind.value = kind
+        self._show_jumps()
         self.annotations.value = self._annotations_html()
         return self.step_annotations()[-1]
 
@@ -283,6 +354,3 @@ class ReplayWidget:
             self.forked.widget]
         self._say(f"forked at step {self.step} into {live.session_path}")
         return self.forked
-
-    def _say(self, line: str) -> None:
-        self.message.value = views.lines_html([line], "message")

@@ -31,14 +31,17 @@ from hecg.episodes import Episode, EpisodeConfig, start_episode
 from hecg.events import AWAITING_HUMAN, RUNNING, HumanAnswer
 from hecg.exceptions import HECGError
 from hecg.executor import Executor
+from hecg.timeline import timeline_points
 from workbench import panels
 from workbench.driver import Frame, LiveDriver
 from workbench.notebook import views
 from workbench.notebook.escalation_form import EscalationForm
 from workbench.notebook.panel_view import PanelView
+from workbench.notebook.research_view import ResearchView, live_drawing
+from workbench.notebook.widget_base import WidgetView
 
 
-class Stepper:
+class Stepper(WidgetView):
     """An ipywidgets UI over a :class:`~workbench.driver.LiveDriver`.
 
     Parameters
@@ -49,15 +52,19 @@ class Stepper:
     delay : seconds between two steps of *run* (to watch it move).
     driver : a live driver to show instead (a fork's, say); ``executor`` and ``episode``
         are then left out.
+    research : show the error timeline and the plan graph drawn (redrawn after each step,
+        and once *run* stops).
 
     Attributes
     ----------
     driver : the :class:`~workbench.driver.LiveDriver` (its ``breakpoints`` stop *run*).
+    research : the :class:`~workbench.notebook.research_view.ResearchView` (``None``
+        without ``research``).
     widget : the ``VBox`` to display.
     """
 
     def __init__(self, executor: Executor | None = None, episode: Episode | None = None,
-                 delay: float = 0.0, driver: LiveDriver | None = None):
+                 delay: float = 0.0, driver: LiveDriver | None = None, research: bool = True):
         if driver is None:
             driver = LiveDriver(episode) if episode is not None else LiveDriver(executor=executor)
         self.driver = driver
@@ -80,6 +87,7 @@ class Stepper:
         self.message = w.HTML()
         self.panels = PanelView()
         self.form = EscalationForm(self._answer)
+        self.research = ResearchView() if research else None
 
         self.step_button.on_click(lambda _b: self.step())
         self.run_button.on_click(lambda _b: self.run())
@@ -89,7 +97,8 @@ class Stepper:
         controls = w.HBox([self.step_button, self.run_button, self.pause_button,
                            self.override_edge, self.override_button])
         self.widget = w.VBox([self.status, controls, self.message, self.form.widget,
-                              self.panels.widget])
+                              self.panels.widget,
+                              *([self.research.widget] if self.research else [])])
         self.refresh()
 
     # -- construction -----------------------------------------------------------------------
@@ -105,11 +114,6 @@ class Stepper:
         cfg = EpisodeConfig(task_id, **options)
         ep = start_episode(cfg, session_dir, record=record, auto_human=False)
         return cls(episode=ep, delay=delay)
-
-    def _ipython_display_(self):
-        from IPython.display import display
-
-        display(self.widget)
 
     @property
     def executor(self) -> Executor:
@@ -169,7 +173,7 @@ class Stepper:
     def override(self, edge_key: str | None) -> Frame | None:
         """Take ``edge_key`` out of the node decided last (the *override* button)."""
         if not edge_key:
-            self.message.value = views.lines_html(["choose an edge to override with"], "message")
+            self._say("choose an edge to override with")
             return None
         return self._call(self.driver.override, edge_key)
 
@@ -193,10 +197,10 @@ class Stepper:
         try:
             frame = fn(*args)
         except HECGError as exc:
-            self.message.value = views.lines_html([f"{type(exc).__name__}: {exc}"], "message")
+            self._say(f"{type(exc).__name__}: {exc}")
             frame = None
         else:
-            self.message.value = ""
+            self._say("")
         if refresh:
             self.refresh()
         return frame
@@ -213,6 +217,8 @@ class Stepper:
     def _draw_frame(self, frame: Frame) -> None:
         ex, d = self.executor, self.driver
         self.panels.show(frame, picture=not self._running)
+        if self.research is not None and not self._running:
+            self._draw_research()
         where = f"at {frame.current}" if frame.current and not ex.done else ""
         rows = [("task", ex.graph.task or ""), ("state", frame.state),
                 ("steps", str(len(frame.log))), ("node", where or "-")]
@@ -236,3 +242,14 @@ class Stepper:
                            frame.event)
         else:
             self.form.close()
+
+    def _draw_research(self) -> None:
+        """The timeline of the steps so far and the plan graph as it stands (read under the
+        driver's lock: a step may be on its way from another thread)."""
+        with self.driver.lock:
+            ex = self.executor
+            events = list(ex.events)
+            graph = ex.graph.copy()
+        title = graph.task or ""
+        self.research.show(timeline_points(events), live_drawing(graph, events, title),
+                           shown=events[-1].index if events else None, title=title)

@@ -1,0 +1,118 @@
+"""The research panels of the notebook widgets: the error timeline and the plan graph drawn.
+
+Both are matplotlib pictures made by :mod:`hecg` (the figures ``hecg plot`` and ``hecg graph
+--format png`` write): :func:`hecg.timeline.timeline_figure` of the steps so far (``e_i``
+against each node's ``eps`` and ``eps_max``, coloured by EMC type, the step shown marked),
+and :func:`hecg.graph_draw.draw_graph` of the plan graph with its node statuses (done,
+recovered, failed, current, waiting for a human, ...) and edge kinds, the edge just taken
+drawn thick. The :class:`~workbench.notebook.Stepper` and the
+:class:`~workbench.notebook.ReplayWidget` redraw them as the episode steps.
+
+What each picture shows is kept beside it as plain data (:attr:`ResearchView.values`,
+:attr:`ResearchView.drawing`), and the node statuses are also written into the page
+(``data-statuses`` of the status line), for tests and for a reader of the page.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+
+import ipywidgets as w
+
+from hecg.events import StepEvent
+from hecg.graph import PlanGraph
+from hecg.graph_draw import (
+    STATUS_COLOUR,
+    STATUS_LABEL,
+    GraphDrawing,
+    draw_graph,
+    graph_drawing,
+    statuses_of,
+)
+from hecg.termtext import visible
+from hecg.timeline import TimelinePoint, figure_bytes, plotted_values, timeline_figure
+from workbench.notebook import views
+
+#: colour of the line marking the step shown on the timeline
+SHOWN_COLOUR = "#3182bd"
+
+
+class ResearchView:
+    """The timeline and plan-graph pictures, as one ``VBox`` (:attr:`widget`)."""
+
+    def __init__(self):
+        self.timeline = w.Image(format="png", value=b"", layout=w.Layout(max_width="100%"))
+        self.graph = w.Image(format="png", value=b"", layout=w.Layout(max_width="100%"))
+        self.graph_status = w.HTML(self._status_html(None))
+        self.points: list[TimelinePoint] = []
+        self.values: dict[str, list[float]] = plotted_values([])
+        self.drawing: GraphDrawing | None = None
+        self.shown_step: int | None = None
+        self.widget = w.VBox([w.HTML(views.title_html("error timeline: e against eps and "
+                                                      "eps_max")), self.timeline,
+                              w.HTML(views.title_html("plan graph")), self.graph_status,
+                              self.graph])
+        self.widget.add_class("hecg-research")
+        self.graph.add_class("hecg-graph-image")
+        self.timeline.add_class("hecg-timeline-image")
+
+    def show(self, points: list[TimelinePoint], drawing: GraphDrawing | None,
+             shown: int | None = None, title: str = "") -> None:
+        """Draw the timeline of ``points`` (``shown``: the step to mark) and ``drawing``."""
+        self.show_timeline(points, shown, title)
+        self.show_graph(drawing)
+
+    def show_timeline(self, points: list[TimelinePoint], shown: int | None = None,
+                      title: str = "") -> None:
+        self.points, self.values, self.shown_step = list(points), plotted_values(points), shown
+        fig = timeline_figure(self.points, title)
+        if shown is not None:
+            fig.axes[0].axvline(shown, color=SHOWN_COLOUR, lw=6, alpha=0.15, zorder=0,
+                                gid="shown")
+        self.timeline.value = figure_bytes(fig, "png")
+
+    def show_graph(self, drawing: GraphDrawing | None) -> None:
+        self.drawing = drawing
+        self.graph_status.value = self._status_html(drawing)
+        self.graph.value = figure_bytes(draw_graph(drawing), "png") if drawing else b""
+
+    @property
+    def statuses(self) -> dict[str, str]:
+        """The status of every node drawn (``{}`` before a drawing)."""
+        return {n.id: n.status for n in self.drawing.nodes} if self.drawing else {}
+
+    @property
+    def colours(self) -> dict[str, str]:
+        """The fill colour of every node drawn."""
+        return {n.id: n.colour for n in self.drawing.nodes} if self.drawing else {}
+
+    @staticmethod
+    def _status_html(drawing: GraphDrawing | None) -> str:
+        """One line naming the nodes that are not pending, each in its status colour; the
+        statuses of every node as JSON in ``data-statuses``."""
+        if drawing is None:
+            return views.lines_html([], "graph-status", "no plan graph")
+        statuses = {n.id: n.status for n in drawing.nodes}
+        shown = [f'<span style="background:{STATUS_COLOUR.get(n.status, "#fff")};'
+                 f'padding:0 3px">{html.escape(visible(n.id))}: '
+                 f'{html.escape(STATUS_LABEL.get(n.status, n.status))}</span>'
+                 for n in drawing.nodes if n.status != "pending"]
+        data = html.escape(json.dumps(statuses, sort_keys=True), quote=True)
+        return (f'<div class="hecg-graph-status" data-name="graph-status" '
+                f'data-statuses="{data}" style="font-size:12px">'
+                f'{" ".join(shown) or "no node reached yet"}</div>')
+
+
+def live_drawing(graph: PlanGraph, events: list[StepEvent], title: str = "") -> GraphDrawing:
+    """The drawing of a live episode's plan graph after ``events`` (``executor.events``):
+    every node ``pending`` until the log reaches it (the root ``current`` before the first
+    step), the edge taken at the last step marked."""
+    statuses = {n.id: "pending" for n in graph.nodes()}
+    statuses.update(statuses_of(events))
+    if not events and graph.root is not None:
+        statuses[graph.root] = "current"
+    return graph_drawing(graph, statuses, events[-1].chosen if events else None, title)
+
+
+__all__ = ["ResearchView", "SHOWN_COLOUR", "live_drawing"]

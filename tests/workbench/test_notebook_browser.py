@@ -1,6 +1,8 @@
 """Acceptance 1 in a real browser: JupyterLab serves notebook 01, headless Chromium runs all
 its cells, then presses the widget's buttons the way a person does (step, run, the
-escalation form's answer, run) until the task is done.
+escalation form's answer, run) until the task is done. On the way, the plan graph drawn
+below the panels changes as steps are taken: its picture, the node statuses written beside
+it, and the status colours in the picture as the browser shows it.
 
 Needs ``chromium`` and ``chromedriver`` on the PATH and the ``selenium`` package (CI
 installs all three); skipped without them.
@@ -8,6 +10,7 @@ installs all three); skipped without them.
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import shutil
@@ -20,6 +23,8 @@ from pathlib import Path
 
 import pytest
 
+from hecg.graph_draw import STATUS_COLOUR
+
 ROOT = Path(__file__).resolve().parents[2]
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 CHROMEDRIVER = shutil.which("chromedriver")
@@ -29,6 +34,16 @@ pytestmark = [
     pytest.mark.skipif(not (CHROMIUM and CHROMEDRIVER),
                        reason="needs chromium and chromedriver on the PATH"),
 ]
+
+
+def _pixels(png: bytes, colour: str, tolerance: int = 6) -> int:
+    """How many pixels of a screenshot have ``colour`` (``#rrggbb``), give or take."""
+    from PIL import Image
+
+    want = tuple(int(colour[i:i + 2], 16) for i in (1, 3, 5))
+    img = Image.open(io.BytesIO(png)).convert("RGB")
+    return sum(n for n, px in img.getcolors(img.width * img.height)
+               if all(abs(a - b) <= tolerance for a, b in zip(px, want, strict=True)))
 
 
 def _free_port() -> int:
@@ -115,11 +130,33 @@ def test_quickstart_in_jupyterlab_is_stepped_to_the_end_in_the_widget(lab):
             return {c.get_attribute("data-col"): c.text
                     for c in widget.find_elements(By.CSS_SELECTOR, "table.hecg-status td")}
 
+        def drawn() -> tuple[dict[str, str], str, bytes]:
+            """The node statuses beside the plan graph, its picture's source and pixels."""
+            data = widget.find_element(By.CSS_SELECTOR, "div.hecg-graph-status")
+            img = widget.find_element(By.CSS_SELECTOR, "img.hecg-graph-image")
+            drv.execute_script("arguments[0].scrollIntoView({block: 'start'})", img)
+            return (json.loads(data.get_attribute("data-statuses")), img.get_attribute("src"),
+                    img.screenshot_as_png)
+
+        def changed(before):
+            now = drawn()
+            return now if now[0] != before[0] and now[1] != before[1] else None
+
         assert status()["state"] == "RUNNING" and status()["steps"] == "0"
+        first = drawn()
+        assert first[0]["n0"] == "current" and "ok" not in first[0].values()
+        assert _pixels(first[2], STATUS_COLOUR["current"]) > 0
+        assert _pixels(first[2], STATUS_COLOUR["ok"]) == 0
         press("step")
         _until(lambda: status()["steps"] == "1", 30, "one step")
+        second = _until(lambda: changed(first), 30, "the plan graph redrawn")
+        assert second[0]["n0"] == "ok" and second[0]["n1"] == "current"
+        assert _pixels(second[2], STATUS_COLOUR["ok"]) > 0      # n0 drawn green now
         press("run")
         _until(lambda: status()["state"] == "AWAITING_HUMAN", 60, "the escalation")
+        third = _until(lambda: changed(second), 30, "the plan graph at the escalation")
+        assert "awaiting" in third[0].values()
+        assert _pixels(third[2], STATUS_COLOUR["awaiting"]) > 0
         form = _until(lambda: [e for e in widget.find_elements(By.CSS_SELECTOR,
                                                                "pre.hecg-escalation")
                                if e.is_displayed()], 30, "the escalation form")

@@ -39,6 +39,7 @@ from hecg.executor import Executor
 from hecg.graph import PlanGraph
 from hecg.replay import SessionReplayer, fork, session_graph, step_events
 from hecg.session import Session, read_session
+from hecg.timeline import TimelinePoint, timeline_point
 from workbench import panels
 
 
@@ -61,10 +62,22 @@ class Frame:
     escalation: dict[str, list[str]] | None
     note: str = ""
     subgraphs: tuple[dict[str, Any], ...] = ()   # the retrieved subgraphs, to draw them
+    timeline: tuple[TimelinePoint, ...] = ()     # the error of every step so far
+
+
+def timeline_of(events: list[StepEvent], known: tuple[TimelinePoint, ...] = ()
+                ) -> tuple[TimelinePoint, ...]:
+    """The timeline points of ``events`` (:func:`hecg.timeline.timeline_points`), reusing
+    ``known``, those of the first events, computed before (a step adds one)."""
+    if len(known) > len(events):
+        known = ()
+    return known + tuple(timeline_point(ev.to_json(), k)
+                         for k, ev in enumerate(events[len(known):], start=len(known)))
 
 
 def make_frame(events: list[StepEvent], graph: PlanGraph, current: str | None, state: str,
-               goal_report: Any, names: dict[int, str], note: str = "") -> Frame:
+               goal_report: Any, names: dict[int, str], note: str = "",
+               timeline: tuple[TimelinePoint, ...] = ()) -> Frame:
     ev = events[-1] if events else None
     decided = next((e for e in reversed(events) if e.scores), None)
     retrieved_ev = next((e for e in reversed(events) if e.retrieved), None)
@@ -80,7 +93,8 @@ def make_frame(events: list[StepEvent], graph: PlanGraph, current: str | None, s
         diff=panels.world_diff(ev, names.get) if ev else [],
         goal=panels.goal_progress(goal_report) if goal_report is not None else None,
         log=[panels.step_line(e) for e in events], escalation=esc, note=note,
-        subgraphs=tuple(retrieved_ev.retrieved) if retrieved_ev else ())
+        subgraphs=tuple(retrieved_ev.retrieved) if retrieved_ev else (),
+        timeline=timeline_of(events, timeline))
 
 
 # -- live -----------------------------------------------------------------------------------
@@ -131,6 +145,7 @@ class LiveDriver:
         self.result = None                      # the EpisodeResult once the episode ended
         self._closing = threading.Lock()
         self._stepping = _Stepping(self)
+        self._timeline: tuple[TimelinePoint, ...] = ()
 
     @classmethod
     def start(cls, cfg: EpisodeConfig, session_dir: str | Path | None = None,
@@ -160,9 +175,11 @@ class LiveDriver:
 
     def frame(self, note: str = "") -> Frame:
         with self.lock:
-            return make_frame(self.ex.events, self.ex.graph, None if self.ex.done else
-                              self.ex.current, self.ex.state, self.ex.goal_report(), self.names,
-                              note)
+            f = make_frame(self.ex.events, self.ex.graph, None if self.ex.done else
+                           self.ex.current, self.ex.state, self.ex.goal_report(), self.names,
+                           note, self._timeline)
+            self._timeline = f.timeline   # the next frame adds its steps' points only
+            return f
 
     def _after(self) -> None:
         if self.ex.done:
@@ -296,7 +313,8 @@ class ReplayDriver:
             if r is None or self.problem is not None:
                 state, current = self.events[k].state, self.events[k].next_node
             self._frames.append(make_frame(self.events[: k + 1], graph, current, state, goal,
-                                           names, self.problem or ""))
+                                           names, self.problem or "",
+                                           self._frames[-1].timeline if self._frames else ()))
 
     @property
     def frames(self) -> list[Frame]:
@@ -374,4 +392,4 @@ def _logged_graph(s: Session) -> PlanGraph:
         return PlanGraph(task=str(s.header.get("task_name", "")))
 
 
-__all__ = ["Breakpoints", "Frame", "make_frame", "LiveDriver", "ReplayDriver"]
+__all__ = ["Breakpoints", "Frame", "make_frame", "timeline_of", "LiveDriver", "ReplayDriver"]

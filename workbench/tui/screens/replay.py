@@ -65,8 +65,7 @@ class ReplayScreen(StepScreen):
         self.query_one(StepView).show(f)
         n = len(self.driver)
         parts = [Text.assemble("replay step ", (str(self.driver.position), "bold"),
-                               f" of {n} (0..{n - 1})"), text(f"state {f.state}"),
-                 Text.assemble("[ ] ", (JUMP_LABELS[self.mark], "bold"))]
+                               f" of {n} (0..{n - 1})"), text(f"state {f.state}")]
         try:
             anns = [a for a in self.driver.annotations() if a.step == f.index]
             if anns:
@@ -78,6 +77,7 @@ class ReplayScreen(StepScreen):
             parts.append(Text("no footer: the run was interrupted", style="yellow"))
         if self.driver.problem:
             parts.append(text(self.driver.problem, style="yellow"))
+        parts.append(Text.assemble("[ ] ", (JUMP_LABELS[self.mark], "bold")))
         self.query_one("#status", LinePanel).set_rows([Text("  |  ").join(parts)])
         self.painted += 1
 

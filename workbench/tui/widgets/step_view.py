@@ -11,6 +11,7 @@ from workbench.tui.widgets.emc_panel import EmcPanel
 from workbench.tui.widgets.plan_graph import PlanGraphPanel
 from workbench.tui.widgets.retrieval_panel import RetrievalPanel
 from workbench.tui.widgets.text_panels import DiffPanel, EventLog, GoalPanel
+from workbench.tui.widgets.timeline_panel import TimelinePanel
 
 
 class StepView(Widget):
@@ -28,14 +29,17 @@ class StepView(Widget):
             with Vertical(id="bottom-left"):
                 yield GoalPanel(id="goal")
                 yield DiffPanel(id="diff")
-            yield EventLog(id="log")
+            with Vertical(id="bottom-right"):
+                yield TimelinePanel(id="timeline")
+                yield EventLog(id="log")
 
     def on_mount(self) -> None:
         self._shown: dict[str, object] = {}
         self._panels = {"nodes": self.query_one(PlanGraphPanel), "edges": self.query_one(EdgeTable),
                         "emc": self.query_one(EmcPanel), "retrieved": self.query_one(RetrievalPanel),
                         "diff": self.query_one(DiffPanel), "goal": self.query_one(GoalPanel),
-                        "log": self.query_one(EventLog)}
+                        "log": self.query_one(EventLog),
+                        "timeline": self.query_one(TimelinePanel)}
 
     def show(self, f: Frame) -> None:
         """Update the panels whose content changed (a repaint costs per changed panel)."""

@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from hecg.exceptions import ConfigError, HECGError, SessionCorruptError
+from hecg.exceptions import ConfigError, HECGError
 from hecg.graph import ACTION, CORR, FB, HUMAN_NODE, MAIN, REPLAN_NODE, Node, PlanGraph
 from hecg.jsonvalues import float_or_none
 from hecg.session import Session
@@ -138,25 +138,6 @@ def node_status(session: Session, step: int | None = None,
     return out
 
 
-def header_graph(session: Session) -> PlanGraph:
-    """The plan graph of the session's header (checked; see :func:`hecg.replay.session_graph`)."""
-    from hecg.graph import validate
-    from hecg.records import short
-
-    where = f"{session.path}: line 1"
-    if not isinstance(session.header.get("plan_graph"), dict):
-        raise SessionCorruptError(f"{where}: header lacks 'plan_graph'")
-    try:
-        graph = PlanGraph.from_json(session.header["plan_graph"], where=f"{where}: plan_graph")
-    except HECGError as exc:
-        raise SessionCorruptError(str(exc)) from None
-    problems = validate(graph)
-    if problems:
-        raise SessionCorruptError(f"{where}: plan_graph: invalid plan graph: "
-                                  f"{short(problems[0], 200)}")
-    return graph
-
-
 def graph_at(session: Session, step: int | None = None, *, replay: bool = True) -> PlanGraph:
     """The plan graph as it stood after step ``step`` (``None``: the last).
 
@@ -167,8 +148,10 @@ def graph_at(session: Session, step: int | None = None, *, replay: bool = True) 
     added from the log alone: each replan's nodes on a chain of main edges, each repair's
     nodes beside the node they repair.
     """
+    from hecg.replay import session_graph
+
     events = _events(session, step)
-    graph = header_graph(session)
+    graph = session_graph(session)
     if not any(ev.get("new_nodes") for ev in events):
         return graph
     if replay:
@@ -495,6 +478,6 @@ def write_graph_image(drawing: GraphDrawing, out: str | os.PathLike[str],
 
 
 __all__ = ["STATUS_COLOUR", "STATUS_LABEL", "STATUSES", "EDGE_STYLE", "statuses_of",
-           "node_status", "header_graph", "graph_at", "layered_layout", "DrawnNode",
+           "node_status", "graph_at", "layered_layout", "DrawnNode",
            "DrawnEdge", "GraphDrawing", "node_label", "graph_drawing", "session_drawing",
            "draw_graph", "write_graph_image", "FORMATS"]

@@ -267,11 +267,11 @@ def session_graph(s: Session) -> PlanGraph:
         No ``plan_graph`` in the header, or one that is not a readable plan graph.
     """
     where = f"{s.path}: line 1"
-    if "plan_graph" not in s.header:
+    if not isinstance(s.header.get("plan_graph"), dict):
         raise SessionCorruptError(f"{where}: header lacks 'plan_graph'")
     try:
         graph = PlanGraph.from_json(s.header["plan_graph"], where=f"{where}: plan_graph")
-    except PlanError as exc:
+    except HECGError as exc:
         raise SessionCorruptError(str(exc)) from None
     problems = validate(graph)
     if problems:

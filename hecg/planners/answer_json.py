@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import json
 import re
+from collections.abc import Callable
+from typing import Any
 
 from hecg import safeio
 
@@ -148,6 +150,14 @@ class _Lenient:
         if self.depth > safeio.MAX_DEPTH:
             raise Unreadable(TOO_DEEP)
 
+    def nested(self, read: Callable[[], Any]) -> Any:
+        """``read()`` an object or an array, one level deeper (too deep is unreadable)."""
+        self.enter()
+        try:
+            return read()
+        finally:
+            self.depth -= 1
+
     def ws(self) -> None:
         s, n = self.s, len(self.s)
         while self.i < n:
@@ -172,9 +182,9 @@ class _Lenient:
         if self.values > MAX_VALUES:
             raise Unreadable(f"more than {MAX_VALUES} values in the answer")
         if c == "{":
-            return self.obj()
+            return self.nested(self._obj)
         if c in "[(":
-            return self.arr()
+            return self.nested(self._arr)
         if c in "\"'":
             return self.string()
         m = _NUMBER.match(self.s, self.i)
@@ -236,29 +246,19 @@ class _Lenient:
             out.append(c)
             self.i += 1
 
-    def obj(self) -> Pairs:
-        self.enter()
-        try:
-            return self._obj()
-        finally:
-            self.depth -= 1
-
     def _obj(self) -> Pairs:
         self.i += 1
         pairs = Pairs()
         while True:
             try:
                 c = self.peek()
-            except _EOF:
-                raise _EOF(pairs) from None
-            if c == "}":
-                self.i += 1
-                return pairs
-            if c == ",":
-                self.note("extra commas")
-                self.i = _COMMAS.match(self.s, self.i).end()
-                continue
-            try:
+                if c == "}":
+                    self.i += 1
+                    return pairs
+                if c == ",":
+                    self.note("extra commas")
+                    self.i = _COMMAS.match(self.s, self.i).end()
+                    continue
                 if c in "\"'":
                     key = self.string()
                 else:
@@ -271,33 +271,19 @@ class _Lenient:
                 if self.peek() != ":":
                     raise Unreadable(f"expected ':' after {short(key)} at character {self.i}")
                 self.i += 1
-                val = self.value()
-            except _EOF:
-                raise _EOF(pairs) from None
-            pairs.append((key, val))
-            try:
+                pairs.append((key, self.value()))
                 c = self.peek()
-            except _EOF:
-                raise _EOF(pairs) from None
-            if c == ",":
-                self.i += 1
-                try:
+                if c == ",":
+                    self.i += 1
                     if self.peek() == "}":
                         self.note("trailing comma")
-                except _EOF:
-                    raise _EOF(pairs) from None
-            elif c != "}":
-                if c in "\"'" or _WORD.match(c):
-                    self.note("missing commas")
-                else:
-                    raise Unreadable(f"unexpected {c!r} at character {self.i}")
-
-    def arr(self) -> list:
-        self.enter()
-        try:
-            return self._arr()
-        finally:
-            self.depth -= 1
+                elif c != "}":
+                    if c in "\"'" or _WORD.match(c):
+                        self.note("missing commas")
+                    else:
+                        raise Unreadable(f"unexpected {c!r} at character {self.i}")
+            except _EOF:
+                raise _EOF(pairs) from None
 
     def _arr(self) -> list:
         close = "]" if self.s[self.i] == "[" else ")"

@@ -40,7 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from hecg.exceptions import ConfigError, HECGError
-from hecg.graph import ACTION, CORR, FB, HUMAN_NODE, MAIN, REPLAN_NODE, Node, PlanGraph
+from hecg.graph import ACTION, CORR, FB, HUMAN_NODE, MAIN, OPT, REPLAN_NODE, Node, PlanGraph
 from hecg.jsonvalues import float_or_none
 from hecg.session import Session
 from hecg.step_records import step_event
@@ -55,9 +55,9 @@ STATUS_LABEL = {"pending": "not reached", "ok": "done", "recovered": "recovered"
                 "current": "current", "awaiting": "waiting for a human"}
 STATUSES = tuple(STATUS_COLOUR)
 #: colour and matplotlib line style of each edge kind
-EDGE_STYLE = {"main": ("#222222", "solid"), "opt": ("#1f77b4", "dashed"),
-              "corr": ("#e6550d", "dotted"), "fb": ("#d62728", "dashdot")}
-EDGE_LABEL = {"main": "main", "opt": "option", "corr": "correction", "fb": "fallback"}
+EDGE_STYLE = {MAIN: ("#222222", "solid"), OPT: ("#1f77b4", "dashed"),
+              CORR: ("#e6550d", "dotted"), FB: ("#d62728", "dashdot")}
+EDGE_LABEL = {MAIN: "main", OPT: "option", CORR: "correction", FB: "fallback"}
 DPI = 110
 FORMATS = ("png", "svg")
 

@@ -169,7 +169,7 @@ class FailureRisk:
 
 VARIANTS = ("flat", "no_transition", "no_value", "no_cost", "no_risk", "no_llm", "full")
 # Edge priority of the fixed-priority variant (w/o transition policy).
-FIXED_PRIORITY = {"main": 0, "corr": 1, "opt": 2, "fb": 3}
+FIXED_PRIORITY = {MAIN: 0, CORR: 1, OPT: 2, FB: 3}
 
 
 def guard(kind: str, e: float, eps: float, eps_max: float) -> tuple[bool, str]:

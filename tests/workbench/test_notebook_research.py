@@ -184,3 +184,17 @@ def test_jump_to_annotated_steps(example):
     assert dict((v, lab) for lab, v in rp.jump_kind.options)["annotated"] == \
         "annotated step (2)"
     assert _jumps(rp, "annotated") == ([6, 13], [6])
+
+
+def test_draw_checkbox_turns_the_pictures_off_and_on_at_the_step_shown(example):
+    rp = ReplayWidget(example)
+    rp.slider.value = 3
+    before = bytes(rp.research.graph.value)
+    rp.research.draw.value = False
+    assert rp.research.pictures.layout.display == "none"
+    rp.slider.value = 5                              # not drawn while off
+    assert bytes(rp.research.graph.value) == before and rp.research.shown_step == 3
+    rp.research.draw.value = True                    # drawn at once, at the step shown
+    assert rp.research.shown_step == 5 and rp.research.statuses["n4"] == "recovered"
+    assert bytes(rp.research.graph.value) != before
+    assert rp.research.pictures.layout.display == "flex"

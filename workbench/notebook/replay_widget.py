@@ -160,6 +160,11 @@ class ReplayWidget(WidgetView):
             self._draw_research(k)
 
     def _draw_research(self, k: int) -> None:
+        self.research.update(lambda: self._picture(k))
+
+    def _picture(self, k: int):
+        """What the research panels show at step ``k`` (the timeline up to it, the plan
+        graph after it; each drawing made once)."""
         if self._points is None:
             try:
                 self._points = error_timeline(self.session)
@@ -172,8 +177,7 @@ class ReplayWidget(WidgetView):
             except HECGError:       # no readable plan graph: the timeline still shows
                 self._drawings[k] = None
         shown = self._points[: k + 1] if self.events else []
-        self.research.show(shown, self._drawings[k], shown=k if self.events else None,
-                           title=session_title(self.session))
+        return shown, self._drawings[k], k if self.events else None, session_title(self.session)
 
     # -- jumps ------------------------------------------------------------------------------
     def _build_jumps(self) -> None:

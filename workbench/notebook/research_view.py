@@ -16,7 +16,9 @@ What each picture shows is kept beside it as plain data (:attr:`ResearchView.val
 from __future__ import annotations
 
 import html
+import io
 import json
+from collections.abc import Callable
 
 import ipywidgets as w
 
@@ -31,15 +33,31 @@ from hecg.graph_draw import (
     statuses_of,
 )
 from hecg.termtext import visible
-from hecg.timeline import TimelinePoint, figure_bytes, plotted_values, timeline_figure
+from hecg.timeline import TimelinePoint, plotted_values, timeline_figure
 from workbench.notebook import views
 
 #: colour of the line marking the step shown on the timeline
 SHOWN_COLOUR = "#3182bd"
+#: resolution of the pictures in the widget (the files of ``hecg plot`` / ``graph``: 110-120)
+TIMELINE_DPI, GRAPH_DPI = 100, 80
+
+#: what a widget hands over to be drawn: ``(points, drawing, shown step, title)``
+Picture = tuple[list[TimelinePoint], GraphDrawing | None, int | None, str]
+
+
+def _png(fig, dpi: int) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi, facecolor="white")
+    return buf.getvalue()
 
 
 class ResearchView:
-    """The timeline and plan-graph pictures, as one ``VBox`` (:attr:`widget`)."""
+    """The timeline and plan-graph pictures, as one ``VBox`` (:attr:`widget`).
+
+    Drawing both takes a few hundred milliseconds a step: the *draw* checkbox (:attr:`draw`)
+    turns them off, and on again with the step shown then. Widgets hand over what to draw
+    with :meth:`update`, as a function that is only called when it is drawn.
+    """
 
     def __init__(self):
         self.timeline = w.Image(format="png", value=b"", layout=w.Layout(max_width="100%"))
@@ -49,13 +67,29 @@ class ResearchView:
         self.values: dict[str, list[float]] = plotted_values([])
         self.drawing: GraphDrawing | None = None
         self.shown_step: int | None = None
-        self.widget = w.VBox([w.HTML(views.title_html("error timeline: e against eps and "
-                                                      "eps_max")), self.timeline,
-                              w.HTML(views.title_html("plan graph")), self.graph_status,
-                              self.graph])
+        self.draw = w.Checkbox(value=True, indent=False,
+                               description="draw the error timeline and the plan graph")
+        self._make: Callable[[], Picture] | None = None
+        self.pictures = w.VBox([w.HTML(views.title_html("error timeline: e against eps and "
+                                                        "eps_max")), self.timeline,
+                                w.HTML(views.title_html("plan graph")), self.graph_status,
+                                self.graph])
+        self.draw.observe(lambda _c: self._toggle(), names="value")
+        self.widget = w.VBox([self.draw, self.pictures])
         self.widget.add_class("hecg-research")
         self.graph.add_class("hecg-graph-image")
         self.timeline.add_class("hecg-timeline-image")
+
+    def update(self, make: Callable[[], Picture]) -> None:
+        """Show what ``make()`` gives now, or (with *draw* off) once *draw* is on again."""
+        self._make = make
+        if self.draw.value:
+            self.show(*make())
+
+    def _toggle(self) -> None:
+        self.pictures.layout.display = "flex" if self.draw.value else "none"
+        if self.draw.value and self._make is not None:
+            self.show(*self._make())
 
     def show(self, points: list[TimelinePoint], drawing: GraphDrawing | None,
              shown: int | None = None, title: str = "") -> None:
@@ -70,12 +104,12 @@ class ResearchView:
         if shown is not None:
             fig.axes[0].axvline(shown, color=SHOWN_COLOUR, lw=6, alpha=0.15, zorder=0,
                                 gid="shown")
-        self.timeline.value = figure_bytes(fig, "png")
+        self.timeline.value = _png(fig, TIMELINE_DPI)
 
     def show_graph(self, drawing: GraphDrawing | None) -> None:
         self.drawing = drawing
         self.graph_status.value = self._status_html(drawing)
-        self.graph.value = figure_bytes(draw_graph(drawing), "png") if drawing else b""
+        self.graph.value = _png(draw_graph(drawing), GRAPH_DPI) if drawing else b""
 
     @property
     def statuses(self) -> dict[str, str]:
@@ -115,4 +149,4 @@ def live_drawing(graph: PlanGraph, events: list[StepEvent], title: str = "") -> 
     return graph_drawing(graph, statuses, events[-1].chosen if events else None, title)
 
 
-__all__ = ["ResearchView", "SHOWN_COLOUR", "live_drawing"]
+__all__ = ["ResearchView", "SHOWN_COLOUR", "TIMELINE_DPI", "GRAPH_DPI", "live_drawing"]

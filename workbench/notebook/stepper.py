@@ -251,5 +251,6 @@ class Stepper(WidgetView):
             events = list(ex.events)
             graph = ex.graph.copy()
         title = graph.task or ""
-        self.research.show(timeline_points(events), live_drawing(graph, events, title),
-                           shown=events[-1].index if events else None, title=title)
+        self.research.update(lambda: (timeline_points(events),
+                                      live_drawing(graph, events, title),
+                                      events[-1].index if events else None, title))

@@ -37,6 +37,7 @@ from hecg.events import AWAITING_HUMAN, RUNNING, HumanAnswer, StepEvent
 from hecg.exceptions import ConfigError, HECGError
 from hecg.executor import Executor
 from hecg.graph import PlanGraph
+from hecg.graph_draw import GraphDrawing, graph_drawing, layered_layout, statuses_of
 from hecg.replay import SessionReplayer, fork, session_graph, step_events
 from hecg.session import Session, read_session
 from hecg.timeline import TimelinePoint, timeline_point
@@ -63,6 +64,7 @@ class Frame:
     note: str = ""
     subgraphs: tuple[dict[str, Any], ...] = ()   # the retrieved subgraphs, to draw them
     timeline: tuple[TimelinePoint, ...] = ()     # the error of every step so far
+    drawing: GraphDrawing | None = None          # the plan graph drawn (when asked for)
 
 
 def timeline_of(events: list[StepEvent], known: tuple[TimelinePoint, ...] = ()
@@ -77,16 +79,17 @@ def timeline_of(events: list[StepEvent], known: tuple[TimelinePoint, ...] = ()
 
 def make_frame(events: list[StepEvent], graph: PlanGraph, current: str | None, state: str,
                goal_report: Any, names: dict[int, str], note: str = "",
-               timeline: tuple[TimelinePoint, ...] = ()) -> Frame:
+               timeline: tuple[TimelinePoint, ...] = (), draw: bool = False) -> Frame:
     ev = events[-1] if events else None
     decided = next((e for e in reversed(events) if e.scores), None)
     retrieved_ev = next((e for e in reversed(events) if e.retrieved), None)
+    nodes = panels.node_rows(graph, events, current, awaiting=state == AWAITING_HUMAN)
     esc = None
     if ev is not None and ev.escalation is not None:
         esc = panels.escalation_lines(ev, retrieved_ev.retrieved if retrieved_ev else None)
     return Frame(
         index=ev.index if ev else -1, event=ev, state=state, current=current,
-        nodes=panels.node_rows(graph, events, current, awaiting=state == AWAITING_HUMAN),
+        nodes=nodes,
         edges=panels.edge_rows(decided) if decided else [],
         emc=panels.emc_panel(ev) if ev else None,
         retrieved=panels.retrieval_items(retrieved_ev) if retrieved_ev else [],
@@ -94,7 +97,18 @@ def make_frame(events: list[StepEvent], graph: PlanGraph, current: str | None, s
         goal=panels.goal_progress(goal_report) if goal_report is not None else None,
         log=[panels.step_line(e) for e in events], escalation=esc, note=note,
         subgraphs=tuple(retrieved_ev.retrieved) if retrieved_ev else (),
-        timeline=timeline_of(events, timeline))
+        timeline=timeline_of(events, timeline),
+        drawing=drawing_of(graph, events, nodes) if draw else None)
+
+
+def drawing_of(graph: PlanGraph, events: list[StepEvent], nodes: list[panels.NodeRow]
+               ) -> GraphDrawing:
+    """The plan graph's layered drawing with the statuses of the list view (the framework's
+    replan and human nodes: :func:`hecg.graph_draw.statuses_of`), the edge taken marked."""
+    statuses = statuses_of(events)
+    statuses.update({r.id: r.status for r in nodes})
+    chosen = events[-1].chosen if events else None
+    return graph_drawing(graph, statuses, chosen, layout=layered_layout(graph))
 
 
 # -- live -----------------------------------------------------------------------------------
@@ -146,6 +160,7 @@ class LiveDriver:
         self._closing = threading.Lock()
         self._stepping = _Stepping(self)
         self._timeline: tuple[TimelinePoint, ...] = ()
+        self.draw = False     # frames carry the plan graph's drawing (a front end shows it)
 
     @classmethod
     def start(cls, cfg: EpisodeConfig, session_dir: str | Path | None = None,
@@ -177,7 +192,7 @@ class LiveDriver:
         with self.lock:
             f = make_frame(self.ex.events, self.ex.graph, None if self.ex.done else
                            self.ex.current, self.ex.state, self.ex.goal_report(), self.names,
-                           note, self._timeline)
+                           note, self._timeline, self.draw)
             self._timeline = f.timeline   # the next frame adds its steps' points only
             return f
 
@@ -300,7 +315,7 @@ class ReplayDriver:
         graph = ex.graph if ex is not None else _logged_graph(self.session)
         goal = ex.goal_report() if ex is not None else None
         state, current = (ex.state, ex.current) if ex is not None else (RUNNING, graph.root)
-        self._initial = make_frame([], graph, current, state, goal, names)
+        self._initial = make_frame([], graph, current, state, goal, names, draw=True)
         for k, rec in enumerate(self.session.steps):
             if r is not None and self.problem is None:
                 try:
@@ -314,7 +329,8 @@ class ReplayDriver:
                 state, current = self.events[k].state, self.events[k].next_node
             self._frames.append(make_frame(self.events[: k + 1], graph, current, state, goal,
                                            names, self.problem or "",
-                                           self._frames[-1].timeline if self._frames else ()))
+                                           self._frames[-1].timeline if self._frames else (),
+                                           draw=True))
 
     @property
     def frames(self) -> list[Frame]:

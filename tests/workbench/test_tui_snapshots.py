@@ -53,3 +53,12 @@ def test_task_picker(snap_compare):
         await pilot.pause()
 
     assert snap_compare(app, terminal_size=SIZE, run_before=before)
+
+
+def test_replay_graph_drawn(snap_compare):
+    app = HecgApp(replay=ReplayDriver(EXAMPLE))
+
+    async def before(pilot):
+        await press(pilot, "d", *["right"] * 5)
+
+    assert snap_compare(app, terminal_size=SIZE, run_before=before)

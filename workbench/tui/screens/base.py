@@ -12,6 +12,7 @@ from workbench.tui.widgets.step_view import StepView
 
 #: the keys every step screen ends its footer with
 APP_KEYS = [
+    Binding("d", "toggle_drawing", "draw the graph", show=False),
     Binding("w", "app.screenshot_svg", "SVG"),
     Binding("question_mark,f1", "app.toggle_help", "help"),
     Binding("q", "app.quit", "quit"),
@@ -31,3 +32,13 @@ class StepScreen(PlainNotify, Screen):
         yield LinePanel(id="status")
         yield StepView()
         yield Footer()
+
+    def action_toggle_drawing(self) -> None:
+        """Draw the plan graph as a graph across the top row, or list it again."""
+        view = self.query_one(StepView)
+        view.toggle_drawing()
+        self.repaint()
+
+    def repaint(self) -> None:
+        """Paint the shown step again (after a change of view)."""
+        raise NotImplementedError

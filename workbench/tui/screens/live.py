@@ -71,6 +71,11 @@ class LiveScreen(StepScreen):
         return visible(f"{self.driver.task}  |  session {p if p else '(not recorded)'}")
 
     # -- painting ---------------------------------------------------------------------------
+    def repaint(self) -> None:
+        self.driver.draw = self.query_one(StepView).drawn
+        if self.busy_since is None:     # else the step in flight's frame brings it
+            self.paint(self.driver.frame(self.last_frame.note if self.last_frame else ""))
+
     def paint(self, frame: Frame) -> None:
         self.last_frame = frame
         self.query_one(StepView).show(frame)

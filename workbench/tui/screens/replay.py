@@ -33,7 +33,7 @@ class ReplayScreen(StepScreen):
         Binding("end", "go(-1)", "last", show=False, priority=True),
         Binding("g", "jump", "go to step"),
         Binding("bracketright", "find(1)", "next mark", key_display="]"),
-        Binding("bracketleft", "find(-1)", "prev mark", key_display="["),
+        Binding("bracketleft", "find(-1)", "previous mark", key_display="[", show=False),
         Binding("t", "cycle_mark", "mark"),
         *(Binding(str(i + 1), f"mark('{kind}')", f"next {JUMP_LABELS[kind]}", show=False)
           for i, kind in enumerate(JUMP_KINDS)),
@@ -58,6 +58,9 @@ class ReplayScreen(StepScreen):
             self.notify(str(exc), severity="error", timeout=10)
         if self.driver.problem:
             self.notify(self.driver.problem, severity="warning", timeout=10)
+        self.paint()
+
+    def repaint(self) -> None:
         self.paint()
 
     def paint(self) -> None:

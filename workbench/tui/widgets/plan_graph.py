@@ -77,7 +77,7 @@ def render_nodes(rows: list[NodeRow], height: int | None = None) -> Text:
 class PlanGraphPanel(WindowPanel):
     """Nodes (main path first), status glyphs, outgoing edge kinds by glyph and colour."""
 
-    BORDER_TITLE = "plan graph"
+    BORDER_TITLE = "plan graph (d: drawn)"
 
     @property
     def rows(self) -> list[NodeRow]:

@@ -8,6 +8,7 @@ from textual.widget import Widget
 from workbench.driver import Frame
 from workbench.tui.widgets.edge_table import EdgeTable
 from workbench.tui.widgets.emc_panel import EmcPanel
+from workbench.tui.widgets.graph_view import GraphView
 from workbench.tui.widgets.plan_graph import PlanGraphPanel
 from workbench.tui.widgets.retrieval_panel import RetrievalPanel
 from workbench.tui.widgets.text_panels import DiffPanel, EventLog, GoalPanel
@@ -20,6 +21,7 @@ class StepView(Widget):
     def compose(self):
         with Horizontal(id="top"):
             yield PlanGraphPanel(id="graph")
+            yield GraphView(id="graph-drawing")
             with Vertical(id="right"):
                 yield EdgeTable(id="edges")
                 with Horizontal(id="mid"):
@@ -34,12 +36,28 @@ class StepView(Widget):
                 yield EventLog(id="log")
 
     def on_mount(self) -> None:
+        self.query_one(GraphView).display = False
         self._shown: dict[str, object] = {}
         self._panels = {"nodes": self.query_one(PlanGraphPanel), "edges": self.query_one(EdgeTable),
                         "emc": self.query_one(EmcPanel), "retrieved": self.query_one(RetrievalPanel),
                         "diff": self.query_one(DiffPanel), "goal": self.query_one(GoalPanel),
                         "log": self.query_one(EventLog),
-                        "timeline": self.query_one(TimelinePanel)}
+                        "timeline": self.query_one(TimelinePanel),
+                        "drawing": self.query_one(GraphView)}
+
+    @property
+    def drawn(self) -> bool:
+        """Whether the plan graph is drawn as a graph (else listed)."""
+        return self.query_one(GraphView).display
+
+    def toggle_drawing(self) -> bool:
+        """Switch the top row between the list with the edge table, EMC and retrieval, and
+        the plan graph drawn across it; whether it is drawn now."""
+        drawn = not self.drawn
+        self.query_one(GraphView).display = drawn
+        self.query_one(PlanGraphPanel).display = not drawn
+        self.query_one("#right").display = not drawn
+        return drawn
 
     def show(self, f: Frame) -> None:
         """Update the panels whose content changed (a repaint costs per changed panel)."""

@@ -62,3 +62,18 @@ def test_replay_graph_drawn(snap_compare):
         await press(pilot, "d", *["right"] * 5)
 
     assert snap_compare(app, terminal_size=SIZE, run_before=before)
+
+
+def test_diff_at_the_divergence(snap_compare, tmp_path):
+    from tests.workbench.tui_helpers import recorded
+    from workbench.tui.app import diff_app
+
+    cfg = dict(task_id="27_2", seed=1, fault_rate=0.3)     # they part at step 11
+    a = recorded(tmp_path / "a", variant="full", **cfg).rename(tmp_path / "full.jsonl")
+    b = recorded(tmp_path / "b", variant="no_transition", **cfg).rename(tmp_path / "nt.jsonl")
+    app = diff_app(a, b)       # the files renamed: their names hold the time
+
+    async def before(pilot):
+        await press(pilot, "x")
+
+    assert snap_compare(app, terminal_size=SIZE, run_before=before)

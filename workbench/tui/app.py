@@ -1,7 +1,8 @@
 """``hecg-tui``: the Textual workbench.
 
 ``hecg-tui [--task ID] [episode options of hecg run]`` opens a live session (a task picker
-when no ``--task`` is given); ``hecg-tui replay SESSION`` opens a recorded one.
+when no ``--task`` is given); ``hecg-tui replay SESSION`` opens a recorded one; ``hecg-tui
+diff A B`` shows two recorded ones side by side.
 """
 
 from __future__ import annotations
@@ -35,9 +36,10 @@ class HecgApp(PlainNotify, App):
     def __init__(self, driver: LiveDriver | None = None, replay: ReplayDriver | None = None,
                  start: Callable[[str], LiveDriver] | None = None,
                  screenshot_dir: str | Path = ".", fork_dir: str | Path | None = None,
-                 env: str = "virtualhome"):
+                 env: str = "virtualhome", diff: tuple | None = None):
         super().__init__()
         self.driver, self.replay, self.start = driver, replay, start
+        self.diff = diff        # (ReplayDriver a, ReplayDriver b, hecg.diff.diff_sessions)
         self.env_name = env     # whose tasks the picker lists
         self.screenshot_dir = Path(screenshot_dir)
         self.fork_dir = fork_dir
@@ -49,7 +51,11 @@ class HecgApp(PlainNotify, App):
         from workbench.tui.screens.picker import TaskPickerScreen
         from workbench.tui.screens.replay import ReplayScreen
 
-        if self.replay is not None:
+        if self.diff is not None:
+            from workbench.tui.screens.diff import DiffScreen
+
+            self.push_screen(DiffScreen(*self.diff))
+        elif self.replay is not None:
             self.push_screen(ReplayScreen(self.replay, self.fork_dir))
         elif self.driver is not None:
             self.push_screen(LiveScreen(self.driver))
@@ -154,6 +160,24 @@ def build_replay_parser() -> argparse.ArgumentParser:
     return p
 
 
+def build_diff_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="hecg-tui diff", description="Two recorded sessions of one task side by "
+                "side, stepping together, the first step where they part marked.")
+    p.add_argument("a", type=Path)
+    p.add_argument("b", type=Path)
+    p.add_argument("--screenshots", type=Path, default=Path("."))
+    return p
+
+
+def diff_app(a: str | Path, b: str | Path, screenshot_dir: str | Path = ".") -> HecgApp:
+    """The app of ``hecg-tui diff A B`` (raises ConfigError when they cannot be aligned)."""
+    from hecg.diff import diff_sessions
+
+    da, db = ReplayDriver(a), ReplayDriver(b)
+    return HecgApp(diff=(da, db, diff_sessions(da.session, db.session)),
+                   screenshot_dir=screenshot_dir)
+
+
 def config_from_args(args: argparse.Namespace, task_id: str, **resolved) -> EpisodeConfig:
     """An EpisodeConfig from parsed options: every field ``hecg run``'s options name
     (``resolved`` replaces some, e.g. the LLM backend chosen once)."""
@@ -165,6 +189,9 @@ def config_from_args(args: argparse.Namespace, task_id: str, **resolved) -> Epis
 
 def make_app(argv: list[str]) -> HecgApp:
     """Parse ``argv`` and set the app up (raises HECGError on bad input)."""
+    if argv[:1] == ["diff"]:
+        args = build_diff_parser().parse_args(argv[1:])
+        return diff_app(args.a, args.b, args.screenshots)
     if argv[:1] == ["replay"]:
         args = build_replay_parser().parse_args(argv[1:])
         return HecgApp(replay=ReplayDriver(args.session), screenshot_dir=args.screenshots,

@@ -393,6 +393,88 @@ def _replan_anchors(graph: PlanGraph, events: list[dict[str, Any]]) -> dict[str,
 
 
 # -- matplotlib -----------------------------------------------------------------------------
+def _check_fallbacks(fallbacks: str) -> None:
+    if fallbacks not in ("all", "plan", "none"):
+        raise ConfigError(f"fallbacks must be all, plan or none, not {fallbacks!r}")
+
+
+def _new_figure(drawing: GraphDrawing, dpi: int, layout: str | None = "constrained"):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    xs = [n.x for n in drawing.nodes] or [0.0]
+    ys = [n.y for n in drawing.nodes] or [0.0]
+    w = max(6.0, 2.3 * (max(xs) - min(xs) + 1) + 2.2)
+    h = max(3.5, 0.8 * (max(ys) - min(ys) + 1) + 1.2)
+    fig = Figure(figsize=(min(w, 60.0), min(h, 120.0)), dpi=dpi, facecolor="white",
+                 layout=layout)
+    FigureCanvasAgg(fig)
+    return fig.add_subplot()
+
+
+def _edge_artist(ax, e: DrawnEdge, where: dict[str, tuple[float, float]], chosen: bool):
+    """The artist of one edge (thick where ``chosen``), added to ``ax``."""
+    lw = 2.6 if chosen else (0.6 if e.kind == FB else 1.2)
+    alpha = 1.0 if chosen or e.kind != FB else 0.35
+    if e.loop:
+        from matplotlib.patches import Arc
+
+        x, y = where[e.source]
+        return ax.add_patch(Arc((x + 0.36, y + 0.2), 0.22, 0.3, theta1=-60, theta2=240,
+                                color=e.colour, ls=e.style, lw=lw,
+                                gid=visible(f"edge:{e.key}")))
+    (x0, y0), (x1, y1) = where[e.source], where[e.target]
+    rad = 0.0 if e.kind == MAIN and x0 == x1 and y1 < y0 else (0.25 if y1 >= y0 else 0.12)
+    return ax.annotate("", xy=(x1, y1), xytext=(x0, y0), gid=visible(f"edge:{e.key}"),
+                       arrowprops={"arrowstyle": "-|>", "color": e.colour, "ls": e.style,
+                                   "lw": lw, "alpha": alpha, "shrinkA": 16, "shrinkB": 16,
+                                   "connectionstyle": f"arc3,rad={rad}"})
+
+
+def _drawn_edges(drawing: GraphDrawing, fallbacks: str, chosen: bool = True):
+    """The edges drawn (``chosen=False``: the edge just taken is not drawn specially)."""
+    origin = {n.id: n.origin for n in drawing.nodes}
+    for e in drawing.edges:
+        if e.source not in origin or e.target not in origin:
+            continue
+        if e.kind == FB and not (chosen and e.chosen) and (
+                fallbacks == "none" or (fallbacks == "plan"
+                                        and origin.get(e.source) not in ("plan", "replan"))):
+            continue
+        yield e
+
+
+def _node_artist(ax, n: DrawnNode, **kw):
+    box = "round,pad=0.35" if n.kind == ACTION else "sawtooth,pad=0.35"
+    return ax.text(n.x, n.y, n.label, ha="center", va="center", fontsize=7, zorder=4,
+                   parse_math=False, gid=visible(f"node:{n.id}"),
+                   bbox={"boxstyle": box, "fc": n.colour,
+                         "ec": "black", "lw": 1.8 if n.terminal else 0.8}, **kw)
+
+
+def _frame(ax, drawing: GraphDrawing, statuses) -> None:
+    """Limits, title and legend (``statuses``: those in the legend)."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    xs = [n.x for n in drawing.nodes] or [0.0]
+    ys = [n.y for n in drawing.nodes] or [0.0]
+    ax.set_xlim(min(xs) - 0.6, max(xs) + 0.6)
+    ax.set_ylim(min(ys) - 0.6, max(ys) + 0.6)
+    ax.set_axis_off()
+    if drawing.title:
+        ax.set_title(visible(drawing.title), parse_math=False, fontsize=10)
+    handles = [Patch(fc=STATUS_COLOUR[s], ec="black", lw=0.6, label=STATUS_LABEL[s])
+               for s in STATUSES if s in statuses]
+    kinds = [k for k in EDGE_STYLE if any(e.kind == k for e in drawing.edges)]
+    handles += [Line2D([], [], color=EDGE_STYLE[k][0], ls=EDGE_STYLE[k][1],
+                       label=f"{EDGE_LABEL[k]} edge") for k in kinds]
+    legend = ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.0, 1.0),
+                       fontsize=7, frameon=False)
+    for t in legend.get_texts():
+        t.set_parse_math(False)
+
+
 def draw_graph(drawing: GraphDrawing, ax=None, *, fallbacks: str = "plan"):
     """Draw ``drawing`` with matplotlib; the figure (a new one on an Agg canvas without
     ``ax``).
@@ -402,68 +484,101 @@ def draw_graph(drawing: GraphDrawing, ax=None, *, fallbacks: str = "plan"):
     replans' own nodes, not of their corrections and alternatives: the default) or
     ``"none"``; the edge just taken is always drawn. Nodes carry ``gid="node:<id>"``, edges
     ``"edge:<key>"``; no text is read as math."""
-    if fallbacks not in ("all", "plan", "none"):
-        raise ConfigError(f"fallbacks must be all, plan or none, not {fallbacks!r}")
-    origin = {n.id: n.origin for n in drawing.nodes}
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Arc, Patch
-
-    xs = [n.x for n in drawing.nodes] or [0.0]
-    ys = [n.y for n in drawing.nodes] or [0.0]
-    if ax is None:
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-
-        w = max(6.0, 2.3 * (max(xs) - min(xs) + 1) + 2.2)
-        h = max(3.5, 0.8 * (max(ys) - min(ys) + 1) + 1.2)
-        fig = Figure(figsize=(min(w, 60.0), min(h, 120.0)), dpi=DPI, facecolor="white",
-                     layout="constrained")
-        FigureCanvasAgg(fig)
-        ax = fig.add_subplot()
-    fig = ax.figure
+    _check_fallbacks(fallbacks)
+    ax = _new_figure(drawing, DPI) if ax is None else ax
     where = {n.id: (n.x, n.y) for n in drawing.nodes}
-    for e in drawing.edges:
-        if e.source not in where or e.target not in where:
-            continue
-        if e.kind == FB and not e.chosen and (
-                fallbacks == "none" or (fallbacks == "plan"
-                                        and origin.get(e.source) not in ("plan", "replan"))):
-            continue
-        lw = 2.6 if e.chosen else (0.6 if e.kind == FB else 1.2)
-        alpha = 1.0 if e.chosen or e.kind != FB else 0.35
-        if e.loop:
-            x, y = where[e.source]
-            ax.add_patch(Arc((x + 0.36, y + 0.2), 0.22, 0.3, theta1=-60, theta2=240,
-                             color=e.colour, ls=e.style, lw=lw, gid=visible(f"edge:{e.key}")))
-            continue
-        (x0, y0), (x1, y1) = where[e.source], where[e.target]
-        rad = 0.0 if e.kind == MAIN and x0 == x1 and y1 < y0 else (0.25 if y1 >= y0 else 0.12)
-        ax.annotate("", xy=(x1, y1), xytext=(x0, y0), gid=visible(f"edge:{e.key}"),
-                    arrowprops={"arrowstyle": "-|>", "color": e.colour, "ls": e.style,
-                                "lw": lw, "alpha": alpha, "shrinkA": 16, "shrinkB": 16,
-                                "connectionstyle": f"arc3,rad={rad}"})
+    for e in _drawn_edges(drawing, fallbacks):
+        _edge_artist(ax, e, where, e.chosen)
     for n in drawing.nodes:
-        box = "round,pad=0.35" if n.kind == ACTION else "sawtooth,pad=0.35"
-        ax.text(n.x, n.y, n.label, ha="center", va="center", fontsize=7, zorder=4,
-                parse_math=False, gid=visible(f"node:{n.id}"),
-                bbox={"boxstyle": box, "fc": n.colour,
-                      "ec": "black", "lw": 1.8 if n.terminal else 0.8})
-    ax.set_xlim(min(xs) - 0.6, max(xs) + 0.6)
-    ax.set_ylim(min(ys) - 0.6, max(ys) + 0.6)
-    ax.set_axis_off()
-    if drawing.title:
-        ax.set_title(visible(drawing.title), parse_math=False, fontsize=10)
-    used = {n.status for n in drawing.nodes}
-    handles = [Patch(fc=STATUS_COLOUR[s], ec="black", lw=0.6, label=STATUS_LABEL[s])
-               for s in STATUSES if s in used]
-    kinds = [k for k in EDGE_STYLE if any(e.kind == k for e in drawing.edges)]
-    handles += [Line2D([], [], color=EDGE_STYLE[k][0], ls=EDGE_STYLE[k][1],
-                       label=f"{EDGE_LABEL[k]} edge") for k in kinds]
-    legend = ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.0, 1.0),
-                       fontsize=7, frameon=False)
-    for t in legend.get_texts():
-        t.set_parse_math(False)
-    return fig
+        _node_artist(ax, n)
+    _frame(ax, drawing, {n.status for n in drawing.nodes})
+    return ax.figure
+
+
+class GraphFigure:
+    """One plan-graph figure kept across the steps of an episode (a widget's picture).
+
+    The layout, the edges, the node labels, the title and the legend (every status) are
+    drawn once per graph and kept as pixels; :meth:`png` of a drawing of the same graph
+    only paints the node boxes in their status colours and the edge just taken over them,
+    the labels laid on top (Agg canvas, no layout pass, no text drawn). A drawing of
+    another graph (a replan spliced nodes in) is drawn anew.
+    """
+
+    def __init__(self, dpi: int = DPI, *, fallbacks: str = "plan"):
+        _check_fallbacks(fallbacks)
+        self.dpi, self.fallbacks = dpi, fallbacks
+        self.ax = None
+        self._key: tuple | None = None
+        self._boxes: dict[str, Any] = {}
+
+    @staticmethod
+    def layout_key(drawing: GraphDrawing) -> tuple:
+        """What the kept pixels depend on: everything but the statuses and the edge taken."""
+        return (drawing.title,
+                tuple((n.id, n.label, n.x, n.y, n.kind, n.origin, n.terminal)
+                      for n in drawing.nodes),
+                tuple((e.key, e.source, e.target, e.kind, e.colour, e.style, e.loop)
+                      for e in drawing.edges))
+
+    def _draw_layout(self, drawing: GraphDrawing) -> None:
+        import numpy as np
+
+        ax = self.ax = _new_figure(drawing, self.dpi)
+        fig, canvas = ax.figure, ax.figure.canvas
+        where = {n.id: (n.x, n.y) for n in drawing.nodes}
+        for e in _drawn_edges(drawing, self.fallbacks, chosen=False):
+            _edge_artist(ax, e, where, False)
+        self._boxes = {n.id: _node_artist(ax, n) for n in drawing.nodes}
+        labels = [_node_artist(ax, n, visible=False) for n in drawing.nodes]
+        for t in labels:
+            t.set_bbox(None)
+        _frame(ax, drawing, STATUSES)
+        canvas.draw()                   # laid out once: the boxes are placed
+        fig.set_layout_engine("none")
+        for t in self._boxes.values():
+            t.set_visible(False)
+        canvas.draw()
+        self._background = canvas.copy_from_bbox(fig.bbox)
+        renderer = canvas.get_renderer()
+        renderer.clear()
+        for t in labels:
+            t.set_visible(True)
+            t.draw(renderer)
+            t.remove()
+        text = np.asarray(renderer.buffer_rgba())
+        self._mask = np.nonzero(text[..., 3])
+        self._ink = text[self._mask][:, :3].astype(np.float32)
+        self._alpha = text[self._mask][:, 3:].astype(np.float32) / 255.0
+
+    def png(self, drawing: GraphDrawing) -> bytes:
+        """``drawing`` as PNG bytes."""
+        import numpy as np
+
+        from hecg.timeline import array_png
+
+        key = self.layout_key(drawing)
+        if key != self._key:
+            self._draw_layout(drawing)
+            self._key = key
+        ax = self.ax
+        canvas = ax.figure.canvas
+        renderer = canvas.get_renderer()
+        canvas.restore_region(self._background)
+        where = {n.id: (n.x, n.y) for n in drawing.nodes}
+        for e in _drawn_edges(drawing, self.fallbacks):
+            if e.chosen:
+                art = _edge_artist(ax, e, where, True)
+                art.draw(renderer)
+                art.remove()
+        for n in drawing.nodes:
+            box = self._boxes[n.id].get_bbox_patch()
+            box.set_facecolor(n.colour)
+            box.draw(renderer)
+        rgb = np.asarray(renderer.buffer_rgba())[..., :3].copy()
+        under = rgb[self._mask].astype(np.float32)
+        rgb[self._mask] = (under + (self._ink - under) * self._alpha + 0.5).astype(np.uint8)
+        return array_png(rgb)
 
 
 def write_graph_image(drawing: GraphDrawing, out: str | os.PathLike[str],
@@ -480,4 +595,4 @@ def write_graph_image(drawing: GraphDrawing, out: str | os.PathLike[str],
 __all__ = ["STATUS_COLOUR", "STATUS_LABEL", "STATUSES", "EDGE_STYLE", "statuses_of",
            "node_status", "graph_at", "layered_layout", "DrawnNode",
            "DrawnEdge", "GraphDrawing", "node_label", "graph_drawing", "session_drawing",
-           "draw_graph", "write_graph_image", "FORMATS"]
+           "draw_graph", "GraphFigure", "write_graph_image", "FORMATS"]

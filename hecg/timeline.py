@@ -198,72 +198,169 @@ def timeline_figure(points: list[TimelinePoint], title: str = ""):
     ``eps`` and ``eps_max`` for the threshold lines. Text from the session is drawn
     with control characters made visible and never read as math (``parse_math=False``).
     """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-    from matplotlib.lines import Line2D
-    from matplotlib.ticker import MaxNLocator
-
     n = len(points)
-    fig = Figure(figsize=(max(7.0, min(30.0, 2.5 + 0.35 * n)), 4.8), dpi=DPI,
-                 layout="constrained", facecolor="white")
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot()
-    vals = plotted_values(points)
-    top = inf_row(points)
-    xs = vals["step"]
-    ax.step(xs, vals["eps"], where="mid", color=EPS_COLOUR, ls="--", lw=1.2, gid="eps")
-    ax.step(xs, vals["eps_max"], where="mid", color=EPS_MAX_COLOUR, ls="--", lw=1.2,
-            gid="eps_max")
-    ax.axhline(top, color="#bbbbbb", ls=":", lw=0.8)
-    colours = type_colours(points)
-    groups: dict[tuple[str, str | None], list[int]] = {}
-    for i, p in enumerate(points):
-        if p.measured:
-            groups.setdefault((p.emc_type, p.chosen_kind), []).append(i)
-    for (etype, kind), idx in sorted(groups.items(), key=lambda kv: (kv[0][0], str(kv[0][1]))):
-        ax.scatter([xs[i] for i in idx], [vals["e"][i] for i in idx], s=46, zorder=3,
-                   c=colours[etype], marker=EDGE_MARKERS.get(kind, "X"),
-                   edgecolors="black", linewidths=0.5, gid=visible(f"e:{etype}:{kind}"))
-    last_label = -2
-    for i, p in enumerate(points):
-        if p.measured and p.failed and (p.correction or p.handler):
-            label = " ".join(x for x in (p.correction, p.handler) if x)
-            lift = 17 if i == last_label + 1 else 7    # neighbours' labels one above another
-            last_label = i if lift == 7 else -2
-            ax.annotate(visible(label), (xs[i], vals["e"][i]), xytext=(0, lift),
-                        textcoords="offset points", ha="center", fontsize=8,
-                        annotation_clip=False).set_parse_math(False)
-        elif not p.measured:
-            ax.axvline(xs[i], color="#9467bd" if p.kind == StepKind.REPLAN else "#e377c2",
-                       lw=1.0, alpha=0.6, zorder=1)
-            what = _MARKS.get(p.kind, p.kind)
-            if p.answer:
-                what += f": {p.answer}"
-            ax.text(xs[i], top * 0.97, visible(what), rotation=90, va="top", ha="right",
-                    fontsize=7, color="#555555", parse_math=False)
-    ax.set_xlim(-0.6, max(n - 0.4, 0.6))
-    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.set_ylim(-0.04 * top, top * 1.08)
-    ticks = [t for t in ax.get_yticks() if 0 <= t < top * 0.95]
-    ax.set_yticks([*ticks, top], [*(f"{t:g}" for t in ticks), "inf"])
-    ax.set_xlabel("step")
-    ax.set_ylabel("error e")
-    ax.set_title(visible(title), parse_math=False)
-    handles = [Line2D([], [], color=EPS_COLOUR, ls="--", label="eps"),
-               Line2D([], [], color=EPS_MAX_COLOUR, ls="--", label="eps_max")]
-    handles += [Line2D([], [], ls="", marker="o", color=c, markeredgecolor="black",
-                       label=visible("no error" if t == "None" else t))
-                for t, c in colours.items() if any(g[0] == t for g in groups)]
-    kinds = sorted({k for _, k in groups}, key=lambda k: list(EDGE_MARKERS).index(k)
-                   if k in EDGE_MARKERS else 99)
-    handles += [Line2D([], [], ls="", marker=EDGE_MARKERS.get(k, "X"), color="white",
-                       markeredgecolor="black", label=f"edge: {EDGE_NAMES.get(k, k)}")
-                for k in kinds]
-    legend = ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0),
-                       fontsize=8, frameon=False)
-    for t in legend.get_texts():
-        t.set_parse_math(False)
-    return fig
+    tf = TimelineFigure(figsize=(max(7.0, min(30.0, 2.5 + 0.35 * n)), 4.8), dpi=DPI,
+                        fixed=False)
+    tf.draw(points, title)
+    return tf.fig
+
+
+def canvas_png(canvas) -> bytes:
+    """What an Agg canvas holds now, as PNG bytes (nothing drawn anew)."""
+    import numpy as np
+
+    return array_png(np.asarray(canvas.buffer_rgba())[..., :3])
+
+
+def array_png(rgb, compress_level: int = 3) -> bytes:
+    """An ``(height, width, 3)`` array of 8-bit RGB pixels as PNG bytes."""
+    from PIL import Image
+
+    out = io.BytesIO()
+    Image.fromarray(rgb, "RGB").save(out, format="png", compress_level=compress_level)
+    return out.getvalue()
+
+
+class TimelineFigure:
+    """One timeline figure kept across the steps of an episode (a widget's picture).
+
+    :meth:`draw` draws ``points`` on it: where they extend the points drawn before (one
+    more step), only the new steps' artists are added and the lines' data extended; else
+    (another title, fewer or other points, a new EMC type or a new infinite-error row) the
+    axes are drawn again from scratch. :meth:`png` renders it with the Agg canvas.
+    ``fixed``: fixed margins (no layout pass per render) for a figure redrawn every step.
+    """
+
+    def __init__(self, figsize: tuple[float, float] = (9.0, 3.6), dpi: int = DPI,
+                 fixed: bool = True):
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        self.fig = Figure(figsize=figsize, dpi=dpi, facecolor="white",
+                          layout=None if fixed else "constrained")
+        if fixed:
+            self.fig.subplots_adjust(left=0.08, right=0.76, bottom=0.14, top=0.9)
+        FigureCanvasAgg(self.fig)
+        self.ax = self.fig.add_subplot()
+        self.points: list[TimelinePoint] = []
+        self._title: str | None = None
+        self._shown = None
+
+    def draw(self, points: list[TimelinePoint], title: str = "",
+             shown: int | None = None, shown_colour: str = "#3182bd") -> None:
+        """Show ``points`` (``shown``: the step marked by a wide pale line)."""
+        points = list(points)
+        old = self.points
+        if (title != self._title or len(points) < len(old) or points[:len(old)] != old
+                or inf_row(points) != inf_row(old) or type_colours(points) != type_colours(old)
+                or not old):
+            self._start(title, points)
+        self._add(points)
+        if shown is None:
+            if self._shown is not None:
+                self._shown.set_visible(False)
+        elif self._shown is None:
+            self._shown = self.ax.axvline(shown, color=shown_colour, lw=6, alpha=0.15,
+                                          zorder=0, gid="shown")
+        else:
+            self._shown.set_xdata([shown, shown])
+            self._shown.set_visible(True)
+
+    def png(self) -> bytes:
+        self.fig.canvas.draw()
+        return canvas_png(self.fig.canvas)
+
+    def _start(self, title: str, points: list[TimelinePoint]) -> None:
+        from matplotlib.ticker import MaxNLocator
+
+        ax = self.ax
+        ax.clear()
+        self._title, self.points, self._shown = title, [], None
+        self._top = top = inf_row(points)
+        self._colours = type_colours(points)
+        self._groups: dict[tuple[str, str | None], list[int]] = {}
+        self._scatter: dict[tuple[str, str | None], Any] = {}
+        self._last_label = -2
+        (self._eps,) = ax.step([], [], where="mid", color=EPS_COLOUR, ls="--", lw=1.2,
+                               gid="eps")
+        (self._eps_max,) = ax.step([], [], where="mid", color=EPS_MAX_COLOUR, ls="--",
+                                   lw=1.2, gid="eps_max")
+        ax.axhline(top, color="#bbbbbb", ls=":", lw=0.8)
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.set_ylim(-0.04 * top, top * 1.08)
+        ticks = [t for t in ax.get_yticks() if 0 <= t < top * 0.95]
+        ax.set_yticks([*ticks, top], [*(f"{t:g}" for t in ticks), "inf"])
+        ax.set_ylim(-0.04 * top, top * 1.08)
+        ax.set_xlabel("step")
+        ax.set_ylabel("error e")
+        ax.set_title(visible(title), parse_math=False)
+
+    def _add(self, points: list[TimelinePoint]) -> None:
+        """Draw the steps of ``points`` past those drawn."""
+        ax, top, start = self.ax, self._top, len(self.points)
+        new = points[start:]
+        if not new and start:
+            return
+        vals = plotted_values(points)
+        xs = vals["step"]
+        self._eps.set_data(xs, vals["eps"])
+        self._eps_max.set_data(xs, vals["eps_max"])
+        grown = set()
+        for i, p in enumerate(new, start):
+            if p.measured:
+                self._groups.setdefault((p.emc_type, p.chosen_kind), []).append(i)
+                grown.add((p.emc_type, p.chosen_kind))
+            if p.measured and p.failed and (p.correction or p.handler):
+                label = " ".join(x for x in (p.correction, p.handler) if x)
+                lift = 17 if i == self._last_label + 1 else 7   # neighbours' one above another
+                self._last_label = i if lift == 7 else -2
+                ax.annotate(visible(label), (xs[i], vals["e"][i]), xytext=(0, lift),
+                            textcoords="offset points", ha="center", fontsize=8,
+                            annotation_clip=False).set_parse_math(False)
+            elif not p.measured:
+                ax.axvline(xs[i], color="#9467bd" if p.kind == StepKind.REPLAN else "#e377c2",
+                           lw=1.0, alpha=0.6, zorder=1)
+                what = _MARKS.get(p.kind, p.kind)
+                if p.answer:
+                    what += f": {p.answer}"
+                ax.text(xs[i], top * 0.97, visible(what), rotation=90, va="top", ha="right",
+                        fontsize=7, color="#555555", parse_math=False)
+        new_group = False
+        for key in sorted(grown, key=lambda k: (k[0], str(k[1]))):
+            pts = [(xs[i], vals["e"][i]) for i in self._groups[key]]
+            if key in self._scatter:
+                self._scatter[key].set_offsets(pts)
+                continue
+            etype, kind = key
+            self._scatter[key] = ax.scatter(
+                [x for x, _ in pts], [y for _, y in pts], s=46, zorder=3,
+                c=self._colours[etype], marker=EDGE_MARKERS.get(kind, "X"),
+                edgecolors="black", linewidths=0.5, gid=visible(f"e:{etype}:{kind}"))
+            new_group = True
+        self.points = list(points)
+        ax.set_xlim(-0.6, max(len(points) - 0.4, 0.6))
+        ax.set_ylim(-0.04 * top, top * 1.08)
+        if new_group or not start:
+            self._legend()
+
+    def _legend(self) -> None:
+        from matplotlib.lines import Line2D
+
+        groups = self._groups
+        handles = [Line2D([], [], color=EPS_COLOUR, ls="--", label="eps"),
+                   Line2D([], [], color=EPS_MAX_COLOUR, ls="--", label="eps_max")]
+        handles += [Line2D([], [], ls="", marker="o", color=c, markeredgecolor="black",
+                           label=visible("no error" if t == "None" else t))
+                    for t, c in self._colours.items() if any(g[0] == t for g in groups)]
+        kinds = sorted({k for _, k in groups}, key=lambda k: list(EDGE_MARKERS).index(k)
+                       if k in EDGE_MARKERS else 99)
+        handles += [Line2D([], [], ls="", marker=EDGE_MARKERS.get(k, "X"), color="white",
+                           markeredgecolor="black", label=f"edge: {EDGE_NAMES.get(k, k)}")
+                    for k in kinds]
+        legend = self.ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                                fontsize=8, frameon=False)
+        for t in legend.get_texts():
+            t.set_parse_math(False)
 
 
 def session_title(session: Session) -> str:
@@ -315,4 +412,4 @@ def write_timeline(session: Session, out: str | os.PathLike[str],
 __all__ = ["TimelinePoint", "EDGE_MARKERS", "edge_kind", "timeline_point", "timeline_points",
            "error_timeline",
            "sparkline", "type_colours", "plotted_values", "inf_row", "timeline_figure",
-           "session_title", "figure_bytes", "figure_format", "write_timeline", "FORMATS"]
+           "TimelineFigure", "canvas_png", "array_png", "session_title", "figure_bytes", "figure_format", "write_timeline", "FORMATS"]

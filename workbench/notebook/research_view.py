@@ -16,7 +16,6 @@ What each picture shows is kept beside it as plain data (:attr:`ResearchView.val
 from __future__ import annotations
 
 import html
-import io
 import json
 from collections.abc import Callable
 
@@ -28,12 +27,12 @@ from hecg.graph_draw import (
     STATUS_COLOUR,
     STATUS_LABEL,
     GraphDrawing,
-    draw_graph,
+    GraphFigure,
     graph_drawing,
     statuses_of,
 )
 from hecg.termtext import visible
-from hecg.timeline import TimelinePoint, plotted_values, timeline_figure
+from hecg.timeline import TimelineFigure, TimelinePoint, plotted_values
 from workbench.notebook import views
 
 #: colour of the line marking the step shown on the timeline
@@ -45,18 +44,15 @@ TIMELINE_DPI, GRAPH_DPI = 100, 80
 Picture = tuple[list[TimelinePoint], GraphDrawing | None, int | None, str]
 
 
-def _png(fig, dpi: int) -> bytes:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, facecolor="white")
-    return buf.getvalue()
-
-
 class ResearchView:
     """The timeline and plan-graph pictures, as one ``VBox`` (:attr:`widget`).
 
-    Drawing both takes a few hundred milliseconds a step: the *draw* checkbox (:attr:`draw`)
-    turns them off, and on again with the step shown then. Widgets hand over what to draw
-    with :meth:`update`, as a function that is only called when it is drawn.
+    Each picture is one figure kept from step to step and updated in place
+    (:class:`~hecg.timeline.TimelineFigure`, :class:`~hecg.graph_draw.GraphFigure`: the
+    graph's layout and edges drawn once per graph, then only the node colours and the edge
+    taken), and not drawn again where what it shows did not change. The *draw* checkbox
+    (:attr:`draw`) turns them off, and on again with the step shown then. Widgets hand over
+    what to draw with :meth:`update`, as a function that is only called when it is drawn.
     """
 
     def __init__(self):
@@ -70,6 +66,9 @@ class ResearchView:
         self.draw = w.Checkbox(value=True, indent=False,
                                description="draw the error timeline and the plan graph")
         self._make: Callable[[], Picture] | None = None
+        self._timeline_figure = TimelineFigure(dpi=TIMELINE_DPI)
+        self._graph_figure = GraphFigure(GRAPH_DPI)
+        self._timeline_shown: tuple | None = None
         self.pictures = w.VBox([w.HTML(views.title_html("error timeline: e against eps and "
                                                         "eps_max")), self.timeline,
                                 w.HTML(views.title_html("plan graph")), self.graph_status,
@@ -99,17 +98,20 @@ class ResearchView:
 
     def show_timeline(self, points: list[TimelinePoint], shown: int | None = None,
                       title: str = "") -> None:
-        self.points, self.values, self.shown_step = list(points), plotted_values(points), shown
-        fig = timeline_figure(self.points, title)
-        if shown is not None:
-            fig.axes[0].axvline(shown, color=SHOWN_COLOUR, lw=6, alpha=0.15, zorder=0,
-                                gid="shown")
-        self.timeline.value = _png(fig, TIMELINE_DPI)
+        points = list(points)
+        if self._timeline_shown == (points, shown, title):
+            return                                  # nothing new to draw
+        self.points, self.values, self.shown_step = points, plotted_values(points), shown
+        self._timeline_shown = (points, shown, title)
+        self._timeline_figure.draw(points, title, shown, SHOWN_COLOUR)
+        self.timeline.value = self._timeline_figure.png()
 
     def show_graph(self, drawing: GraphDrawing | None) -> None:
+        if drawing is not None and drawing == self.drawing:
+            return                                  # the same statuses, the same edge
         self.drawing = drawing
         self.graph_status.value = self._status_html(drawing)
-        self.graph.value = _png(draw_graph(drawing), GRAPH_DPI) if drawing else b""
+        self.graph.value = self._graph_figure.png(drawing) if drawing else b""
 
     @property
     def statuses(self) -> dict[str, str]:

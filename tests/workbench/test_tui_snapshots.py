@@ -77,3 +77,14 @@ def test_diff_at_the_divergence(snap_compare, tmp_path):
         await press(pilot, "x")
 
     assert snap_compare(app, terminal_size=SIZE, run_before=before)
+
+
+def test_task_picker_with_recent_sessions(snap_compare, tmp_path):
+    from tests.workbench.test_tui_recent import picker_app, sessions_folder
+
+    app = picker_app(sessions_folder(tmp_path))
+
+    async def before(pilot):
+        await press(pilot, "ctrl+r")
+
+    assert snap_compare(app, terminal_size=SIZE, run_before=before)

@@ -36,11 +36,13 @@ class HecgApp(PlainNotify, App):
     def __init__(self, driver: LiveDriver | None = None, replay: ReplayDriver | None = None,
                  start: Callable[[str], LiveDriver] | None = None,
                  screenshot_dir: str | Path = ".", fork_dir: str | Path | None = None,
-                 env: str = "virtualhome", diff: tuple | None = None):
+                 env: str = "virtualhome", diff: tuple | None = None,
+                 sessions: str | Path | None = None):
         super().__init__()
         self.driver, self.replay, self.start = driver, replay, start
         self.diff = diff        # (ReplayDriver a, ReplayDriver b, hecg.diff.diff_sessions)
         self.env_name = env     # whose tasks the picker lists
+        self.sessions_dir = sessions   # whose recent sessions the picker lists beside
         self.screenshot_dir = Path(screenshot_dir)
         self.fork_dir = fork_dir
         self.started_at = time.perf_counter()
@@ -60,17 +62,26 @@ class HecgApp(PlainNotify, App):
         elif self.driver is not None:
             self.push_screen(LiveScreen(self.driver))
         else:
-            self.push_screen(TaskPickerScreen(self.env_name), self._picked)
+            self.push_screen(TaskPickerScreen(self.env_name, self.sessions_dir), self._picked)
         self.call_after_refresh(self._mark_ready)
 
     def _mark_ready(self) -> None:
         self.ready_at = time.perf_counter()
 
-    def _picked(self, task_id: str | None) -> None:
+    def _picked(self, task_id: str | Path | None) -> None:
         from workbench.tui.screens.live import LiveScreen
+        from workbench.tui.screens.replay import ReplayScreen
 
         if task_id is None:
             self.exit()
+            return
+        if isinstance(task_id, Path):      # a recent session: replay it
+            try:
+                self.replay = ReplayDriver(task_id)
+            except HECGError as exc:
+                self.notify(str(exc), severity="error")
+                return
+            self.push_screen(ReplayScreen(self.replay, self.fork_dir))
             return
         try:
             self.driver = self.start(task_id)
@@ -212,7 +223,8 @@ def make_app(argv: list[str]) -> HecgApp:
     if args.task is None:
         config_from_args(args, "27_2", **llm)   # bad options fail now, not after the picker
         return HecgApp(start=start, screenshot_dir=args.screenshots,
-                       env=getattr(args, "env", "virtualhome"))
+                       env=getattr(args, "env", "virtualhome"),
+                       sessions=args.sessions or Path("sessions"))
     return HecgApp(driver=start(args.task), screenshot_dir=args.screenshots)
 
 

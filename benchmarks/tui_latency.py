@@ -14,7 +14,11 @@ process's CPU time per key to repaint is printed beside the wall time, with the 
 because on a shared machine the wall time also holds the wait for a free core.
 Acceptance: a step's repaint under 50 ms median.
 
-Run: ``python benchmarks/tui_latency.py [--episodes 8] [--task 27_2] [--fault-rate 0.3]``.
+The live screen carries every panel, the error timeline included; ``--drawn`` steps with
+the plan graph drawn as a graph (key ``d``) instead of listed.
+
+Run: ``python benchmarks/tui_latency.py [--episodes 8] [--task 27_2] [--fault-rate 0.3]
+[--drawn]``.
 """
 
 from __future__ import annotations
@@ -99,7 +103,7 @@ async def bare_run(steps: int) -> tuple[float, list[float]]:
     return startup, lat
 
 
-async def tui_run(task: str, seed: int, fault_rate: float):
+async def tui_run(task: str, seed: int, fault_rate: float, drawn: bool = False):
     t_setup = time.perf_counter()
     driver = LiveDriver.start(EpisodeConfig(task, seed=seed, fault_rate=fault_rate), record=False)
     setup = time.perf_counter() - t_setup
@@ -112,6 +116,9 @@ async def tui_run(task: str, seed: int, fault_rate: float):
         await _refreshed(app.screen)
         startup = time.perf_counter() - t0
         screen = app.screen
+        if drawn:           # the plan graph drawn as a graph (key d) for every step
+            await pilot.press("d")
+            await _refreshed(screen)
         while not driver.done and driver.state != "AWAITING_HUMAN":
             lat.append(await key_to_repaint(pilot, lambda: screen.painted))
             exec_s.append(driver.ex.events[-1].wall_s)
@@ -128,7 +135,7 @@ async def main(args) -> None:
     load0 = os.getloadavg()[0]
     setups, t_start, t_lat, t_exec, b_start, b_lat = [], [], [], [], [], []
     for i in range(args.episodes):
-        setup, startup, lat, ex = await tui_run(args.task, i + 1, args.fault_rate)
+        setup, startup, lat, ex = await tui_run(args.task, i + 1, args.fault_rate, args.drawn)
         bs, bl = await bare_run(max(1, len(lat)))
         setups.append(setup)
         t_start.append(startup)
@@ -137,7 +144,8 @@ async def main(args) -> None:
         t_exec += ex
         b_lat += bl
     print(f"hecg-tui latency, task {args.task}, fault rate {args.fault_rate}, seeds "
-          f"1-{args.episodes} (an episode each), terminal {SIZE[0]}x{SIZE[1]} (headless)")
+          f"1-{args.episodes} (an episode each), terminal {SIZE[0]}x{SIZE[1]} (headless)"
+          + (", plan graph drawn (d)" if args.drawn else ""))
     print(f"  episode setup (before the app)  {ms(setups)}")
     print(f"  startup   bare Textual app      {ms(b_start)}")
     print(f"  startup   hecg-tui              {ms(t_start)}")
@@ -159,5 +167,7 @@ if __name__ == "__main__":
     p.add_argument("--task", default="27_2")
     p.add_argument("--fault-rate", type=float, default=0.3)
     p.add_argument("--episodes", type=int, default=8, help="episodes (and startups) per app")
+    p.add_argument("--drawn", action="store_true", help="step with the plan graph drawn as a "
+                   "graph (key d) instead of listed")
     args = p.parse_args()
     run(lambda: asyncio.run(main(args)))

@@ -534,7 +534,7 @@ class GraphFigure:
         for t in labels:
             t.set_bbox(None)
         _frame(ax, drawing, STATUSES)
-        canvas.draw()                   # laid out once: the boxes are placed
+        fig.draw_without_rendering()    # laid out once: the boxes are placed
         fig.set_layout_engine("none")
         for t in self._boxes.values():
             t.set_visible(False)

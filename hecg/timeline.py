@@ -228,10 +228,13 @@ class TimelineFigure:
     more step), only the new steps' artists are added and the lines' data extended; else
     (another title, fewer or other points, a new EMC type or a new infinite-error row) the
     axes are drawn again from scratch. :meth:`png` renders it with the Agg canvas.
-    ``fixed``: fixed margins (no layout pass per render) for a figure redrawn every step.
+
+    ``fixed`` (a figure redrawn every step): fixed margins (no layout pass), the step axis
+    drawn to the next multiple of ten steps, and the axes, ticks and legend kept as pixels
+    until one of them changes; a step then only draws the lines, points and labels.
     """
 
-    def __init__(self, figsize: tuple[float, float] = (9.0, 3.6), dpi: int = DPI,
+    def __init__(self, figsize: tuple[float, float] = (10.0, 3.6), dpi: int = DPI,
                  fixed: bool = True):
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
@@ -239,12 +242,15 @@ class TimelineFigure:
         self.fig = Figure(figsize=figsize, dpi=dpi, facecolor="white",
                           layout=None if fixed else "constrained")
         if fixed:
-            self.fig.subplots_adjust(left=0.08, right=0.76, bottom=0.14, top=0.9)
+            self.fig.subplots_adjust(left=0.07, right=0.7, bottom=0.14, top=0.9)
         FigureCanvasAgg(self.fig)
         self.ax = self.fig.add_subplot()
+        self.fixed = fixed
         self.points: list[TimelinePoint] = []
         self._title: str | None = None
         self._shown = None
+        self._dynamic: list[Any] = []
+        self._background = None
 
     def draw(self, points: list[TimelinePoint], title: str = "",
              shown: int | None = None, shown_colour: str = "#3182bd") -> None:
@@ -260,15 +266,33 @@ class TimelineFigure:
             if self._shown is not None:
                 self._shown.set_visible(False)
         elif self._shown is None:
-            self._shown = self.ax.axvline(shown, color=shown_colour, lw=6, alpha=0.15,
-                                          zorder=0, gid="shown")
+            self._shown = self._moving(self.ax.axvline(shown, color=shown_colour, lw=6,
+                                                       alpha=0.15, zorder=0, gid="shown"))
         else:
             self._shown.set_xdata([shown, shown])
             self._shown.set_visible(True)
 
     def png(self) -> bytes:
-        self.fig.canvas.draw()
-        return canvas_png(self.fig.canvas)
+        canvas = self.fig.canvas
+        if not self.fixed:
+            canvas.draw()
+            return canvas_png(canvas)
+        if self._background is None:
+            canvas.draw()               # everything but the moving artists
+            self._background = canvas.copy_from_bbox(self.fig.bbox)
+        else:
+            canvas.restore_region(self._background)
+        for a in sorted(self._dynamic, key=lambda a: a.get_zorder()):
+            if a.get_visible():
+                self.ax.draw_artist(a)
+        return canvas_png(canvas)
+
+    def _moving(self, artist):
+        """``artist``, drawn at every step over the kept pixels (``fixed``)."""
+        if self.fixed:
+            artist.set_animated(True)
+            self._dynamic.append(artist)
+        return artist
 
     def _start(self, title: str, points: list[TimelinePoint]) -> None:
         from matplotlib.ticker import MaxNLocator
@@ -276,15 +300,16 @@ class TimelineFigure:
         ax = self.ax
         ax.clear()
         self._title, self.points, self._shown = title, [], None
+        self._dynamic, self._background = [], None
         self._top = top = inf_row(points)
         self._colours = type_colours(points)
         self._groups: dict[tuple[str, str | None], list[int]] = {}
         self._scatter: dict[tuple[str, str | None], Any] = {}
         self._last_label = -2
-        (self._eps,) = ax.step([], [], where="mid", color=EPS_COLOUR, ls="--", lw=1.2,
-                               gid="eps")
-        (self._eps_max,) = ax.step([], [], where="mid", color=EPS_MAX_COLOUR, ls="--",
-                                   lw=1.2, gid="eps_max")
+        self._eps = self._moving(ax.step([], [], where="mid", color=EPS_COLOUR, ls="--",
+                                         lw=1.2, gid="eps")[0])
+        self._eps_max = self._moving(ax.step([], [], where="mid", color=EPS_MAX_COLOUR,
+                                             ls="--", lw=1.2, gid="eps_max")[0])
         ax.axhline(top, color="#bbbbbb", ls=":", lw=0.8)
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_ylim(-0.04 * top, top * 1.08)
@@ -314,17 +339,19 @@ class TimelineFigure:
                 label = " ".join(x for x in (p.correction, p.handler) if x)
                 lift = 17 if i == self._last_label + 1 else 7   # neighbours' one above another
                 self._last_label = i if lift == 7 else -2
-                ax.annotate(visible(label), (xs[i], vals["e"][i]), xytext=(0, lift),
-                            textcoords="offset points", ha="center", fontsize=8,
-                            annotation_clip=False).set_parse_math(False)
+                self._moving(ax.annotate(visible(label), (xs[i], vals["e"][i]),
+                                         xytext=(0, lift), textcoords="offset points",
+                                         ha="center", fontsize=8, annotation_clip=False)
+                             ).set_parse_math(False)
             elif not p.measured:
-                ax.axvline(xs[i], color="#9467bd" if p.kind == StepKind.REPLAN else "#e377c2",
-                           lw=1.0, alpha=0.6, zorder=1)
+                self._moving(ax.axvline(xs[i], color="#9467bd" if p.kind == StepKind.REPLAN
+                                        else "#e377c2", lw=1.0, alpha=0.6, zorder=1))
                 what = _MARKS.get(p.kind, p.kind)
                 if p.answer:
                     what += f": {p.answer}"
-                ax.text(xs[i], top * 0.97, visible(what), rotation=90, va="top", ha="right",
-                        fontsize=7, color="#555555", parse_math=False)
+                self._moving(ax.text(xs[i], top * 0.97, visible(what), rotation=90, va="top",
+                                     ha="right", fontsize=7, color="#555555",
+                                     parse_math=False))
         new_group = False
         for key in sorted(grown, key=lambda k: (k[0], str(k[1]))):
             pts = [(xs[i], vals["e"][i]) for i in self._groups[key]]
@@ -332,16 +359,21 @@ class TimelineFigure:
                 self._scatter[key].set_offsets(pts)
                 continue
             etype, kind = key
-            self._scatter[key] = ax.scatter(
+            self._scatter[key] = self._moving(ax.scatter(
                 [x for x, _ in pts], [y for _, y in pts], s=46, zorder=3,
                 c=self._colours[etype], marker=EDGE_MARKERS.get(kind, "X"),
-                edgecolors="black", linewidths=0.5, gid=visible(f"e:{etype}:{kind}"))
+                edgecolors="black", linewidths=0.5, gid=visible(f"e:{etype}:{kind}")))
             new_group = True
         self.points = list(points)
-        ax.set_xlim(-0.6, max(len(points) - 0.4, 0.6))
+        n = len(points)
+        right = max((10 * math.ceil(n / 10) if self.fixed else n) - 0.4, 0.6)
+        if ax.get_xlim() != (-0.6, right):
+            ax.set_xlim(-0.6, right)
+            self._background = None
         ax.set_ylim(-0.04 * top, top * 1.08)
         if new_group or not start:
             self._legend()
+            self._background = None
 
     def _legend(self) -> None:
         from matplotlib.lines import Line2D

@@ -4,11 +4,13 @@ For each episode (task 27_2, faults, CCGR retrieval over the example experience,
 ``--seeds``) the same episode is stepped to its end twice, interleaved, ``--repeats`` times:
 with the bare executor (``Executor.step``) and through the widget (``Stepper.step``: the
 step, then the edge table, EMC, goals, world-state change, event log and, when something new
-was retrieved, the networkx picture redrawn), and with *run* (panels drawn after every
-step, the picture once the run stops). Escalations are answered *retry* on every side.
-Printed: the median time per step of each, the ratios to the bare executor (median over
-episodes of the per-episode median ratio), and the median time to draw the retrieval
-picture.
+was retrieved, the networkx picture redrawn, then the research panels: the error timeline and the plan
+graph drawn), and with *run* (panels drawn after every step, the pictures once the run
+stops); each widget side twice, with the research panels and without them
+(``research=False``, the widgets' figure before the panels), interleaved. Escalations are
+answered *retry* on every side. Printed: the median time per step of each, the ratios to
+the bare executor and of the research panels on to off (medians over episodes of the
+per-episode median ratio), and the median time to draw the retrieval picture.
 
 Run: ``python benchmarks/notebook_widgets.py [--seeds 1-5] [--repeats 5]``.
 """
@@ -47,10 +49,11 @@ def bare(seed: int) -> tuple[float, int]:
     return time.perf_counter() - t0, len(ex.events)
 
 
-def widget(seed: int, run: bool = False) -> tuple[float, int, list]:
-    """The episode driven from the Stepper: its step button, or its run (``run=True``)."""
+def widget(seed: int, run: bool = False, research: bool = True) -> tuple[float, int, list]:
+    """The episode driven from the Stepper: its step button, or its run (``run=True``);
+    ``research``: with the research panels."""
     ep = start_episode(config(seed), record=False, auto_human=False)
-    st = Stepper(ep.executor, episode=ep)
+    st = Stepper(ep.executor, episode=ep, research=research)
     t0 = time.perf_counter()
     while not st.executor.done:
         if st.form.is_open:
@@ -69,34 +72,46 @@ def main() -> None:
     ap.add_argument("--seeds", type=seed_list, default=seed_list("1-5"))
     ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args()
-    bare(1), widget(1)                     # scene cache and imports warm
-    per_bare, per_widget, per_run, ratios, run_ratios, pictures = [], [], [], [], [], []
+    bare(1), widget(1), widget(1, research=False)      # scene cache and imports warm
+    sides = {"click": (False, True), "click, no research": (False, False),
+             "run": (True, True), "run, no research": (True, False)}
+    per: dict[str, list[float]] = {"bare": [], **{k: [] for k in sides}}
+    ratios: dict[str, list[float]] = {k: [] for k in sides}
+    on_off: dict[str, list[float]] = {"click": [], "run": []}
+    pictures = []
     for s in args.seeds:
-        b_runs, w_runs, r_runs = [], [], []
+        runs: dict[str, list[float]] = {k: [] for k in per}
         for _ in range(args.repeats):
             tb, nb = bare(s)
-            tw, nw, retrieved = widget(s)
-            tr, nr, _ = widget(s, run=True)
-            assert nb == nw == nr, "the widget took other decisions than the executor"
-            b_runs.append(tb / nb)
-            w_runs.append(tw / nw)
-            r_runs.append(tr / nr)
-        per_bare.append(statistics.median(b_runs))
-        per_widget.append(statistics.median(w_runs))
-        per_run.append(statistics.median(r_runs))
-        ratios.append(statistics.median(w / b for w, b in zip(w_runs, b_runs, strict=True)))
-        run_ratios.append(statistics.median(r / b for r, b in zip(r_runs, b_runs, strict=True)))
+            runs["bare"].append(tb / nb)
+            for name, (is_run, research) in sides.items():
+                t, n, got = widget(s, run=is_run, research=research)
+                assert n == nb, "the widget took other decisions than the executor"
+                runs[name].append(t / n)
+                if name == "click":
+                    retrieved = got
+        for name, xs in runs.items():
+            per[name].append(statistics.median(xs))
+        for name in sides:
+            ratios[name].append(statistics.median(
+                w / b for w, b in zip(runs[name], runs["bare"], strict=True)))
+        for name in on_off:
+            on_off[name].append(statistics.median(
+                a / b for a, b in zip(runs[name], runs[f"{name}, no research"], strict=True)))
         for r in retrieved[:3]:
             t0 = time.perf_counter()
             retrieval_png(r)
             pictures.append(time.perf_counter() - t0)
-    print(f"episodes: {len(ratios)} seeds x {args.repeats} repeats, task 27_2, faults 0.3, "
-          f"hardware 0.05, CCGR retrieval")
-    print(f"bare executor : {1e3 * statistics.median(per_bare):7.2f} ms per step (median)")
-    print(f"Stepper widget: {1e3 * statistics.median(per_widget):7.2f} ms per step (median)")
-    print(f"Stepper run   : {1e3 * statistics.median(per_run):7.2f} ms per step (median)")
-    print(f"ratio step-click / bare: {statistics.median(ratios):.2f}, run / bare: "
-          f"{statistics.median(run_ratios):.2f} (medians over episodes)")
+    print(f"episodes: {len(args.seeds)} seeds x {args.repeats} repeats, task 27_2, "
+          f"faults 0.3, hardware 0.05, CCGR retrieval")
+    print(f"{'bare executor':30s}: {1e3 * statistics.median(per['bare']):7.2f} ms per step "
+          f"(median)")
+    for name in sides:
+        print(f"{'Stepper ' + name:30s}: {1e3 * statistics.median(per[name]):7.2f} ms per step "
+              f"(median), {statistics.median(ratios[name]):6.2f} x bare")
+    for name, xs in on_off.items():
+        print(f"research panels on / off, {name}: {statistics.median(xs):.2f} "
+              f"(median over episodes)")
     if pictures:
         print(f"retrieval picture: {1e3 * statistics.median(pictures):.1f} ms to draw "
               f"(median of {len(pictures)})")

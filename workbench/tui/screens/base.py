@@ -10,6 +10,14 @@ from workbench.tui.text import PlainNotify
 from workbench.tui.widgets.panel import LinePanel
 from workbench.tui.widgets.step_view import StepView
 
+#: the keys that step through a recorded session (forward, back, first, last)
+REPLAY_KEYS = [
+    Binding("right,n", "forward", "next", priority=True),
+    Binding("left,b", "back", "back", priority=True),
+    Binding("home", "go(0)", "first", show=False, priority=True),
+    Binding("end", "go(-1)", "last", show=False, priority=True),
+]
+
 #: the keys every step screen ends its footer with
 APP_KEYS = [
     Binding("d", "toggle_drawing", "draw the graph", show=False),

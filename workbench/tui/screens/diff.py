@@ -18,7 +18,7 @@ from textual.widgets import Footer, Header
 
 from hecg.termtext import text, visible
 from workbench.driver import ReplayDriver
-from workbench.tui.screens.base import APP_KEYS
+from workbench.tui.screens.base import APP_KEYS, REPLAY_KEYS
 from workbench.tui.text import PlainNotify
 from workbench.tui.widgets.edge_table import EdgeTable
 from workbench.tui.widgets.panel import LinePanel
@@ -52,10 +52,7 @@ class DiffScreen(PlainNotify, Screen):
     """Two :class:`~workbench.driver.ReplayDriver` s at the same step."""
 
     BINDINGS = [
-        Binding("right,n", "forward", "next", priority=True),
-        Binding("left,b", "back", "back", priority=True),
-        Binding("home", "go(0)", "first", show=False, priority=True),
-        Binding("end", "go(-1)", "last", show=False, priority=True),
+        *REPLAY_KEYS,
         Binding("x", "divergence", "first divergence"),
         *[k for k in APP_KEYS if k.action != "toggle_drawing"],
     ]

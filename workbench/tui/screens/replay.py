@@ -10,7 +10,7 @@ from hecg.error_types import ErrorType
 from hecg.exceptions import HECGError
 from workbench.driver import ReplayDriver
 from workbench.jumps import JUMP_KINDS, JUMP_LABELS
-from workbench.tui.screens.base import APP_KEYS, StepScreen
+from workbench.tui.screens.base import APP_KEYS, REPLAY_KEYS, StepScreen
 from workbench.tui.screens.choice import ChoiceScreen, PromptScreen
 from workbench.tui.text import text, visible
 from workbench.tui.widgets.panel import LinePanel
@@ -27,10 +27,7 @@ class ReplayScreen(StepScreen):
     """The same panels as live, from the log alone."""
 
     BINDINGS = [
-        Binding("right,n", "forward", "next", priority=True),
-        Binding("left,b", "back", "back", priority=True),
-        Binding("home", "go(0)", "first", show=False, priority=True),
-        Binding("end", "go(-1)", "last", show=False, priority=True),
+        *REPLAY_KEYS,
         Binding("g", "jump", "go to step"),
         Binding("bracketright", "find(1)", "next mark", key_display="]"),
         Binding("bracketleft", "find(-1)", "previous mark", key_display="[", show=False),

@@ -514,8 +514,9 @@ class GraphFigure:
 
     @staticmethod
     def layout_key(drawing: GraphDrawing) -> tuple:
-        """What the kept pixels depend on: everything but the statuses and the edge taken."""
-        return (drawing.title,
+        """What the kept pixels depend on: everything but the statuses, the edge taken and
+        the title's words."""
+        return (bool(drawing.title),
                 tuple((n.id, n.label, n.x, n.y, n.kind, n.origin, n.terminal)
                       for n in drawing.nodes),
                 tuple((e.key, e.source, e.target, e.kind, e.colour, e.style, e.loop)
@@ -524,8 +525,11 @@ class GraphFigure:
     def _draw_layout(self, drawing: GraphDrawing) -> None:
         import numpy as np
 
-        ax = self.ax = _new_figure(drawing, self.dpi)
+        ax = self.ax = _new_figure(drawing, self.dpi, layout=None)
         fig, canvas = ax.figure, ax.figure.canvas
+        w, h = fig.get_size_inches()     # fixed margins: no layout pass over the edges
+        fig.subplots_adjust(left=0.1 / w, right=1 - 1.5 / w, bottom=0.1 / h,
+                            top=1 - (0.4 if drawing.title else 0.1) / h)
         where = {n.id: (n.x, n.y) for n in drawing.nodes}
         for e in _drawn_edges(drawing, self.fallbacks, chosen=False):
             _edge_artist(ax, e, where, False)
@@ -534,13 +538,13 @@ class GraphFigure:
         for t in labels:
             t.set_bbox(None)
         _frame(ax, drawing, STATUSES)
-        fig.draw_without_rendering()    # laid out once: the boxes are placed
-        fig.set_layout_engine("none")
-        for t in self._boxes.values():
+        ax.title.set_animated(True)
+        renderer = canvas.get_renderer()
+        for t in self._boxes.values():  # the boxes placed, then left out of the pixels
+            t.update_bbox_position_size(renderer)
             t.set_visible(False)
         canvas.draw()
         self._background = canvas.copy_from_bbox(fig.bbox)
-        renderer = canvas.get_renderer()
         renderer.clear()
         for t in labels:
             t.set_visible(True)
@@ -575,6 +579,9 @@ class GraphFigure:
             box = self._boxes[n.id].get_bbox_patch()
             box.set_facecolor(n.colour)
             box.draw(renderer)
+        if drawing.title:
+            ax.title.set_text(visible(drawing.title))
+            ax.title.draw(renderer)
         rgb = np.asarray(renderer.buffer_rgba())[..., :3].copy()
         under = rgb[self._mask].astype(np.float32)
         rgb[self._mask] = (under + (self._ink - under) * self._alpha + 0.5).astype(np.uint8)

@@ -454,9 +454,6 @@ def _node_artist(ax, n: DrawnNode, **kw):
 
 def _frame(ax, drawing: GraphDrawing, statuses) -> None:
     """Limits, title and legend (``statuses``: those in the legend)."""
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch
-
     xs = [n.x for n in drawing.nodes] or [0.0]
     ys = [n.y for n in drawing.nodes] or [0.0]
     ax.set_xlim(min(xs) - 0.6, max(xs) + 0.6)
@@ -464,6 +461,14 @@ def _frame(ax, drawing: GraphDrawing, statuses) -> None:
     ax.set_axis_off()
     if drawing.title:
         ax.set_title(visible(drawing.title), parse_math=False, fontsize=10)
+    _legend(ax, drawing, statuses)
+
+
+def _legend(ax, drawing: GraphDrawing, statuses):
+    """The legend: the ``statuses`` and the edge kinds drawn."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
     handles = [Patch(fc=STATUS_COLOUR[s], ec="black", lw=0.6, label=STATUS_LABEL[s])
                for s in STATUSES if s in statuses]
     kinds = [k for k in EDGE_STYLE if any(e.kind == k for e in drawing.edges)]
@@ -473,6 +478,7 @@ def _frame(ax, drawing: GraphDrawing, statuses) -> None:
                        fontsize=7, frameon=False)
     for t in legend.get_texts():
         t.set_parse_math(False)
+    return legend
 
 
 def draw_graph(drawing: GraphDrawing, ax=None, *, fallbacks: str = "plan"):
@@ -498,10 +504,10 @@ def draw_graph(drawing: GraphDrawing, ax=None, *, fallbacks: str = "plan"):
 class GraphFigure:
     """One plan-graph figure kept across the steps of an episode (a widget's picture).
 
-    The layout, the edges, the node labels, the title and the legend (every status) are
-    drawn once per graph and kept as pixels; :meth:`png` of a drawing of the same graph
-    only paints the node boxes in their status colours and the edge just taken over them,
-    the labels laid on top (Agg canvas, no layout pass, no text drawn). A drawing of
+    The layout, the edges and the node labels are drawn once per graph and kept as pixels;
+    :meth:`png` of a drawing of the same graph only paints the node boxes in their status
+    colours, the edge just taken, the title and the legend (of the statuses shown) over
+    them, the labels laid on top (Agg canvas, no layout pass, no text drawn). A drawing of
     another graph (a replan spliced nodes in) is drawn anew.
     """
 
@@ -537,8 +543,10 @@ class GraphFigure:
         labels = [_node_artist(ax, n, visible=False) for n in drawing.nodes]
         for t in labels:
             t.set_bbox(None)
-        _frame(ax, drawing, STATUSES)
+        _frame(ax, drawing, ())
         ax.title.set_animated(True)
+        ax.get_legend().set_animated(True)
+        self._legend_statuses: set[str] | None = None
         renderer = canvas.get_renderer()
         for t in self._boxes.values():  # the boxes placed, then left out of the pixels
             t.update_bbox_position_size(renderer)
@@ -568,7 +576,14 @@ class GraphFigure:
         ax = self.ax
         canvas = ax.figure.canvas
         renderer = canvas.get_renderer()
-        canvas.restore_region(self._background)
+        used = {n.status for n in drawing.nodes}
+        if used != self._legend_statuses:   # kept with the pixels until the statuses change
+            canvas.restore_region(self._background)
+            _legend(ax, drawing, used).set_animated(True)
+            ax.get_legend().draw(renderer)
+            self._legend_statuses = used
+            self._with_legend = canvas.copy_from_bbox(ax.figure.bbox)
+        canvas.restore_region(self._with_legend)
         where = {n.id: (n.x, n.y) for n in drawing.nodes}
         for e in _drawn_edges(drawing, self.fallbacks):
             if e.chosen:

@@ -11,7 +11,8 @@ Three layers, each reusable on its own by the TUI and the notebook:
   :func:`graph_drawing` (nodes with label, status and colour; edges with kind, colour, line
   style and whether it is the edge just taken);
 - :func:`draw_graph`, the matplotlib figure (Agg, no pyplot; no Graphviz), and
-  :func:`write_graph_image` (PNG or SVG through :func:`hecg.safeio.atomic_write`).
+  :func:`write_graph_image` (PNG or SVG through :func:`hecg.safeio.atomic_write`);
+  :class:`hecg.graph_figure.GraphFigure` keeps one figure across a widget's steps.
 
 Node statuses (:data:`STATUS_COLOUR`, :data:`STATUS_LABEL`): ``pending`` not reached, ``ok``
 done at the first try, ``recovered`` done after failing, ``failed`` failed at its last try,
@@ -501,108 +502,6 @@ def draw_graph(drawing: GraphDrawing, ax=None, *, fallbacks: str = "plan"):
     return ax.figure
 
 
-class GraphFigure:
-    """One plan-graph figure kept across the steps of an episode (a widget's picture).
-
-    The layout, the edges and the node labels are drawn once per graph and kept as pixels;
-    :meth:`png` of a drawing of the same graph only paints the node boxes in their status
-    colours, the edge just taken, the title and the legend (of the statuses shown) over
-    them, the labels laid on top (Agg canvas, no layout pass, no text drawn). A drawing of
-    another graph (a replan spliced nodes in) is drawn anew.
-    """
-
-    def __init__(self, dpi: int = DPI, *, fallbacks: str = "plan"):
-        _check_fallbacks(fallbacks)
-        self.dpi, self.fallbacks = dpi, fallbacks
-        self.ax = None
-        self._key: tuple | None = None
-        self._boxes: dict[str, Any] = {}
-
-    @staticmethod
-    def layout_key(drawing: GraphDrawing) -> tuple:
-        """What the kept pixels depend on: everything but the statuses, the edge taken and
-        the title's words."""
-        return (bool(drawing.title),
-                tuple((n.id, n.label, n.x, n.y, n.kind, n.origin, n.terminal)
-                      for n in drawing.nodes),
-                tuple((e.key, e.source, e.target, e.kind, e.colour, e.style, e.loop)
-                      for e in drawing.edges))
-
-    def _draw_layout(self, drawing: GraphDrawing) -> None:
-        import numpy as np
-
-        ax = self.ax = _new_figure(drawing, self.dpi, layout=None)
-        fig, canvas = ax.figure, ax.figure.canvas
-        w, h = fig.get_size_inches()     # fixed margins: no layout pass over the edges
-        fig.subplots_adjust(left=0.1 / w, right=1 - 1.5 / w, bottom=0.1 / h,
-                            top=1 - (0.4 if drawing.title else 0.1) / h)
-        where = {n.id: (n.x, n.y) for n in drawing.nodes}
-        for e in _drawn_edges(drawing, self.fallbacks, chosen=False):
-            _edge_artist(ax, e, where, False)
-        self._boxes = {n.id: _node_artist(ax, n) for n in drawing.nodes}
-        labels = [_node_artist(ax, n, visible=False) for n in drawing.nodes]
-        for t in labels:
-            t.set_bbox(None)
-        _frame(ax, drawing, ())
-        ax.title.set_animated(True)
-        ax.get_legend().set_animated(True)
-        self._legend_statuses: set[str] | None = None
-        renderer = canvas.get_renderer()
-        for t in self._boxes.values():  # the boxes placed, then left out of the pixels
-            t.update_bbox_position_size(renderer)
-            t.set_visible(False)
-        canvas.draw()
-        self._background = canvas.copy_from_bbox(fig.bbox)
-        renderer.clear()
-        for t in labels:
-            t.set_visible(True)
-            t.draw(renderer)
-            t.remove()
-        text = np.asarray(renderer.buffer_rgba())
-        self._mask = np.nonzero(text[..., 3])
-        self._ink = text[self._mask][:, :3].astype(np.float32)
-        self._alpha = text[self._mask][:, 3:].astype(np.float32) / 255.0
-
-    def png(self, drawing: GraphDrawing) -> bytes:
-        """``drawing`` as PNG bytes."""
-        import numpy as np
-
-        from hecg.timeline import array_png
-
-        key = self.layout_key(drawing)
-        if key != self._key:
-            self._draw_layout(drawing)
-            self._key = key
-        ax = self.ax
-        canvas = ax.figure.canvas
-        renderer = canvas.get_renderer()
-        used = {n.status for n in drawing.nodes}
-        if used != self._legend_statuses:   # kept with the pixels until the statuses change
-            canvas.restore_region(self._background)
-            _legend(ax, drawing, used).set_animated(True)
-            ax.get_legend().draw(renderer)
-            self._legend_statuses = used
-            self._with_legend = canvas.copy_from_bbox(ax.figure.bbox)
-        canvas.restore_region(self._with_legend)
-        where = {n.id: (n.x, n.y) for n in drawing.nodes}
-        for e in _drawn_edges(drawing, self.fallbacks):
-            if e.chosen:
-                art = _edge_artist(ax, e, where, True)
-                art.draw(renderer)
-                art.remove()
-        for n in drawing.nodes:
-            box = self._boxes[n.id].get_bbox_patch()
-            box.set_facecolor(n.colour)
-            box.draw(renderer)
-        if drawing.title:
-            ax.title.set_text(visible(drawing.title))
-            ax.title.draw(renderer)
-        rgb = np.asarray(renderer.buffer_rgba())[..., :3].copy()
-        under = rgb[self._mask].astype(np.float32)
-        rgb[self._mask] = (under + (self._ink - under) * self._alpha + 0.5).astype(np.uint8)
-        return array_png(rgb)
-
-
 def write_graph_image(drawing: GraphDrawing, out: str | os.PathLike[str],
                       fmt: str | None = None, *, fallbacks: str = "plan") -> Path:
     """Draw into ``out`` (PNG or SVG, by ``fmt`` or the suffix), atomically."""
@@ -617,4 +516,4 @@ def write_graph_image(drawing: GraphDrawing, out: str | os.PathLike[str],
 __all__ = ["STATUS_COLOUR", "STATUS_LABEL", "STATUSES", "EDGE_STYLE", "statuses_of",
            "node_status", "graph_at", "layered_layout", "DrawnNode",
            "DrawnEdge", "GraphDrawing", "node_label", "graph_drawing", "session_drawing",
-           "draw_graph", "GraphFigure", "write_graph_image", "FORMATS"]
+           "draw_graph", "write_graph_image", "FORMATS"]

@@ -27,10 +27,10 @@ from hecg.graph_draw import (
     STATUS_COLOUR,
     STATUS_LABEL,
     GraphDrawing,
-    GraphFigure,
     graph_drawing,
     statuses_of,
 )
+from hecg.graph_figure import GraphFigure
 from hecg.termtext import visible
 from hecg.timeline import TimelineFigure, TimelinePoint, plotted_values
 from workbench.notebook import views
@@ -48,7 +48,7 @@ class ResearchView:
     """The timeline and plan-graph pictures, as one ``VBox`` (:attr:`widget`).
 
     Each picture is one figure kept from step to step and updated in place
-    (:class:`~hecg.timeline.TimelineFigure`, :class:`~hecg.graph_draw.GraphFigure`: the
+    (:class:`~hecg.timeline.TimelineFigure`, :class:`~hecg.graph_figure.GraphFigure`: the
     graph's layout and edges drawn once per graph, then only the node colours and the edge
     taken), and not drawn again where what it shows did not change. The *draw* checkbox
     (:attr:`draw`) turns them off, and on again with the step shown then. Widgets hand over

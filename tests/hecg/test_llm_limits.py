@@ -21,8 +21,6 @@ from hecg.cli import main
 from hecg.exceptions import LLMError, LLMTimeoutError
 from hecg.llm import embedded
 from hecg.llm.ollama_backend import MAX_RESPONSE_BYTES, OllamaBackend, probe
-from hecg.llm.select import clear_cache
-from tests.hecg.llm_answers import Recorded
 from tests.hecg.ollama_server import OllamaTestServer
 
 MSG = [{"role": "user", "content": "plan the task please"}]
@@ -30,17 +28,7 @@ TIMEOUT = 1.0
 SLACK = 0.75        # thread start, the last read returning, a loaded machine
 
 
-@pytest.fixture
-def server():
-    with OllamaTestServer(models=["m:latest"], answer=Recorded()) as srv:
-        yield srv
-
-
-@pytest.fixture(autouse=True)
-def _fresh_backends():
-    clear_cache()
-    yield
-    clear_cache()
+pytestmark = pytest.mark.usefixtures("fresh_backends")
 
 
 def backend(srv, **kw) -> OllamaBackend:

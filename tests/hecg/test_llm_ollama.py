@@ -9,27 +9,15 @@ import pytest
 from hecg.exceptions import LLMError, LLMModelMissingError, LLMTimeoutError, LLMUnavailableError
 from hecg.llm import embedded
 from hecg.llm.ollama_backend import OllamaBackend, probe, resolve_host
-from hecg.llm.select import clear_cache, parse_spec, select_backend
+from hecg.llm.select import parse_spec, select_backend
 from hecg.session import read_session
 from tests.hecg.cli_helpers import hecg, one_error_line
-from tests.hecg.llm_answers import Recorded
-from tests.hecg.ollama_server import OllamaTestServer
 
 DEAD = "127.0.0.1:9"
 MSG = [{"role": "user", "content": "plan the task please"}]
 
 
-@pytest.fixture
-def server():
-    with OllamaTestServer(models=["m:latest"], answer=Recorded()) as srv:
-        yield srv
-
-
-@pytest.fixture(autouse=True)
-def _fresh_backends():
-    clear_cache()
-    yield
-    clear_cache()
+pytestmark = pytest.mark.usefixtures("fresh_backends")
 
 
 def backend(srv, **kw) -> OllamaBackend:

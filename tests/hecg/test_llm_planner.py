@@ -13,7 +13,6 @@ from hecg.executor import Executor, ReplanRequest
 from hecg.graph import OPT
 from hecg.llm.ollama_backend import OllamaBackend
 from hecg.llm.phi import LLMPhi, RecordedPhi
-from hecg.llm.select import clear_cache
 from hecg.planners.llm import LLMPlanner, plan_schema, repeats, task_prompt
 from hecg.policy import TransitionPolicy
 from hecg.replay import check_session
@@ -21,12 +20,7 @@ from hecg.session import read_session
 from tests.hecg.llm_answers import Recorded, plan_json
 from tests.hecg.ollama_server import OllamaTestServer
 
-
-@pytest.fixture(autouse=True)
-def _fresh_backends():
-    clear_cache()
-    yield
-    clear_cache()
+pytestmark = pytest.mark.usefixtures("fresh_backends")
 
 
 def _planner(srv, task="27_2", **kw):

@@ -48,5 +48,9 @@ class StepScreen(PlainNotify, Screen):
         self.repaint()
 
     def repaint(self) -> None:
-        """Paint the shown step again (after a change of view)."""
-        raise NotImplementedError
+        """Paint the shown step again (after a change of view).
+
+        Each screen paints its own way (the live screen from the driver's last frame, the
+        replay screen from the frame under the cursor), so each one defines this.
+        """
+        raise NotImplementedError(f"{type(self).__name__} does not define repaint()")

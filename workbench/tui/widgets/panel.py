@@ -122,7 +122,8 @@ class WindowPanel(LinePanel):
         self.changed()
 
     def lines(self, items: list, height: int) -> list[Text]:
-        raise NotImplementedError
+        """The lines that show ``items`` in ``height`` rows; each panel defines its own."""
+        raise NotImplementedError(f"{type(self).__name__} does not define lines()")
 
     def window(self, height: int) -> list[Text]:
         return self.lines(self.items, height)

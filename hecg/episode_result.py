@@ -49,6 +49,14 @@ class EpisodeResult:
     session : path of the episode's session file, if one was written.
     transitions : chosen edge kinds (``main, opt, corr, fb``) over the episode's decisions.
     plan_source : ``gold`` or the recorded plans' model name.
+    end_reason : why it ended: ``goals_met``, ``plan_done`` (the plan ran out, goals not
+        met), ``budget`` (robot time spent), ``irreversible`` (a consequence that cannot be
+        undone), ``unrecoverable`` (no admissible edge left), ``aborted`` (by a human),
+        ``max_steps`` (the decision budget), ``awaiting_human`` (stopped at an escalation).
+    emc_confidence : the EMC's probability of its predicted type, one per ``emc_pairs``
+        entry (1.0 where it gives no belief).
+    world : the world profile's name (``ideal`` unless ``--world`` said otherwise).
+    robot_time : robot seconds the episode took (0 in a world without durations).
     """
 
     task_id: str
@@ -78,6 +86,10 @@ class EpisodeResult:
     session: str | None = None
     transitions: dict[str, int] = field(default_factory=dict)
     plan_source: str = "gold"
+    end_reason: str = ""
+    emc_confidence: list[float] = field(default_factory=list)
+    world: str = "ideal"
+    robot_time: float = 0.0
 
     # -- derived ------------------------------------------------------------------------------
     @property

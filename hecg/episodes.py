@@ -38,7 +38,8 @@ from hecg.params import PolicyParams, resolve
 from hecg.policy import VARIANTS, TransitionPolicy
 from hecg.retrieval import RETRIEVALS, experience_models, make_retriever
 from hecg.session import SessionWriter, new_session_path
-from hecg.vocab import LEVELS, Status, StepKind
+from hecg.vocab import LEVELS, EndReason, Status, StepKind
+from hecg.world import IDEAL, WorldProfile, resolve_world
 
 
 @dataclass
@@ -68,8 +69,12 @@ class EpisodeConfig:
     # the defaults with ``temperature``); a PolicyParams once constructed, and
     # ``temperature`` is its temperature
     policy: PolicyParams | str | dict | None = None
+    # the world profile: ``ideal`` (default), a packaged name, a TOML file or a profile's
+    # JSON; a WorldProfile once constructed
+    world: WorldProfile | str | dict | None = None
 
     def __post_init__(self):
+        self.world = resolve_world(self.world)
         if self.policy is None:
             self.policy = PolicyParams(temperature=self.temperature)
         else:
@@ -107,9 +112,11 @@ class EpisodeConfig:
         """The configuration as JSON; ``policy`` only when it holds more than the defaults
         with this temperature (so the keys of earlier episodes stay as they were)."""
         d = asdict(self)
-        del d["policy"]
+        del d["policy"], d["world"]
         if self.policy != PolicyParams(temperature=self.temperature):
             d["policy"] = self.policy.to_json()
+        if not self.world.ideal:
+            d["world"] = self.world.to_json()
         return d
 
     @classmethod
@@ -158,8 +165,10 @@ def session_header(cfg: EpisodeConfig, graph: PlanGraph, env, **extra) -> dict[s
     (``policy``, what replay uses), the plan graph and the initial state's hash."""
     config = cfg.to_json()
     config.pop("policy", None)
+    config.pop("world", None)
+    world = {} if cfg.world.ideal else {"world": cfg.world.to_json()}
     return {"config": config, "task_id": cfg.task_id, "task_name": env.task_name,
-            "seed": cfg.seed, "variant": cfg.variant, "policy": cfg.policy.to_json(),
+            "seed": cfg.seed, "variant": cfg.variant, "policy": cfg.policy.to_json(), **world,
             "plan_graph": graph.to_json(), "initial_state_hash": env.state_hash(), **extra}
 
 
@@ -243,6 +252,7 @@ def episode_result(cfg: EpisodeConfig, ex: Executor, gold: list[Action], wall_s:
     errors_by_cat: dict[str, int] = {}
     corrections = {lvl: 0 for lvl in LEVELS}
     emc_pairs = []
+    confidence: list[float] = []
     failures = recovery = 0
     in_recovery = False
     transitions: dict[str, int] = {}
@@ -252,6 +262,8 @@ def episode_result(cfg: EpisodeConfig, ex: Executor, gold: list[Action], wall_s:
             transitions[kind] = transitions.get(kind, 0) + 1
         if ev.kind == StepKind.ACTION and ev.injected:
             emc_pairs.append((FAULT_TO_ERROR_TYPE[ev.injected].value, ev.report.type))
+            belief = getattr(ev.report, "belief", None) or {}
+            confidence.append(float(belief.get(ev.report.type, 1.0 if not belief else 0.0)))
         if ev.kind == StepKind.ACTION and ev.failed:
             failures += 1
             errors_by_type[ev.report.type] = errors_by_type.get(ev.report.type, 0) + 1
@@ -266,6 +278,8 @@ def episode_result(cfg: EpisodeConfig, ex: Executor, gold: list[Action], wall_s:
         if in_recovery and ev.kind != StepKind.HUMAN:    # a human's answer is not a step
             recovery += 1
     exec_success = ex.state == Status.DONE and ex.reached_terminal
+    end = end_reason(ex, goal.success)
+    clock = ex.clock
     calls = initial_calls(ex.planner) + [c for ev in ex.events for c in ev.llm_calls]
     return EpisodeResult(
         task_id=cfg.task_id, variant=cfg.variant, seed=cfg.seed, fault_rate=cfg.fault_rate,
@@ -279,9 +293,26 @@ def episode_result(cfg: EpisodeConfig, ex: Executor, gold: list[Action], wall_s:
         llm_s=sum(c.latency_s for c in calls), emc_pairs=emc_pairs,
         wall_s=wall_s, unrecoverable=not goal.success and ex.state == Status.FAILED,
         exec_success=exec_success, session=session, transitions=transitions,
-        plan_source=cfg.plan_source)
+        plan_source=cfg.plan_source, end_reason=end, emc_confidence=confidence,
+        world=cfg.world.name, robot_time=round(clock.clock_s(), 3) if clock else 0.0)
+
+
+def end_reason(ex: Executor, goals_met: bool) -> str:
+    """Why an episode ended (an :class:`~hecg.vocab.EndReason`).
+
+    Goals that hold at the end are ``goals_met`` however the episode got there, unless the
+    world ended it first (``budget``, ``irreversible``).
+    """
+    if ex.state == Status.AWAITING_HUMAN:
+        return EndReason.AWAITING_HUMAN
+    why = ex.memory.end_reason
+    if why in (EndReason.BUDGET, EndReason.IRREVERSIBLE):
+        return why
+    if goals_met and ex.state == Status.DONE:
+        return EndReason.GOALS_MET
+    return why or (EndReason.PLAN_DONE if ex.state == Status.DONE else EndReason.UNRECOVERABLE)
 
 
 __all__ = ["EpisodeConfig", "Episode", "start_episode", "run_episode", "make_env",
            "build_plan", "make_policy", "make_retriever", "session_header", "SessionRecorder",
-           "episode_result", "RETRIEVALS"]
+           "episode_result", "end_reason", "RETRIEVALS", "IDEAL"]

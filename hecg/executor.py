@@ -52,6 +52,7 @@ from hecg.emc import ErrorMatrix, ErrorReport
 from hecg.envs.base import (
     OK,
     Action,
+    Clocked,
     Environment,
     Observation,
 )
@@ -73,7 +74,7 @@ from hecg.grounding import repair_action
 from hecg.measure import PARSE_ERROR_STATUS, measure
 from hecg.policy import Context, TransitionPolicy
 from hecg.repair import repair_actions
-from hecg.vocab import AnswerKind, Handler, Level, StepKind
+from hecg.vocab import AnswerKind, EndReason, Handler, Level, StepKind
 
 LEVEL_OF_KIND = {CORR: Level.L1, OPT: Level.L2}
 LOCAL_RULE_ACTIONS = {Handler.REINIT_SENSORS, Handler.RECALIBRATE}
@@ -196,6 +197,8 @@ class Executor:
                                               for o in self.observers)
         self.track_goals = track_goals
         self.retrieve_k = retrieve_k or p.retrieve_k
+        # a world with a robot-time budget and irreversible consequences (a world profile)
+        self.clock: Clocked | None = env if isinstance(env, Clocked) else None
         self.memory = ExecutorState(graph, current=graph.root,
                                     status=RUNNING if graph.root else DONE)
 
@@ -215,6 +218,7 @@ class Executor:
         if self.memory.decisions >= self.max_steps:
             ev = StepEvent(len(self.events), "budget", node.id, note="step budget spent")
             self.state = FAILED
+            self.memory.end_reason = EndReason.MAX_STEPS
         elif node.kind == REPLAN:
             ev = self._replan_step()
         elif node.kind == HUMAN:
@@ -372,6 +376,7 @@ class Executor:
         if node.terminal and not failed:
             self.reached_terminal = True
             self.state = DONE
+            self.memory.end_reason = EndReason.PLAN_DONE
             ev.note = "terminal node reached"
             self.last_decided = node.id
             return ev
@@ -388,6 +393,7 @@ class Executor:
         self.last_decided = node.id
         if decision.chosen is None:
             self.state = FAILED
+            self.memory.end_reason = EndReason.UNRECOVERABLE
             ev.note = "no admissible edge: " + ("stopped at the first failure"
                                                 if self.policy.variant == "flat" else
                                                 "nothing left to try")
@@ -412,6 +418,8 @@ class Executor:
             return ev
         request = ReplanRequest(self, failed, m.hint)
         actions, calls = self.planner.replan(request)
+        if self.clock is not None:
+            self.clock.charge("replan")
         ev.llm_calls = list(calls)
         repeated = [a.script() for a in actions if a.script() in self.rejected]
         if not actions or repeated:
@@ -455,8 +463,11 @@ class Executor:
                        chosen_by=answer.by, correction=Level.L4, handler=answer.kind)
         m.escalation = None
         self.state = RUNNING
+        if self.clock is not None:
+            self.clock.charge("human")
         if answer.kind == AnswerKind.ABORT or not failed:
             self.state = FAILED
+            m.end_reason = EndReason.ABORTED
             ev.note = "aborted by the human" if answer.kind == AnswerKind.ABORT else "nothing to resume"
         elif answer.kind == AnswerKind.RETRY:
             self.env.human_reset()
@@ -471,6 +482,7 @@ class Executor:
                 nxt = self.graph.main_successor(node.corrects)
             if nxt is None:
                 self.state = DONE
+                m.end_reason = EndReason.PLAN_DONE
                 ev.note = "skipped the last node"
             else:
                 self.current = nxt
@@ -571,7 +583,28 @@ class Executor:
             opts.insert(2, AnswerKind.ALTERNATIVE)
         return opts
 
+    def _world_ends(self, ev: StepEvent) -> None:
+        """End the episode when the world says so: an irreversible consequence, or the
+        robot-time budget spent (checked after every step)."""
+        clock = self.clock
+        why = clock.irreversible
+        if why:
+            reason, note = EndReason.IRREVERSIBLE, f"irreversible: {why}"
+        else:
+            left = clock.time_left()
+            if left is None or left > 0:
+                return
+            reason = EndReason.BUDGET
+            note = f"time budget spent ({clock.clock_s():.0f} robot s)"
+        self.state = FAILED
+        self.memory.end_reason = reason
+        self.memory.escalation = None
+        ev.note = f"{ev.note}; {note}" if ev.note else note
+        ev.next_node = None
+
     def _emit(self, ev: StepEvent, t0: float) -> StepEvent:
+        if self.clock is not None and self.state in (RUNNING, AWAITING_HUMAN):
+            self._world_ends(ev)
         if ev.next_node is None and self.state == RUNNING:
             ev.next_node = self.current
         ev.state = self.state

@@ -106,6 +106,8 @@ class ExecutorState:
         Whether the episode ended by executing its terminal node.
     stop_reason : str
         Why the last :meth:`~hecg.executor.Executor.run` returned (``""`` before any).
+    end_reason : str
+        Why the episode ended (a :class:`~hecg.vocab.EndReason`; ``""`` while it runs).
     """
 
     graph: PlanGraph
@@ -135,6 +137,7 @@ class ExecutorState:
     decisions: int = 0
     reached_terminal: bool = False
     stop_reason: str = ""
+    end_reason: str = ""
 
 
 class Snapshot(NamedTuple):

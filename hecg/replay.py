@@ -255,6 +255,14 @@ def session_config(s: Session) -> EpisodeConfig:
 
         d["policy"] = PolicyParams.from_json(s.header["policy"], where=f"{where}: policy",
                                              error=SessionCorruptError)
+    if s.header.get("world") is not None:     # the profile as it was, not as a file is now
+        from hecg.exceptions import ConfigError
+        from hecg.world import WorldProfile
+
+        try:
+            d["world"] = WorldProfile.from_json(s.header["world"], where=f"{where}: world")
+        except ConfigError as exc:
+            raise SessionCorruptError(str(exc).removeprefix("world profile ")) from None
     return EpisodeConfig.from_json(d)
 
 

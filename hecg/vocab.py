@@ -115,4 +115,18 @@ class AnswerKind(Term):
     ABORT = "abort"              # stop the episode
 
 
-__all__ = ["Term", "EdgeKind", "Level", "LEVELS", "Handler", "StepKind", "Status", "AnswerKind"]
+class EndReason(Term):
+    """Why an episode ended (``EpisodeResult.end_reason``)."""
+
+    GOALS_MET = "goals_met"          # the goals hold at the end
+    PLAN_DONE = "plan_done"          # the plan ran to its end (or was skipped to it), goals unmet
+    BUDGET = "budget"                # the robot-time budget is spent
+    IRREVERSIBLE = "irreversible"    # a consequence that cannot be undone (a broken object)
+    UNRECOVERABLE = "unrecoverable"  # no admissible edge left
+    ABORTED = "aborted"              # a human aborted it
+    MAX_STEPS = "max_steps"          # the decision budget is spent
+    AWAITING_HUMAN = "awaiting_human"  # stopped at an escalation nobody answered
+
+
+__all__ = ["Term", "EdgeKind", "Level", "LEVELS", "Handler", "StepKind", "Status", "AnswerKind",
+           "EndReason"]

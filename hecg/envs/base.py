@@ -19,7 +19,10 @@ asks ``isinstance(env, Hook)`` (never ``getattr`` for a name):
 * :class:`Perturbable`: faults may edit its world after an action (``perturb``), about the
   acting character ``character_id``;
 * :class:`OffersWorkbenchActions`: keys the workbench binds on its live screen (a 3D view);
-* :class:`DescribesTask`: the task comes with a description in words (for a prompt).
+* :class:`DescribesTask`: the task comes with a description in words (for a prompt);
+* :class:`Clocked`: the world keeps robot time against a budget and may suffer
+  irreversible consequences (a world profile's ``[budget]`` and ``[consequences]``,
+  :class:`hecg.envs.world_env.WorldEnv`).
 
 A wrapper such as :class:`hecg.envs.faults.FaultInjector` offers a hook when the environment
 it wraps does.
@@ -122,6 +125,7 @@ TIMEOUT = "timeout"        # no completion within the deadline; nothing changed
 BLOCKED = "blocked"        # motion stopped by a collision / blocked path; nothing changed
 FAULT = "fault"            # hardware fault; the robot stopped (needs a human)
 UNKNOWN_ACTION = "unknown_action"  # the action name is not in the vocabulary
+BROKEN = "broken"          # the action broke its object (an irreversible consequence)
 
 
 @dataclass
@@ -315,6 +319,27 @@ class DescribesTask(Protocol):
     """An environment whose task comes with a description in words (a prompt shows it)."""
 
     task_description: str
+
+
+@runtime_checkable
+class Clocked(Protocol):
+    """A world that keeps robot time against the episode's budget and may end it.
+
+    Every action costs its duration as it executes; the executor charges what happens off
+    the world (``charge("replan")``, ``charge("human")``). ``time_left()`` is ``None``
+    without a budget; ``irreversible`` says what can no longer be undone (``None``: nothing).
+    """
+
+    irreversible: str | None
+
+    def charge(self, what: str) -> None:
+        """Add the robot time of ``what`` (``"replan"``, ``"human"``) to the clock."""
+
+    def time_left(self) -> float | None:
+        """Robot seconds left of the budget (``None``: no budget)."""
+
+    def clock_s(self) -> float:
+        """Robot seconds spent so far."""
 
 
 def is_room(env: Environment | None, object_id: int) -> bool:

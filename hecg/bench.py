@@ -55,14 +55,19 @@ def episode_configs(tasks, variants, seeds, fault_rates, threshold_scales=(1.0,)
                     hardware_rate=0.0, plans="gold", prompts=None, retrieval="none",
                     experience=None, llm: dict | None = None,
                     env: str = "virtualhome",
-                    policy: PolicyParams | str | None = None) -> list[EpisodeConfig]:
+                    policy: PolicyParams | str | None = None,
+                    world=None) -> list[EpisodeConfig]:
     """The sweep's episodes; ``policy`` (parameters or a policy file, read once) is each
-    episode's base parameters, which every variant derives its own from."""
+    episode's base parameters, which every variant derives its own from; ``world`` the
+    world profile of every episode (read once)."""
+    from hecg.world import resolve_world
+
     policy = resolve(policy) if policy is not None else None
+    world = resolve_world(world)
     # a task's episodes stay together: its scene is loaded once per worker
     return [EpisodeConfig(t, v, s, fr, dict(faults or {}), hardware_rate, plans, ts,
                           prompts=prompts, retrieval=retrieval, experience=experience,
-                          **(llm or {}), env=env, policy=policy)
+                          **(llm or {}), env=env, policy=policy, world=world)
             for t in tasks for fr in fault_rates for ts in threshold_scales for v in variants
             for s in seeds]
 
@@ -126,7 +131,8 @@ def bench(tasks: list[str], variants: list[str], seeds: list[int], fault_rates: 
           experience: str | None = None, runner=None, results: Path | None = None,
           resume: bool = False, learn: bool = False,
           notes: list[str] | None = None, llm: dict | None = None,
-          env: str = "virtualhome", policy: PolicyParams | str | None = None) -> dict[str, Any]:
+          env: str = "virtualhome", policy: PolicyParams | str | None = None,
+          world=None) -> dict[str, Any]:
     """Run the sweep and summarise it.
 
     ``runner`` (:mod:`hecg.pool`; default a local pool of ``workers``), ``results``,
@@ -135,11 +141,13 @@ def bench(tasks: list[str], variants: list[str], seeds: list[int], fault_rates: 
     """
     from hecg.pool import LocalPool, describe
     from hecg.sweep import run_sweep
+    from hecg.world import resolve_world
 
     policy = resolve(policy)
+    world = resolve_world(world)
     configs = episode_configs(tasks, variants, seeds, fault_rates, threshold_scales, faults,
                               hardware_rate, plans, prompts, retrieval, experience, llm=llm,
-                              env=env, policy=None if policy.default else policy)
+                              env=env, policy=None if policy.default else policy, world=world)
     runner = runner or LocalPool(workers)
     rows = run_sweep(configs, runner, results=results, resume=resume, session_dir=session_dir,
                      learn=learn, on_result=on_result, notes=notes)
@@ -148,7 +156,7 @@ def bench(tasks: list[str], variants: list[str], seeds: list[int], fault_rates: 
                      "fault_rates": fault_rates, "threshold_scales": list(threshold_scales),
                      "faults": faults or {}, "hardware_rate": hardware_rate,
                      "plans": plans, "prompts": prompts, "retrieval": retrieval,
-                     "policy": policy.to_json(),
+                     "policy": policy.to_json(), "world": world.name,
                      "episodes": len(rows), "sessions": str(session_dir) if session_dir else None,
                      "runner": describe(runner),
                      "results": str(results) if results else None}

@@ -112,6 +112,10 @@ def episode_options(p: argparse.ArgumentParser) -> None:
                    help="policy parameters (weights, temperature, handler costs, value and risk "
                         "constants, budgets, retrieval weights, EMC tables) from this file; "
                         "keys left out keep their defaults (see the README)")
+    p.add_argument("--world", default="ideal", metavar="ideal|realistic|PATH.toml",
+                   help="world profile: ideal (default: transient faults, seen where they "
+                        "happen), realistic (partial observability, lasting faults, "
+                        "consequences, a robot-time budget) or a profile file of one's own")
 
 
 def build_parser() -> argparse.ArgumentParser:

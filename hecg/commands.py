@@ -96,7 +96,7 @@ def cmd_run(args) -> int:
                         args.hardware_rate, args.plans, args.threshold_scale,
                         prompts=args.prompts, retrieval=args.retrieval,
                         experience=args.experience, **llm_options(args), env=args.env,
-                        policy=args.policy)
+                        policy=args.policy, world=args.world)
     if args.learn and not args.experience:
         raise ConfigError("--learn needs --experience PATH (the file to add the episode to)")
     check_task(args.env, args.task)
@@ -178,6 +178,9 @@ def cmd_bench(args) -> int:
     variants = parse_variants(args.variants)
     rates = args.fault_rates or [args.fault_rate if args.fault_rate is not None else 0.0]
     policy = PolicyParams.load(args.policy) if args.policy else None   # read once
+    from hecg.world import resolve_world
+
+    world = resolve_world(args.world)                                     # read once
 
     check_options(args.results, args.resume, args.learn, args.experience, not args.no_sessions)
     session_dir = sweep_session_dir(args.sessions, args.no_sessions, args.results, args.resume)
@@ -214,7 +217,8 @@ def cmd_bench(args) -> int:
                            prompts=args.prompts, retrieval=args.retrieval,
                            experience=args.experience, runner=runner, results=args.results,
                            resume=args.resume, learn=args.learn, notes=notes,
-                           llm=llm_options(args, resolve=True), env=args.env, policy=policy)
+                           llm=llm_options(args, resolve=True), env=args.env, policy=policy,
+                           world=world)
     finally:
         runner.close()
     for note in notes:

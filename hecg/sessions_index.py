@@ -133,6 +133,10 @@ def session_meta(header: dict[str, Any], path: str | os.PathLike[str] = "",
                        task_id=pick("task_id", ""), task_name=pick("task_name", ""), env=env,
                        world=pick("world", env), variant=pick("variant", ""),
                        seed=pick("seed"), created=pick("created", ""), torn=torn)
+    profile = header.get("world")       # a world profile's JSON (hecg.world)
+    if isinstance(profile, dict) and isinstance(profile.get("world"), dict) and \
+            is_kind(profile["world"].get("name"), "str"):
+        info.world = profile["world"]["name"]
     fr = pick("fault_rate")
     info.fault_rate = float(fr) if fr is not None else None
     parent = header.get("parent")

@@ -11,10 +11,21 @@ Examples
 >>> FAMILY.reference(cfg, planner) == planner.program
 True
 >>> env.close()
+
+Under a world profile that is not ideal the TabletopEnv is wrapped in a
+:class:`hecg.envs.world_env.WorldEnv`: the profile's budget (over the task's nominal program),
+durations and consequences (the mug is fragile in ``realistic``); the tabletop keeps its own
+disturbances (``--fault-rate`` / ``--faults``), not the profile's fault rates.
+
+>>> env = FAMILY.make(EpisodeConfig("occluded_mug", seed=2, env="tabletop", world="realistic"))
+>>> type(env).__name__, env.time_left(), env.task_name
+('WorldEnv', 78.0, 'pick up the occluded mug')
+>>> env.close()
 """
 
 from __future__ import annotations
 
+from hecg.envs.world_env import WorldEnv
 from hecg.exceptions import ConfigError
 from robots.env import DISTURBANCES, TabletopEnv
 from robots.plan import TabletopPlanner, tabletop_plan
@@ -32,15 +43,23 @@ class TabletopFamily:
     def task_name(self, task_id: str) -> str:
         return get_task(task_id).name
 
-    def make(self, cfg) -> TabletopEnv:
-        """The environment of an episode; ``fault_rate`` is spread over the disturbances."""
+    def make(self, cfg) -> TabletopEnv | WorldEnv:
+        """The environment of an episode; ``fault_rate`` is spread over the disturbances.
+
+        Under a world profile that is not ideal, the TabletopEnv in a :class:`WorldEnv`
+        (its budget from the task's nominal program); ``close()``, ``plan_actions()`` and
+        the workbench's keys pass through to the TabletopEnv.
+        """
         if cfg.plans != "gold":
             raise ConfigError("the tabletop tasks bring their own plan graphs: drop --plans")
         if cfg.hardware_rate:
             raise ConfigError("the tabletop has no hardware faults: drop --hardware-rate")
         faults = dict(cfg.faults) or ({k: cfg.fault_rate / len(DISTURBANCES)
                                        for k in DISTURBANCES} if cfg.fault_rate else {})
-        return TabletopEnv(cfg.task_id, seed=cfg.seed, faults=faults)
+        env = TabletopEnv(cfg.task_id, seed=cfg.seed, faults=faults)
+        if cfg.world.ideal:
+            return env
+        return WorldEnv(env, cfg.world, cfg.world.budget_s(env.plan_actions()), cfg.seed)
 
     def build_plan(self, cfg, env):
         graph = tabletop_plan(env)

@@ -90,8 +90,15 @@ FAULT_TO_ERROR_TYPE: dict[str, ErrorType] = {
     COLLISION: ErrorType.COLLISION,
     STATE_REVERTED: ErrorType.EXECUTION_RECOVERABLE,
     HARDWARE_FAULT: ErrorType.HARDWARE_FAULT,
+    # the realistic world's (hecg.envs.realistic): lasting causes, and a misread check
+    "stuck": ErrorType.EXECUTION_RECOVERABLE,
+    "misplaced": ErrorType.EXECUTION_UNRECOVERABLE,
+    "blocked_path": ErrorType.COLLISION,
+    "broken_appliance": ErrorType.EXECUTION_UNRECOVERABLE,
+    "false_alarm": ErrorType.NONE,
 }
-"""The ground-truth error type of each fault kind."""
+"""The ground-truth error type of each fault kind (and of each label of the realistic
+world, :mod:`hecg.envs.realistic`)."""
 
 TIMEOUT_S = 5.0
 """The deadline a ``timeout`` fault reports."""

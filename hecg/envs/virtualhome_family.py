@@ -54,11 +54,32 @@ class VirtualHomeFamily:
         from hecg.envs.virtualhome import VirtualHomeEnv
 
         base = VirtualHomeEnv(cfg.task_id)
-        return FaultInjector(base, rates=dict(cfg.faults) or None, fault_rate=cfg.fault_rate,
-                             hardware_rate=cfg.hardware_rate, seed=cfg.seed)
+        world = cfg.world
+        if world.ideal:
+            return FaultInjector(base, rates=dict(cfg.faults) or None,
+                                 fault_rate=cfg.fault_rate, hardware_rate=cfg.hardware_rate,
+                                 seed=cfg.seed)
+        from hecg.envs.realistic import RealisticInjector
+        from hecg.envs.world_env import WorldEnv
+
+        faults = RealisticInjector(base, world, rates=dict(cfg.faults) or None,
+                                   fault_rate=cfg.fault_rate, hardware_rate=cfg.hardware_rate,
+                                   seed=cfg.seed)
+        return WorldEnv(faults, world, world.budget_s(self.reference(cfg)), cfg.seed)
 
     def build_plan(self, cfg, env) -> tuple[PlanGraph, Any]:
-        """``(plan graph, planner)`` of the episode's plan source (see the module notes)."""
+        """``(plan graph, planner)`` of the episode's plan source (see the module notes);
+        in a world whose replans may undo what was done, the planner is wrapped in
+        :class:`~hecg.envs.realistic.UndoingReplanner`."""
+        graph, planner = self._build_plan(cfg, env)
+        rate = cfg.world.consequences.replan_undo
+        if rate > 0:
+            from hecg.envs.realistic import UndoingReplanner
+
+            planner = UndoingReplanner(planner, rate, cfg.seed, cfg.task_id)
+        return graph, planner
+
+    def _build_plan(self, cfg, env) -> tuple[PlanGraph, Any]:
         task = f"{cfg.task_id} {env.task_name}"
         if cfg.planner == "llm":
             from hecg.llm.episode import llm_plan

@@ -57,6 +57,8 @@ class EpisodeResult:
         entry (1.0 where it gives no belief).
     world : the world profile's name (``ideal`` unless ``--world`` said otherwise).
     robot_time : robot seconds the episode took (0 in a world without durations).
+    retries : retries of a node that failed under a fault, along its own retry edge:
+        ``{"lasting": [tries, successes], "transient": [tries, successes]}``.
     """
 
     task_id: str
@@ -90,6 +92,7 @@ class EpisodeResult:
     emc_confidence: list[float] = field(default_factory=list)
     world: str = "ideal"
     robot_time: float = 0.0
+    retries: dict[str, list[int]] = field(default_factory=dict)
 
     # -- derived ------------------------------------------------------------------------------
     @property

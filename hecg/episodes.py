@@ -294,7 +294,30 @@ def episode_result(cfg: EpisodeConfig, ex: Executor, gold: list[Action], wall_s:
         wall_s=wall_s, unrecoverable=not goal.success and ex.state == Status.FAILED,
         exec_success=exec_success, session=session, transitions=transitions,
         plan_source=cfg.plan_source, end_reason=end, emc_confidence=confidence,
-        world=cfg.world.name, robot_time=round(clock.clock_s(), 3) if clock else 0.0)
+        world=cfg.world.name, robot_time=round(clock.clock_s(), 3) if clock else 0.0,
+        retries=retry_outcomes(ex.events))
+
+
+def retry_outcomes(events: list[StepEvent]) -> dict[str, list[int]]:
+    """Retries of a node that failed under a fault, along its own retry edge:
+    ``{"lasting": [tries, successes], "transient": [tries, successes]}`` (a lasting cause
+    of the realistic world, :data:`hecg.envs.realistic.LASTING_KINDS`, or any other fault;
+    false alarms are left out).
+
+    >>> retry_outcomes([])
+    {'lasting': [0, 0], 'transient': [0, 0]}
+    """
+    from hecg.envs.realistic import FALSE_ALARM, LASTING_KINDS
+
+    out = {"lasting": [0, 0], "transient": [0, 0]}
+    actions = [e for e in events if e.kind == StepKind.ACTION]
+    for ev, nxt in zip(actions, actions[1:], strict=False):
+        if ev.failed and ev.injected and ev.injected != FALSE_ALARM and nxt.node == ev.node \
+                and ev.chosen == f"{ev.node}>{ev.node}:corr/retry":
+            key = "lasting" if ev.injected in LASTING_KINDS else "transient"
+            out[key][0] += 1
+            out[key][1] += not nxt.failed
+    return out
 
 
 def end_reason(ex: Executor, goals_met: bool) -> str:
@@ -315,4 +338,4 @@ def end_reason(ex: Executor, goals_met: bool) -> str:
 
 __all__ = ["EpisodeConfig", "Episode", "start_episode", "run_episode", "make_env",
            "build_plan", "make_policy", "make_retriever", "session_header", "SessionRecorder",
-           "episode_result", "end_reason", "RETRIEVALS", "IDEAL"]
+           "episode_result", "end_reason", "retry_outcomes", "RETRIEVALS", "IDEAL"]

@@ -17,7 +17,7 @@ from hecg.envs.realistic import (
     UndoingReplanner,
 )
 from hecg.envs.virtualhome import VirtualHomeEnv, gold_program
-from hecg.episodes import EpisodeConfig, make_env, run_episode, start_episode
+from hecg.episodes import EpisodeConfig, make_env, retry_outcomes, run_episode, start_episode
 from hecg.human import run_answered
 from hecg.world import IDEAL, WorldProfile, resolve_world
 
@@ -189,20 +189,6 @@ def test_a_wrong_replan_undoes_the_last_undoable_action():
 
 # -- whole episodes ------------------------------------------------------------------------
 TASKS = ["27_2", "11_1", "3_1", "40_1", "60_1"]
-
-
-def retry_outcomes(events) -> dict[str, list[int]]:
-    """Retries of a failed node along its own retry edge: tries and successes, split by
-    whether the fault was lasting."""
-    out = {"lasting": [0, 0], "transient": [0, 0]}
-    actions = [e for e in events if e.kind == "action"]
-    for ev, nxt in zip(actions, actions[1:], strict=False):
-        if ev.failed and ev.injected and ev.chosen == f"{ev.node}>{ev.node}:corr/retry" \
-                and nxt.node == ev.node and ev.injected != "false_alarm":
-            key = "lasting" if ev.injected in LASTING_KINDS else "transient"
-            out[key][0] += 1
-            out[key][1] += not nxt.failed
-    return out
 
 
 @pytest.mark.slow

@@ -46,6 +46,9 @@ def print_result(res, console: Console = out) -> None:
         f"{res.escalations} escalations"))
     if g.get("unmet"):
         console.print(line("  unmet: " + "; ".join(map(str, g["unmet"]))))
+    if res.world != "ideal":
+        console.print(line(f"  world {res.world}: ended by {res.end_reason}, "
+                           f"{res.robot_time:.0f} robot s"))
     if res.session:
         console.print(line(f"  session: {res.session}"))
 

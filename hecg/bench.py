@@ -102,25 +102,56 @@ def run_jobs(configs: list[EpisodeConfig], session_dir: Path | None, workers: in
     return run_sweep(configs, LocalPool(workers), session_dir=session_dir, on_result=on_result)
 
 
+#: the metrics that get a 95 % bootstrap interval over tasks (``<metric>_ci95``)
+CI_METRICS = ("tsr", "goal_sr", "recovery_steps")
+
+
+def summary(results: list[EpisodeResult]) -> dict[str, Any]:
+    """:func:`hecg.metrics.summarize`, plus ``tsr_ci95``, ``goal_sr_ci95`` and
+    ``recovery_steps_ci95``: 95 % bootstrap intervals ``[lo, hi]`` that resample tasks
+    (:func:`hecg.stats.ci95`)."""
+    from hecg.stats import ci95, episode_values
+
+    out = summarize(results)
+    by_task: dict[str, list[dict[str, float]]] = {}
+    for r in results:
+        by_task.setdefault(r.task_id, []).append(episode_values(r))
+    for m in CI_METRICS:
+        out[f"{m}_ci95"] = ci95({t: [v[m] for v in vs] for t, vs in by_task.items()})
+    return out
+
+
 def aggregate(rows: list[dict]) -> dict[str, Any]:
-    """Summaries per variant (all rows), and per fault rate and threshold scale."""
+    """Summaries per variant (all rows), and per fault rate and threshold scale (each a
+    :func:`summary`); with ``full`` in the run, ``paired``: per fault rate, every other
+    variant against ``full`` over the same episodes (:func:`hecg.stats.paired`)."""
+    from hecg.stats import PAIRED_TESTS, paired
+
     by_variant: dict[str, list[EpisodeResult]] = {}
     by_rate: dict[str, dict[str, list[EpisodeResult]]] = {}
     by_scale: dict[str, dict[str, list[EpisodeResult]]] = {}
+    rows_by_rate: dict[str, dict[str, list[dict]]] = {}
     for d in rows:
         r = EpisodeResult.from_json(d)
         by_variant.setdefault(r.variant, []).append(r)
         by_rate.setdefault(f"{r.fault_rate:g}", {}).setdefault(r.variant, []).append(r)
         by_scale.setdefault(f"{d.get('threshold_scale', 1.0):g}", {}).setdefault(
             r.variant, []).append(r)
+        rows_by_rate.setdefault(f"{r.fault_rate:g}", {}).setdefault(r.variant, []).append(d)
     order = [v for v in VARIANTS if v in by_variant]
-    return {
-        "variants": {v: summarize(by_variant[v]) for v in order},
-        "by_fault_rate": {k: {v: summarize(rs[v]) for v in order if v in rs}
+    out = {
+        "variants": {v: summary(by_variant[v]) for v in order},
+        "by_fault_rate": {k: {v: summary(rs[v]) for v in order if v in rs}
                           for k, rs in by_rate.items()},
-        "by_threshold_scale": {k: {v: summarize(rs[v]) for v in order if v in rs}
+        "by_threshold_scale": {k: {v: summary(rs[v]) for v in order if v in rs}
                                for k, rs in by_scale.items()},
     }
+    if "full" in by_variant:
+        out["paired"] = {k: {v: paired(rs["full"], rs[v]) for v in order
+                             if v != "full" and v in rs}
+                         for k, rs in rows_by_rate.items() if "full" in rs}
+        out["paired_tests"] = dict(PAIRED_TESTS)
+    return out
 
 
 def bench(tasks: list[str], variants: list[str], seeds: list[int], fault_rates: list[float],

@@ -8,12 +8,11 @@ from pathlib import Path
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-from rich.table import Table
 
 from hecg.events import StepEvent
 from hecg.exceptions import ConfigError, HECGError
 from hecg.formatting import step_report
-from hecg.termtext import line, pad, text, visible
+from hecg.termtext import line, pad, visible
 from hecg.vocab import AnswerKind
 
 # wide enough for the tables when the output is not a terminal (a file, a pipe); no emoji
@@ -164,7 +163,7 @@ def cmd_replay(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from hecg.bench import bench, fmt, parse_variants, read_task_file, sweep_session_dir
+    from hecg.bench import bench, parse_variants, read_task_file, sweep_session_dir
     from hecg.envs.registry import check_tasks, get_env
     from hecg.llm.episode import llm_options
     from hecg.params import PolicyParams
@@ -226,16 +225,9 @@ def cmd_bench(args) -> int:
         runner.close()
     for note in notes:
         out.print(line(note))
-    cols = ["n_episodes", "tsr", "tsr_r", "tsr_c", "er", "aa", "efficiency", "goal_sr", "exec_sr",
-            "recovery_steps", "escalations", "replans", "emc_macro_accuracy"]
-    for rate, per_variant in result["by_fault_rate"].items():
-        t = Table(title=f"fault rate {rate}, {len(tasks)} tasks x {len(args.seeds)} seeds")
-        t.add_column("variant")
-        for c in cols:
-            t.add_column(c, justify="right")
-        for v, summ in per_variant.items():
-            t.add_row(text(v), *[text(fmt(summ.get(c))) for c in cols])
-        out.print(t)
+    from hecg.bench_tables import print_bench
+
+    print_bench(result, out, tasks=len(tasks), seeds=len(args.seeds))
     if getattr(args, "tables", True):
         from hecg.report import paper_tables, print_reports
 

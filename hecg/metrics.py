@@ -23,6 +23,7 @@ from typing import Any
 
 from hecg.episode_result import EpisodeResult, label
 from hecg.error_types import ErrorType, EvalCategory
+from hecg.exceptions import ConfigError
 from hecg.vocab import LEVELS, Level, Status
 
 STATES = (Status.DONE, Status.FAILED, Status.AWAITING_HUMAN, Status.RUNNING)
@@ -479,13 +480,80 @@ def per_completed(results: Sequence[EpisodeResult]) -> dict[str, Any]:
                                   for k, v in total.items()}}
 
 
+def autonomous_goal_sr(results: Sequence[EpisodeResult]) -> float:
+    r"""Autonomous success rate: the fraction of episodes whose every goal is met with no
+    human escalation (L4 answer).
+
+    .. math:: \mathrm{SR_{auto}} = \frac{|\{i : \mathrm{success}_i,\
+       \mathrm{escalations}_i = 0\}|}{N}
+
+    Examples
+    --------
+    >>> ok = {"ratio": 1.0, "success": True}
+    >>> rs = [EpisodeResult("t", "v", 0, 0.0, ok, "DONE"),
+    ...       EpisodeResult("t", "v", 1, 0.0, ok, "DONE", escalations=1)]
+    >>> autonomous_goal_sr(rs)
+    0.5
+    """
+    _need(results, "autonomous_goal_sr")
+    return sum(r.goal_success and r.escalations == 0 for r in results) / len(results)
+
+
+def end_reasons(results: Iterable[EpisodeResult]) -> dict[str, int]:
+    """Episodes by why they ended (``EpisodeResult.end_reason``, ``unknown`` where a row
+    does not say), most frequent first.
+
+    >>> end_reasons([EpisodeResult("t", "v", s, 0.0, {}, "DONE", end_reason=e)
+    ...              for s, e in enumerate(["budget", "goals_met", "budget", ""])])
+    {'budget': 2, 'goals_met': 1, 'unknown': 1}
+    """
+    counts = Counter(label(r.end_reason) or "unknown" for r in results)
+    return dict(sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
+
+
+def _confidences(r: EpisodeResult) -> list[float]:
+    """One EMC confidence per ``emc_pairs`` entry: 1.0 where the row gives none."""
+    given = r.emc_confidence if isinstance(r.emc_confidence, list) else []
+    given = [float(c) if isinstance(c, int | float) and not isinstance(c, bool)
+             and math.isfinite(c) else 1.0 for c in given]
+    return (given + [1.0] * len(r.emc_pairs))[: len(r.emc_pairs)]
+
+
+def _seconds(r: EpisodeResult) -> float:
+    t = r.robot_time
+    if isinstance(t, bool) or not isinstance(t, int | float):
+        raise ConfigError(f"episode result {r.task_id}: robot_time {t!r} is not a number")
+    return float(t)
+
+
+def emc_ece(results: Iterable[EpisodeResult], bins: int = 10) -> float | None:
+    """Expected calibration error of the EMC over the episodes' injected faults
+    (:func:`hecg.stats.expected_calibration_error` of ``emc_pairs`` and
+    ``emc_confidence``; confidence 1.0 where a row gives none). ``None`` without pairs.
+
+    >>> r = EpisodeResult("t", "v", 0, 0.3, {}, "DONE",
+    ...                   emc_pairs=[("Timeout", "Timeout"), ("Timeout", "SensorFailure")])
+    >>> emc_ece([r])
+    0.5
+    """
+    from hecg.stats import expected_calibration_error
+
+    results = list(results)
+    pairs = [p for r in results for p in r.emc_pairs]
+    conf = [c for r in results for c in _confidences(r)]
+    return expected_calibration_error(pairs, conf, bins)
+
+
 def summarize(results: Sequence[EpisodeResult]) -> dict[str, Any]:
     """Every metric of a set of episodes, as one JSON-ready dict.
 
     Keys: ``n_episodes, n_failed_episodes, tsr, tsr_r, tsr_c, er, aa, efficiency, goal_sr,
     exec_sr, cv, recovery_steps`` (mean), ``llm_calls`` (mean), ``steps`` (mean),
     ``escalations`` (total), ``replans`` (total), ``corrections`` (total by level ``L1..L4``),
-    ``error_ratios, goal_compliance, emc_macro_accuracy, emc_confusion, wall_s_median``.
+    ``error_ratios, goal_compliance, emc_macro_accuracy, emc_confusion, wall_s_median``,
+    ``autonomous_goal_sr``, ``end_reasons`` (episodes by end reason), ``robot_time`` (mean
+    robot seconds), ``emc_ece`` (expected calibration error of the EMC, ``None`` without
+    injected faults).
 
     Examples
     --------
@@ -525,10 +593,14 @@ def summarize(results: Sequence[EpisodeResult]) -> dict[str, Any]:
         "emc_macro_accuracy": emc_macro_accuracy(pairs),
         "emc_confusion": emc_confusion(pairs),
         "wall_s_median": statistics.median(r.wall_s for r in results),
+        "autonomous_goal_sr": autonomous_goal_sr(results),
+        "end_reasons": end_reasons(results),
+        "robot_time": mean(_seconds(r) for r in results),
+        "emc_ece": emc_ece(results),
     }
 
 
 __all__ = ["EpisodeResult", "LEVELS", "STATES", "mean", "lcs_length", "tsr", "tsr_r", "tsr_c",
            "er", "goal_sr", "exec_sr", "cv", "aa", "efficiency", "episode_goal_compliance",
            "goal_compliance", "error_ratios", "emc_confusion", "emc_macro_accuracy",
-           "per_completed", "summarize"]
+           "per_completed", "autonomous_goal_sr", "end_reasons", "emc_ece", "summarize"]

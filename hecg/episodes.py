@@ -25,6 +25,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from hecg.emc import ErrorMatrix
 from hecg.envs.base import Action
 from hecg.envs.registry import BUILTIN, get_env
 from hecg.events import StepEvent
@@ -221,7 +222,9 @@ def start_episode(cfg: EpisodeConfig, session_dir: str | Path | None = None, rec
         human = AutoHuman()
     retriever, _ = make_retriever(cfg) if cfg.retrieval != "none" else (None, None)
     ex = Executor(graph, env, make_policy(cfg, make_phi(cfg, graph, graph.task)),
-                  planner=planner, observers=obs, retriever=retriever)
+                  planner=planner, observers=obs, retriever=retriever,
+                  emc=ErrorMatrix.for_params(cfg.policy,
+                                             likelihoods=cfg.world.emc.likelihoods or None))
     # the reference program for the metrics (AA, efficiency); recorded plans are scored
     # against it afterwards and never see it
     return Episode(cfg, ex, writer, get_env(cfg.env).reference(cfg, planner), t0, human)

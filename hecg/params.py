@@ -5,7 +5,10 @@ the softmax temperature, the execution cost of each handler, the constants of th
 model (``Q``) and of the risk model (``R``), the failure counts at which the error matrix
 raises the severity to ``repeated`` and ``persistent``, the executor's attempt / replan /
 step budgets, the weights of experience retrieval (CCGR) and the error matrix's table files.
-The defaults are the numbers the framework has always used.
+The defaults are the numbers the framework has always used. ``likelihoods`` names the error
+matrix's likelihood table (a name in ``hecg/data/likelihoods/``, ``"realistic"``, or a
+``.tsv`` file), which gives each step's EMC report a belief over error types; it overrides the
+one the world profile names (``[emc] likelihoods``), and ``None`` keeps the world's.
 
 Every session header records the parameters of its episode (``"policy": {...}``) and replay
 uses them; ``--policy PATH.json`` sets them on ``hecg run``, ``hecg bench`` and
@@ -99,6 +102,8 @@ class PolicyParams:
         step, the weight of the retrieved failure rate in R).
     signatures, error_matrix : the error matrix's table files (``None``: the packaged
         ones).
+    likelihoods : the error matrix's likelihood table, a packaged name (``"realistic"``) or
+        a ``.tsv`` file, overriding the world profile's (``None``: the world's).
 
     Examples
     --------
@@ -155,6 +160,7 @@ class PolicyParams:
     risk_scale: float = 1.0
     signatures: str | None = None
     error_matrix: str | None = None
+    likelihoods: str | None = None
 
     def __post_init__(self):
         # the handlers named change their cost, the others keep theirs
@@ -277,7 +283,7 @@ _KEY = {"lam": "lambda"}
 _NAME = {v: k for k, v in _KEY.items()}
 _INTS = frozenset(f.name for f in _FIELDS if f.type == "int")
 _FLOATS = frozenset(f.name for f in _FIELDS if f.type == "float")
-_PATHS = frozenset({"signatures", "error_matrix"})
+_PATHS = frozenset({"signatures", "error_matrix", "likelihoods"})
 
 # the least value of each number (``None``: any finite number); unit-interval fields too
 _MIN: dict[str, float | None] = {name: 0.0 for name in _FLOATS}

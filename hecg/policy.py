@@ -20,6 +20,10 @@ Among admissible edges the policy is
 ``softmax((alpha Q - beta C - gamma R + lambda Phi) / T)``; every term is kept per edge.
 ``Q`` and ``R`` come from pluggable models (:class:`ValueModel`, :class:`RiskModel`) so that
 experience retrieval can inform them; ``Phi`` from an LLM scorer when one is configured.
+When the error matrix gives a belief over two or more error types
+(:attr:`~hecg.emc.ErrorReport.hypotheses`), ``Q`` and ``R`` are their expectations over it,
+``sum_k p_k q(edge, report_k)``, rather than the values of the most likely type alone
+(:func:`expected`); the fixed-priority variant keeps to the most likely type.
 Every number here (weights, temperature, costs, the value and risk constants) comes from a
 :class:`~hecg.params.PolicyParams`.
 """
@@ -29,7 +33,7 @@ from __future__ import annotations
 import math
 import random
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Protocol
 
 from hecg.emc import ErrorReport
@@ -167,6 +171,27 @@ class FailureRisk:
         return r
 
 
+def expected(f: Callable[[Edge, Context], float], edge: Edge, ctx: Context) -> float:
+    """``f(edge, ctx)`` in expectation over the belief of ``ctx.report``: the sum over its
+    hypotheses of ``p * f(edge, ctx with that hypothesis' report)``; with fewer than two
+    hypotheses, ``f(edge, ctx)`` itself.
+
+    >>> from hecg.graph import CORR, Node
+    >>> a = ErrorReport("Timeout", level="L1", handler="wait_retry")
+    >>> b = ErrorReport("CollisionDetected", level="L2", handler="reroute")
+    >>> split = ErrorReport("Timeout", level="L1", handler="wait_retry",
+    ...                     hypotheses=[(0.75, a), (0.25, b)])
+    >>> ctx = Context(Node("n0"), 1.0, split, 0.0, {}, 1)
+    >>> retry = Edge("n0", "n0", CORR, "retry")
+    >>> ProgressValue().q(retry, ctx), round(expected(ProgressValue().q, retry, ctx), 6)
+    (1.0, 0.825)
+    """
+    hyps = ctx.report.hypotheses
+    if len(hyps) < 2:
+        return f(edge, ctx)
+    return math.fsum(p * f(edge, replace(ctx, report=rep)) for p, rep in hyps)
+
+
 VARIANTS = ("flat", "no_transition", "no_value", "no_cost", "no_risk", "no_llm", "full")
 # Edge priority of the fixed-priority variant (w/o transition policy).
 FIXED_PRIORITY = {MAIN: 0, CORR: 1, OPT: 2, FB: 3}
@@ -275,10 +300,11 @@ class TransitionPolicy:
             return Decision(scores, None, "no admissible edge")
         phi = self.phi(ctx, [e for _, e in admissible]) if self.phi else {}
         w = self.weights
+        top = self.variant == "no_transition"   # fixed priority: the most likely type only
         for s, e in admissible:
-            s.Q = self.value.q(e, ctx)
+            s.Q = self.value.q(e, ctx) if top else expected(self.value.q, e, ctx)
             s.C = e.cost if e.cost is not None else w.cost(e.handler)
-            s.R = self.risk.r(e, ctx)
+            s.R = self.risk.r(e, ctx) if top else expected(self.risk.r, e, ctx)
             s.Phi = float(phi.get(e.key, 0.0))
             s.logit = w.alpha * s.Q - w.beta * s.C - w.gamma * s.R + w.lam * s.Phi
         if self.variant == "no_transition":

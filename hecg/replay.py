@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from hecg.emc import ErrorMatrix
 from hecg.envs.base import Action
 from hecg.episodes import (
     EpisodeConfig,
@@ -146,7 +147,9 @@ class SessionReplayer:
 
         ex = Executor(graph, env, make_policy(cfg, RecordedPhi(s.steps)),
                       planner=RecordedPlanner(s.steps),
-                      observers=observers, hash_states=True, retriever=retriever)
+                      observers=observers, hash_states=True, retriever=retriever,
+                      emc=ErrorMatrix.for_params(cfg.policy,
+                                                 likelihoods=cfg.world.emc.likelihoods or None))
         return cls(s, ex)
 
     def events(self, check: bool = True, upto: int | None = None) -> Iterator[StepEvent]:

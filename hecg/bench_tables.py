@@ -71,9 +71,9 @@ def _table(title: str, headers: list[str]) -> Table:
 
 def success_table(rate: str, per_variant: dict[str, dict], tasks: int, seeds: int) -> Table:
     """Success rates with their 95 % bootstrap intervals over tasks."""
-    t = _table(f"fault rate {rate}, {tasks} tasks x {seeds} seeds (95 % CI over tasks)",
-               ["variant", "n_episodes", "tsr [95% CI]", "goal_sr [95% CI]",
-                "autonomous_goal_sr", "recovery_steps [95% CI]", "exec_sr"])
+    t = _table(f"fault rate {rate}, {tasks} tasks x {seeds} seeds: value [95 % CI over tasks]",
+               ["variant", "n_episodes", "tsr", "goal_sr", "autonomous_goal_sr",
+                "recovery_steps", "exec_sr"])
     for v, s in per_variant.items():
         t.add_row(text(v), text(num(s.get("n_episodes"))),
                   text(with_ci(s.get("tsr"), s.get("tsr_ci95"))),
@@ -139,9 +139,10 @@ def confusion_table(variant: str, s: dict[str, Any]) -> Table | None:
     labels, matrix = conf.get("labels") or [], conf.get("matrix") or []
     if not labels:
         return None
-    title = (f"EMC confusion matrix, {variant} (rows true, columns predicted): macro accuracy "
-             f"{num(s.get('emc_macro_accuracy'))}, ECE {num(s.get('emc_ece'))}")
-    t = _table(title, ["true \\ predicted", *[str(i) for i in range(1, len(labels) + 1)]])
+    t = Table()
+    t.add_column(text("true \\ predicted"))
+    for i in range(1, len(labels) + 1):
+        t.add_column(text(str(i)), justify="right")
     for i, (lab, counts) in enumerate(zip(labels, matrix, strict=False), start=1):
         t.add_row(text(f"{i} {lab}"), *[text(num(c) if c else ".") for c in counts])
     return t
@@ -163,6 +164,11 @@ def print_bench(result: dict[str, Any], console: Console, tasks: int, seeds: int
     if shown is not None:
         conf = confusion_table(shown, variants[shown])
         if conf is not None:
+            s = variants[shown]
+            console.print(text(
+                f"EMC confusion matrix, {shown}, all episodes (rows true, columns "
+                f"predicted): macro accuracy {num(s.get('emc_macro_accuracy'))}, "
+                f"ECE {num(s.get('emc_ece'))}"))
             console.print(conf)
 
 

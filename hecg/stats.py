@@ -269,20 +269,23 @@ def mde_proportion(diffs: Sequence[float]) -> float | None:
     .. math:: \mathrm{MDE} = \max\!\left((z_{0.975} + z_{0.8})\sqrt{\frac{p_{disc}}{n}},
        \ \frac{6}{n}\right)
 
-    with :math:`p_{disc}` the share of the :math:`n` pairs that disagree. The floor
-    :math:`6/n` is what the exact test needs at the least: six discordant pairs all one way
-    (:data:`MIN_DISCORDANT`). ``None`` without pairs.
+    with :math:`p_{disc}` the share of the :math:`n` pairs that disagree, and at most 1.
+    The floor :math:`6/n` is what the exact test needs at the least: six discordant pairs
+    all one way (:data:`MIN_DISCORDANT`). ``None`` with fewer than six pairs, where no
+    difference can be significant.
 
     >>> round(mde_proportion([1, -1] + [0] * 98), 3)  # p_disc = 0.02, n = 100
     0.06
     >>> round(mde_proportion([1] * 20 + [0] * 80), 3)
     0.125
+    >>> mde_proportion([1, 1, 1, 1, 1, 1]), mde_proportion([1, 1, 1]) is None
+    (1.0, True)
     """
     n = len(diffs)
-    if n == 0:
+    if n < MIN_DISCORDANT:
         return None
     disc = sum(d != 0 for d in diffs) / n
-    return max(_z_sum() * math.sqrt(disc / n), MIN_DISCORDANT / n)
+    return min(1.0, max(_z_sum() * math.sqrt(disc / n), MIN_DISCORDANT / n))
 
 
 def paired(full_rows: Iterable[Any], other_rows: Iterable[Any]) -> dict[str, Any]:
@@ -292,7 +295,8 @@ def paired(full_rows: Iterable[Any], other_rows: Iterable[Any]) -> dict[str, Any
     ``delta_m`` (mean of other minus full), ``p_m`` (two-sided p-value of the test in
     :data:`PAIRED_TESTS`) and ``mde_m`` (the smallest difference this many pairs could
     detect: :func:`mde_proportion` for the success rates, :func:`mde_mean` for TSR and
-    recovery steps); and ``n_pairs``. Without pairs every value is ``None``.
+    recovery steps; ``None`` where too few pairs); and ``n_pairs``. Without pairs every
+    other value is ``None``.
 
     Parameters
     ----------

@@ -154,7 +154,8 @@ def test_minimum_detectable_differences():
     z = 1.959964 + 0.841621
     assert mde_mean([1.0, -1.0] * 50) == pytest.approx(z * math.sqrt(100 / 99) / 10, rel=1e-5)
     assert mde_mean([1.0]) is None
-    assert mde_proportion([]) is None
+    assert mde_proportion([]) is None and mde_proportion([1] * 5) is None
+    assert mde_proportion([1] * 6) == 1.0     # 6 of 6 one way: p = 2 / 64
     assert mde_proportion([0] * 1000) == 6 / 1000
     # more pairs detect smaller differences
     assert mde_proportion([1, 0] * 200) < mde_proportion([1, 0] * 20)
@@ -220,5 +221,27 @@ def test_bench_carries_intervals_and_pairs(small_bench):
     full, flat = out["by_fault_rate"]["0.15"]["full"], out["by_fault_rate"]["0.15"]["flat"]
     assert p["flat"]["delta_tsr"] == pytest.approx(flat["tsr"] - full["tsr"])
     assert p["flat"]["delta_tsr"] < 0
-    assert 0.0 < p["flat"]["p_tsr"] <= 1.0 and p["flat"]["mde_goal_sr"] == 6 / 4
+    assert 0.0 < p["flat"]["p_tsr"] <= 1.0
+    assert p["flat"]["mde_goal_sr"] is None       # four pairs can show no difference
+    assert p["flat"]["mde_tsr"] is not None
     assert out["paired_tests"]["goal_sr"] == "McNemar exact"
+
+
+def test_bench_tables_fit_a_terminal(small_bench):
+    import io
+
+    from rich.console import Console
+
+    from hecg.bench_tables import print_bench
+
+    con = Console(file=io.StringIO(), width=120, highlight=False)
+    print_bench(small_bench, con, tasks=2, seeds=2)
+    shown = con.file.getvalue()
+    assert max(len(ln) for ln in shown.splitlines()) <= 120
+    full = small_bench["by_fault_rate"]["0.15"]["full"]
+    lo, hi = full["tsr_ci95"]
+    assert f"{full['tsr']:.3f} [{lo:.2f}, {hi:.2f}]" in shown
+    for title in ("paired against full", "end reasons", "recovery, actions and the EMC"):
+        assert title in shown
+    if full["emc_confusion"]["labels"]:
+        assert "EMC confusion matrix, full" in shown and "ECE" in shown

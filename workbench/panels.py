@@ -111,12 +111,27 @@ class EmcFields:
     eps_max: str
     verdict: str        # "e <= eps", "eps < e <= eps_max" or "e > eps_max"
     injected: str
+    belief: str = ""    # the three most likely types, "Timeout 0.90 · CollisionDetected 0.10"
 
     def lines(self) -> list[tuple[str, str]]:
-        return [("type", self.type), ("source", self.source), ("severity", self.severity),
+        belief = [("belief", self.belief)] if self.belief else []
+        return [("type", self.type), *belief, ("source", self.source),
+                ("severity", self.severity),
                 ("level", self.level), ("handler", self.handler), ("category", self.category),
                 ("e", f"{self.e}  (eps {self.eps}, eps_max {self.eps_max})"),
                 ("guard", self.verdict), ("injected", self.injected)]
+
+
+def belief_text(belief: dict[str, float], n: int = 3) -> str:
+    """The ``n`` most likely types of an EMC belief with their probabilities (``""``: none).
+
+    >>> belief_text({"Timeout": 0.38, "CollisionDetected": 0.62})
+    'CollisionDetected 0.62 · Timeout 0.38'
+    >>> belief_text({})
+    ''
+    """
+    top = sorted(belief.items(), key=lambda kv: -kv[1])[:n]
+    return " · ".join(f"{t} {p:.2f}" for t, p in top)
 
 
 def emc_panel(ev: StepEvent | dict[str, Any]) -> EmcFields:
@@ -127,7 +142,7 @@ def emc_panel(ev: StepEvent | dict[str, Any]) -> EmcFields:
     return EmcFields(r.type, r.source, r.severity, r.level, r.handler, r.category, num(ev.e),
                      num(ev.eps), num(ev.eps_max),
                      verdict(ev.e, ev.eps, ev.eps_max) if ev.kind == StepKind.ACTION else "-",
-                     ev.injected or "-")
+                     ev.injected or "-", belief_text(r.belief))
 
 
 # -- retrieval panel ------------------------------------------------------------------------
@@ -332,7 +347,7 @@ def escalation_lines(ev: StepEvent | dict[str, Any],
 
 
 __all__ = ["num", "as_event", "EdgeRow", "edge_rows", "override_choices", "EmcFields",
-           "emc_panel", "verdict", "RetrievalItem", "retrieval_items", "world_diff",
+           "emc_panel", "belief_text", "verdict", "RetrievalItem", "retrieval_items", "world_diff",
            "GoalProgress", "goal_progress", "object_names", "NodeRow", "node_rows", "node_statuses",
            "step_line", "escalation_lines", "EDGE_GLYPH", "EDGE_COLOUR", "STATUS_GLYPH",
            "EDGE_COLUMNS"]

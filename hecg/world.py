@@ -192,8 +192,14 @@ class WorldProfile:
                     kind = SECONDS
                 else:
                     known = {f"{section}.{k}": 0 for k in SCHEMA[section]}
-                    extra = " (action names are upper case)" if section in OPEN_SECTIONS else ""
-                    raise bad(f"unknown key {name!r}{_hint(name, known)}{extra}")
+                    hint, extra = _hint(name, known), ""
+                    if section in OPEN_SECTIONS:
+                        extra = " (action names are upper case)"
+                        upper = str(key).upper()
+                        if upper.isidentifier() and upper.isupper() and \
+                                str(key).lower() not in SCHEMA[section]:
+                            hint = f" (did you mean '{section}.{upper}'?)"
+                    raise bad(f"unknown key {name!r}{hint}{extra}")
                 values[section][key] = _checked(value, kind, name, bad)
         return cls(values, source or where)
 
@@ -267,7 +273,11 @@ def load_world(path: str | os.PathLike[str]) -> WorldProfile:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"world profile {path}: not valid TOML: {exc}") from None
-    return WorldProfile.from_json(data, where=str(path), source=str(path))
+    profile = WorldProfile.from_json(data, where=str(path), source=str(path))
+    if "name" not in data.get("world", {}) and not profile.ideal:
+        # a profile without a name of its own is named after its file, never ``ideal``
+        profile.values["world"]["name"] = Path(path).stem
+    return profile
 
 
 def resolve_world(world: WorldProfile | str | os.PathLike[str] | dict | None) -> WorldProfile:

@@ -41,6 +41,7 @@ from hecg.graph_draw import GraphDrawing, graph_drawing, layered_layout, statuse
 from hecg.replay import SessionReplayer, fork, session_graph, step_events
 from hecg.session import Session, read_session
 from hecg.timeline import TimelinePoint, timeline_point
+from hecg.world import WorldProfile
 from workbench import panels
 
 
@@ -111,6 +112,29 @@ def drawing_of(graph: PlanGraph, events: list[StepEvent], nodes: list[panels.Nod
     return graph_drawing(graph, statuses, chosen, layout=layered_layout(graph))
 
 
+def world_label(world: Any) -> str | None:
+    """The world profile's name as the front ends show it beside the task: ``None`` for the
+    ideal world (shown as nothing, so that screens of ideal episodes stay as they were).
+
+    ``world`` is a :class:`~hecg.world.WorldProfile` or a session header's ``world`` (the
+    profile's JSON, absent for ``ideal``); a profile without a name of its own is
+    ``custom``.
+
+    >>> from hecg.world import resolve_world
+    >>> world_label(resolve_world("ideal")), world_label(resolve_world("realistic"))
+    (None, 'realistic')
+    >>> world_label(None), world_label({"world": {"name": "windy"}}), world_label({"faults": {}})
+    (None, 'windy', 'custom')
+    """
+    if world is None:
+        return None
+    if isinstance(world, WorldProfile):
+        return None if world.ideal else (world.name if world.name != "ideal" else "custom")
+    meta = world.get("world") if isinstance(world, dict) else None
+    name = meta.get("name") if isinstance(meta, dict) else None
+    return name if isinstance(name, str) and name and name != "ideal" else "custom"
+
+
 # -- live -----------------------------------------------------------------------------------
 class _Stepping:
     """The driver's lock, held for one step and the checks before it (:attr:`in_flight`
@@ -179,6 +203,11 @@ class LiveDriver:
     def task(self) -> str:
         tid = self.episode.cfg.task_id if self.episode is not None else self.ex.graph.task
         return f"{tid} {self.ex.env.task_name}"
+
+    @property
+    def world(self) -> str | None:
+        """The world profile's name, ``None`` for ``ideal`` (:func:`world_label`)."""
+        return world_label(self.episode.cfg.world) if self.episode is not None else None
 
     @property
     def state(self) -> str:
@@ -304,6 +333,11 @@ class ReplayDriver:
     def task(self) -> str:
         h = self.session.header
         return f"{h.get('task_id', '?')} {h.get('task_name', '')}".strip()
+
+    @property
+    def world(self) -> str | None:
+        """The recorded world profile's name, ``None`` for ``ideal`` (:func:`world_label`)."""
+        return world_label(self.session.header.get("world"))
 
     def __len__(self) -> int:
         return len(self.events)

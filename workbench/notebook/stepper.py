@@ -104,14 +104,20 @@ class Stepper(WidgetView):
     # -- construction -----------------------------------------------------------------------
     @classmethod
     def for_task(cls, task_id: str, session_dir: str | Path | None = None, record: bool = True,
-                 delay: float = 0.0, **options: Any) -> Stepper:
+                 delay: float = 0.0, world: Any = None, **options: Any) -> Stepper:
         """A stepper over a fresh episode of ``task_id``, recorded like ``hecg run`` does.
 
         ``options`` are :class:`~hecg.episodes.EpisodeConfig` fields (``seed``,
         ``fault_rate``, ``faults``, ``hardware_rate``, ``variant``, ``retrieval``,
-        ``experience``...). Escalations wait for the widget's form.
+        ``experience``, ``policy``...). ``world`` is the world profile of ``hecg run
+        --world``: ``"ideal"`` (the default), ``"realistic"``, a profile file's path or a
+        :class:`~hecg.world.WorldProfile`; a bad one raises a one-line
+        :class:`~hecg.exceptions.ConfigError` here. Escalations wait for the widget's form.
+
+        >>> Stepper.for_task("27_2", record=False, world="realistic").driver.world
+        'realistic'
         """
-        cfg = EpisodeConfig(task_id, **options)
+        cfg = EpisodeConfig(task_id, world=world, **options)
         ep = start_episode(cfg, session_dir, record=record, auto_human=False)
         return cls(episode=ep, delay=delay)
 
@@ -220,8 +226,8 @@ class Stepper(WidgetView):
         if self.research is not None and not self._running:
             self._draw_research()
         where = f"at {frame.current}" if frame.current and not ex.done else ""
-        rows = [("task", ex.graph.task or ""), ("state", frame.state),
-                ("steps", str(len(frame.log))), ("node", where or "-")]
+        rows = [("task", ex.graph.task or ""), *([("world", d.world)] if d.world else []),
+                ("state", frame.state), ("steps", str(len(frame.log))), ("node", where or "-")]
         if self.result is not None:
             g = panels.goal_progress(self.result.goal)
             rows.append(("result", f"{g.text}; {self.result.failures} failures, "

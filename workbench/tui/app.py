@@ -1,8 +1,9 @@
 """``hecg-tui``: the Textual workbench.
 
 ``hecg-tui [--task ID] [episode options of hecg run]`` opens a live session (a task picker
-when no ``--task`` is given); ``hecg-tui replay SESSION`` opens a recorded one; ``hecg-tui
-diff A B`` shows two recorded ones side by side.
+when no ``--task`` is given; ``--world ideal|realistic|PATH.toml`` as for ``hecg run``, the
+world's name shown beside the task when it is not ``ideal``); ``hecg-tui replay SESSION``
+opens a recorded one; ``hecg-tui diff A B`` shows two recorded ones side by side.
 """
 
 from __future__ import annotations
@@ -209,11 +210,13 @@ def make_app(argv: list[str]) -> HecgApp:
                        fork_dir=args.sessions)
     from hecg.envs.registry import check_task
     from hecg.llm.episode import llm_options
+    from hecg.world import resolve_world
 
     args = build_parser().parse_args(argv)
     record = not args.no_session
     # the LLM options resolved once, as `hecg run` does (a missing server fails here)
-    llm = llm_options(args, resolve=True)
+    # and the world profile read once (a bad file fails here, before the app starts)
+    llm = {**llm_options(args, resolve=True), "world": resolve_world(args.world)}
 
     def start(task_id: str) -> LiveDriver:
         check_task(args.env, task_id)

@@ -88,9 +88,10 @@ class DiffScreen(PlainNotify, Screen):
         for side in SIDES:
             d = self.drivers[side]
             info = self.diff.get(side, {})
+            world = f"world {d.world}, " if d.world else ""
             self.query_one(f"#title-{side}", LinePanel).set_rows([Text.assemble(
                 (f"{side.upper()} ", "bold reverse"), text(
-                    f" variant {info.get('variant', '?')}, seed {info.get('seed', '?')}, "
+                    f" variant {info.get('variant', '?')}, seed {info.get('seed', '?')}, {world}"
                     f"{len(d)} steps  {d.path.name}"))])
             self.query_one(f"#log-{side}", DiffLog).diverges = self.diverges
         self.paint()

@@ -68,7 +68,8 @@ class LiveScreen(StepScreen):
 
     def _where(self) -> str:
         p = self.driver.session_path
-        return visible(f"{self.driver.task}  |  session {p if p else '(not recorded)'}")
+        world = f"  |  world {self.driver.world}" if self.driver.world else ""
+        return visible(f"{self.driver.task}{world}  |  session {p if p else '(not recorded)'}")
 
     # -- painting ---------------------------------------------------------------------------
     def repaint(self) -> None:

@@ -47,7 +47,8 @@ class ReplayScreen(StepScreen):
         self.mark = JUMP_KINDS[0]     # what ] and [ jump to
 
     def on_mount(self) -> None:
-        self.sub_title = visible(f"replay {self.driver.path.name}  |  {self.driver.task}")
+        world = f"  |  world {self.driver.world}" if self.driver.world else ""
+        self.sub_title = visible(f"replay {self.driver.path.name}  |  {self.driver.task}{world}")
         try:
             self.driver.annotations()
         except HECGError as exc:

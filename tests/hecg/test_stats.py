@@ -245,3 +245,17 @@ def test_bench_tables_fit_a_terminal(small_bench):
         assert title in shown
     if full["emc_confusion"]["labels"]:
         assert "EMC confusion matrix, full" in shown and "ECE" in shown
+
+
+def test_rows_with_odd_new_fields():
+    from hecg.exceptions import ConfigError
+
+    pairs = [["Timeout", "Timeout"], ["Timeout", "SensorFailure"]]
+    odd = [row(emc_pairs=pairs, emc_confidence="abc"),
+           row(seed=1, emc_pairs=pairs, emc_confidence=[0.5, None, 2.0]), row(seed=2)]
+    s = aggregate(odd)["variants"]["full"]
+    # read as 1.0, 1.0, 0.5 (right), 1.0: bins 0.5 -> |1 - 0.5| and 1.0 -> |1/3 - 1|
+    assert s["emc_ece"] == pytest.approx(0.25 * 0.5 + 0.75 * (2 / 3))
+    assert s["end_reasons"] == {"unknown": 3} and s["robot_time"] == 0.0
+    with pytest.raises(ConfigError, match="robot_time"):
+        aggregate([row(robot_time="soon")])

@@ -240,5 +240,10 @@ def test_snapshot_and_restore_come_back_to_the_same_world():
     first = [ex.step().to_json() for _ in range(4)]
     ex.restore(snap)
     again = [ex.step().to_json() for _ in range(4)]
-    strip = [{k: v for k, v in e.items() if k != "wall_s"} for e in first]
-    assert strip == [{k: v for k, v in e.items() if k != "wall_s"} for e in again]
+    def strip(events):
+        for e in events:
+            e.pop("wall_s", None)
+            e.get("observation", {}).pop("elapsed_s", None)     # the simulator's wall time
+        return events
+
+    assert strip(first) == strip(again)

@@ -112,6 +112,7 @@ class EmcFields:
     verdict: str        # "e <= eps", "eps < e <= eps_max" or "e > eps_max"
     injected: str
     belief: str = ""    # the three most likely types, "Timeout 0.90 · CollisionDetected 0.10"
+    belief_rows: tuple[tuple[str, str], ...] = ()   # the same as (type, probability) pairs
 
     def lines(self) -> list[tuple[str, str]]:
         belief = [("belief", self.belief)] if self.belief else []
@@ -130,8 +131,17 @@ def belief_text(belief: dict[str, float], n: int = 3) -> str:
     >>> belief_text({})
     ''
     """
+    return " · ".join(f"{t} {p}" for t, p in belief_rows(belief, n))
+
+
+def belief_rows(belief: dict[str, float], n: int = 3) -> tuple[tuple[str, str], ...]:
+    """``(type, probability)`` of the ``n`` most likely types of an EMC belief.
+
+    >>> belief_rows({"Timeout": 0.9, "CollisionDetected": 0.1}, 1)
+    (('Timeout', '0.90'),)
+    """
     top = sorted(belief.items(), key=lambda kv: -kv[1])[:n]
-    return " · ".join(f"{t} {p:.2f}" for t, p in top)
+    return tuple((t, f"{p:.2f}") for t, p in top)
 
 
 def emc_panel(ev: StepEvent | dict[str, Any]) -> EmcFields:
@@ -142,7 +152,7 @@ def emc_panel(ev: StepEvent | dict[str, Any]) -> EmcFields:
     return EmcFields(r.type, r.source, r.severity, r.level, r.handler, r.category, num(ev.e),
                      num(ev.eps), num(ev.eps_max),
                      verdict(ev.e, ev.eps, ev.eps_max) if ev.kind == StepKind.ACTION else "-",
-                     ev.injected or "-", belief_text(r.belief))
+                     ev.injected or "-", belief_text(r.belief), belief_rows(r.belief))
 
 
 # -- retrieval panel ------------------------------------------------------------------------

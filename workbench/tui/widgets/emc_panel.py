@@ -1,4 +1,8 @@
-"""The EMC panel: error type, source, severity, level, e against eps and eps_max."""
+"""The EMC panel: error type, source, severity, level, e against eps and eps_max.
+
+When the error matrix gives a belief, the three most likely types follow the type, one row
+each, the probability first (the panel is narrow; a long type name is cut at its end).
+"""
 
 from __future__ import annotations
 
@@ -20,6 +24,14 @@ class EmcPanel(LinePanel):
             return
         rows = []
         for k, v in f.lines():
+            if k == "belief":
+                for i, (type_, p) in enumerate(f.belief_rows):
+                    t = Text()
+                    t.append(f"{'belief' if i == 0 else '':<9}", style="dim")
+                    t.append(f"{p} ", style="bold" if i == 0 else "")
+                    t.append(visible(type_))
+                    rows.append(t)
+                continue
             if k == "e":
                 v = f"{f.e} vs eps {f.eps} / max {f.eps_max}"
             t = Text()

@@ -112,20 +112,43 @@ def test_an_unknown_world_name_is_one_line(tmp_path):
 
 
 # -- a realistic session replays --------------------------------------------------------------
-def test_a_realistic_session_replays_with_check(tmp_path):
-    sessions = tmp_path / "sessions"
-    p = hecg("run", "--task", "27_2", "--world", "realistic", "--seed", "3", "--sessions",
+def _record(tmp_path: Path, world: str | Path, seed: int) -> tuple[Path, str]:
+    """Run ``hecg run 27_2 --world WORLD --seed SEED``: the session file and the output."""
+    sessions = tmp_path / f"sessions-{Path(str(world)).stem}-{seed}"
+    p = hecg("run", "--task", "27_2", "--world", world, "--seed", seed, "--sessions",
              sessions, "-q", cwd=tmp_path, timeout=300)
     assert p.returncode in (0, 1), p.stderr     # the episode may fail; it must be recorded
-    assert "Traceback" not in p.stderr
+    assert "Traceback" not in p.stderr and p.stderr == ""
     (session,) = sessions.glob("*.jsonl")
-    from hecg.session import read_session
+    return session, p.stdout
 
-    header = read_session(session).header
-    assert header["world"] == resolve_world("realistic").to_json()
+
+def _replays(tmp_path: Path, session: Path) -> None:
     r = hecg("replay", session, "--check", "-q", cwd=tmp_path, timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert "Traceback" not in r.stderr
+    assert "every state hash matches" in r.stdout and "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize("seed", [3, 0, 7])
+def test_a_realistic_session_replays_with_check(tmp_path, seed):
+    from hecg.session import read_session
+
+    session, _ = _record(tmp_path, "realistic", seed)
+    header = read_session(session).header
+    assert header["world"] == resolve_world("realistic").to_json()
+    _replays(tmp_path, session)
+
+
+def test_a_session_ended_by_its_budget_replays_with_check(tmp_path):
+    from hecg.session import read_session
+
+    f = tmp_path / "hurried.toml"
+    f.write_text("[budget]\nslack = 0.5\n[durations]\ndefault = 5.0\n[faults]\ntimeout = 0.3\n")
+    session, out = _record(tmp_path, f, 1)
+    # named after its file; half the gold program's nominal time cannot reach the goals
+    assert "world hurried: ended by budget" in out
+    assert read_session(session).header["world"]["world"]["name"] == "hurried"
+    _replays(tmp_path, session)
 
 
 # -- hecg.world ------------------------------------------------------------------------------

@@ -81,9 +81,11 @@ def test_live_sub_title_names_the_world_only_when_not_ideal(tmp_path):
 
 
 def test_replay_and_diff_show_the_recorded_world(tmp_path):
-    real = recorded(tmp_path, task_id="27_2", seed=3, world="realistic")
-    ideal = recorded(tmp_path, task_id="27_2", seed=3)
+    # seed 7: under the realistic world's faults, L1 retries and an L4 escalation
+    real = recorded(tmp_path, task_id="27_2", seed=7, world="realistic")
+    ideal = recorded(tmp_path, task_id="27_2", seed=7)
     assert ReplayDriver(real).world == "realistic" and ReplayDriver(ideal).world is None
+    assert ReplayDriver(real).problem is None      # re-executed to the end, every hash matching
     app = replay_app(real)
 
     async def go():

@@ -116,6 +116,28 @@ def test_replay_and_diff_show_the_recorded_world(tmp_path):
     run(go_diff())
 
 
+def test_the_notebook_replay_widget_shows_the_recorded_world(tmp_path):
+    from workbench.notebook import ReplayWidget
+
+    real = recorded(tmp_path, task_id="27_2", seed=7, world="realistic")
+    ideal = recorded(tmp_path, task_id="27_2", seed=7)
+    shown = fields(ReplayWidget(real).header.value, "session")
+    assert shown["world"] == "realistic" and shown["replay"] == "checked"
+    assert "world" not in fields(ReplayWidget(ideal).header.value, "session")
+
+
+def test_the_header_on_screen_names_the_world(tmp_path):
+    app = live_app(None, task_id="27_2", world="realistic")
+
+    async def go():
+        async with app.run_test(size=SIZE) as pilot:
+            await settle(pilot)
+            svg = app.export_screenshot().replace("&#160;", " ")
+            assert "world realistic" in svg
+
+    run(go())
+
+
 def test_stepper_for_task_takes_a_world_and_shows_it(tmp_path):
     st = Stepper.for_task("27_2", session_dir=tmp_path, world="realistic", seed=3)
     assert st.episode.cfg.world.name == "realistic"

@@ -143,7 +143,9 @@ class ReplayWidget(WidgetView):
         status = f.get("status", "-") if f else "no footer (interrupted)"
         pairs = [("session", self.path.name), ("task", f"{h.get('task_id')} "
                                                        f"{h.get('task_name', '')}".strip()),
-                 ("variant", str(h.get("variant"))), ("seed", str(h.get("seed"))),
+                 ("variant", str(h.get("variant"))),
+                 *([("world", self.driver.world)] if self.driver.world else []),
+                 ("seed", str(h.get("seed"))),
                  ("steps", str(len(self.events))), ("status", str(status)),
                  ("replay", self.replay_error or ("checked" if self.goals and
                                                   self.goals[-1] is not None else "-"))]

@@ -24,6 +24,7 @@ from typing import Any
 from hecg.episode_result import EpisodeResult, label
 from hecg.error_types import ErrorType, EvalCategory
 from hecg.exceptions import ConfigError
+from hecg.stats import emc_ece
 from hecg.vocab import LEVELS, Level, Status
 
 STATES = (Status.DONE, Status.FAILED, Status.AWAITING_HUMAN, Status.RUNNING)
@@ -511,37 +512,11 @@ def end_reasons(results: Iterable[EpisodeResult]) -> dict[str, int]:
     return dict(sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
 
 
-def _confidences(r: EpisodeResult) -> list[float]:
-    """One EMC confidence per ``emc_pairs`` entry: 1.0 where the row gives none."""
-    given = r.emc_confidence if isinstance(r.emc_confidence, list) else []
-    given = [float(c) if isinstance(c, int | float) and not isinstance(c, bool)
-             and math.isfinite(c) else 1.0 for c in given]
-    return (given + [1.0] * len(r.emc_pairs))[: len(r.emc_pairs)]
-
-
 def _seconds(r: EpisodeResult) -> float:
     t = r.robot_time
     if isinstance(t, bool) or not isinstance(t, int | float):
         raise ConfigError(f"episode result {r.task_id}: robot_time {t!r} is not a number")
     return float(t)
-
-
-def emc_ece(results: Iterable[EpisodeResult], bins: int = 10) -> float | None:
-    """Expected calibration error of the EMC over the episodes' injected faults
-    (:func:`hecg.stats.expected_calibration_error` of ``emc_pairs`` and
-    ``emc_confidence``; confidence 1.0 where a row gives none). ``None`` without pairs.
-
-    >>> r = EpisodeResult("t", "v", 0, 0.3, {}, "DONE",
-    ...                   emc_pairs=[("Timeout", "Timeout"), ("Timeout", "SensorFailure")])
-    >>> emc_ece([r])
-    0.5
-    """
-    from hecg.stats import expected_calibration_error
-
-    results = list(results)
-    pairs = [p for r in results for p in r.emc_pairs]
-    conf = [c for r in results for c in _confidences(r)]
-    return expected_calibration_error(pairs, conf, bins)
 
 
 def summarize(results: Sequence[EpisodeResult]) -> dict[str, Any]:

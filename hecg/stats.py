@@ -378,6 +378,38 @@ def expected_calibration_error(pairs: Iterable[tuple[Any, Any]], confidences: It
                      for a, c in zip(acc, cs, strict=True) if a)
 
 
+def episode_confidences(r: EpisodeResult) -> list[float]:
+    """One EMC confidence per ``emc_pairs`` entry of an episode: 1.0 where it gives none
+    (or gives something that is not a number).
+
+    >>> r = EpisodeResult("t", "v", 0, 0.3, {}, "DONE", emc_confidence=[0.6, "x"],
+    ...                   emc_pairs=[("Timeout", "Timeout")] * 3)
+    >>> episode_confidences(r)
+    [0.6, 1.0, 1.0]
+    """
+    given = r.emc_confidence if isinstance(r.emc_confidence, list) else []
+    given = [float(c) if isinstance(c, int | float) and not isinstance(c, bool)
+             and math.isfinite(c) else 1.0 for c in given]
+    return (given + [1.0] * len(r.emc_pairs))[: len(r.emc_pairs)]
+
+
+def emc_ece(results: Iterable[EpisodeResult], bins: int = 10) -> float | None:
+    """Expected calibration error of the EMC over the episodes' injected faults
+    (:func:`expected_calibration_error` of ``emc_pairs`` and
+    ``emc_confidence``; confidence 1.0 where a row gives none). ``None`` without pairs.
+
+    >>> r = EpisodeResult("t", "v", 0, 0.3, {}, "DONE",
+    ...                   emc_pairs=[("Timeout", "Timeout"), ("Timeout", "SensorFailure")])
+    >>> emc_ece([r])
+    0.5
+    """
+    results = list(results)
+    pairs = [p for r in results for p in r.emc_pairs]
+    conf = [c for r in results for c in episode_confidences(r)]
+    return expected_calibration_error(pairs, conf, bins)
+
+
 __all__ = ["PAIR_KEY", "PAIRED_TESTS", "ALPHA", "POWER", "MIN_DISCORDANT", "task_means", "ci95",
            "pair_key", "episode_values", "match_pairs", "sign_test", "signed_rank_test",
-           "mde_mean", "mde_proportion", "paired", "expected_calibration_error"]
+           "mde_mean", "mde_proportion", "paired", "expected_calibration_error",
+           "episode_confidences", "emc_ece"]

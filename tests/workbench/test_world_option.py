@@ -138,6 +138,25 @@ def test_the_header_on_screen_names_the_world(tmp_path):
     run(go())
 
 
+def test_a_hostile_world_name_is_shown_as_plain_text():
+    from hecg.world import WorldProfile
+
+    name = "[b]bold[/b] \x1b[2J\nx"
+    world = WorldProfile.from_json({"world": {"name": name}, "lasting": {"stuck": 0.1}})
+    app = live_app(None, task_id="27_2", world=world)
+
+    async def go():
+        async with app.run_test(size=SIZE) as pilot:
+            await settle(pilot)
+            assert "world [b]bold[/b] \\x1b[2J\\nx  |" in app.screen.sub_title
+            svg = app.export_screenshot().replace("&#160;", " ")
+            assert "world [b]bold[/b] \\x1b[2J\\nx" in svg and "\x1b" not in svg
+
+    run(go())
+    st = Stepper.for_task("27_2", record=False, world=world)
+    assert fields(st.status.value, "status")["world"] == "[b]bold[/b] \\x1b[2J\\nx"
+
+
 def test_stepper_for_task_takes_a_world_and_shows_it(tmp_path):
     st = Stepper.for_task("27_2", session_dir=tmp_path, world="realistic", seed=3)
     assert st.episode.cfg.world.name == "realistic"

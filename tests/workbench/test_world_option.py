@@ -116,6 +116,39 @@ def test_replay_and_diff_show_the_recorded_world(tmp_path):
     run(go_diff())
 
 
+def test_replay_from_the_command_line_shows_the_world(tmp_path):
+    real = recorded(tmp_path, task_id="27_2", seed=7, world="realistic")
+    app = make_app(["replay", str(real)])
+    assert app.replay.world == "realistic" and app.replay.problem is None
+
+    async def go():
+        async with app.run_test(size=SIZE) as pilot:
+            await settle(pilot)
+            assert app.screen.sub_title.endswith(f"replay {real.name}  |  27_2 Wash clothes"
+                                                 f"  |  world realistic")
+
+    run(go())
+
+
+@pytest.mark.parametrize("world, expected", [
+    ({"lasting": {"stuck": 7}}, "world: key 'lasting.stuck' must be a probability in [0, 1], "
+                                "got 7"),
+    ("sideways", "world: must be a table of sections"),
+])
+def test_a_corrupt_world_in_a_session_header_is_one_line(tmp_path, capsys, world, expected):
+    import json
+
+    real = recorded(tmp_path, task_id="27_2", seed=7, world="realistic")
+    lines = real.read_text().splitlines()
+    header = json.loads(lines[0])
+    header["world"] = world if isinstance(world, str) else {**header["world"], **world}
+    bad = tmp_path / "bad.jsonl"
+    bad.write_text("\n".join([json.dumps(header), *lines[1:]]) + "\n")
+    assert main(["replay", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err == f"hecg-tui: error: {bad}: line 1: {expected}\n"
+
+
 def test_the_notebook_replay_widget_shows_the_recorded_world(tmp_path):
     from workbench.notebook import ReplayWidget
 

@@ -253,3 +253,13 @@ def test_the_realistic_table_leaves_hardware_faults_and_dropouts_to_the_signatur
     assert down.belief == {"SensorFailure": 1.0}
     ok = emc.classify(Observation(GRAB), 0.0, [], 0, True)
     assert ok.type == "None" and ok.belief["None"] > 0.95
+
+
+def test_a_realistic_episode_gets_the_worlds_table_and_the_policys_wins(tmp_path):
+    ep = start_episode(EpisodeConfig("27_2", seed=1, world="realistic"), record=False)
+    assert ep.executor.emc is ErrorMatrix.for_params(PolicyParams(), likelihoods="realistic")
+    path = tmp_path / "mine.tsv"
+    path.write_text(TABLE)
+    ep = start_episode(EpisodeConfig("27_2", seed=1, world="realistic",
+                                     policy=PolicyParams(likelihoods=str(path))), record=False)
+    assert ep.executor.emc.likelihoods == read_likelihoods(TABLE)

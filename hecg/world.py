@@ -201,6 +201,8 @@ class WorldProfile:
                             hint = f" (did you mean '{section}.{upper}'?)"
                     raise bad(f"unknown key {name!r}{hint}{extra}")
                 values[section][key] = _checked(value, kind, name, bad)
+                if name == "emc.likelihoods" and value:
+                    _check_likelihoods(value, bad)
         return cls(values, source or where)
 
     def dump_toml(self) -> str:
@@ -236,6 +238,19 @@ def _checked(value: Any, kind: str, name: str, bad) -> Any:
     if not isinstance(value, str):
         raise bad(f"key {name!r} must be a string, got {_show(value)}")
     return value
+
+
+def _check_likelihoods(value: str, bad) -> None:
+    """``emc.likelihoods`` names a table of ``hecg/data/likelihoods`` or a file (whose
+    columns the error matrix checks when it reads it)."""
+    folder = resources.files("hecg") / "data" / "likelihoods"
+    names = sorted(p.name.removesuffix(".tsv") for p in folder.iterdir()
+                   if p.name.endswith(".tsv")) if folder.is_dir() else []
+    if value in names or Path(value).is_file():
+        return
+    missing = " (no such file)" if value.endswith(".tsv") else ""
+    raise bad(f"key 'emc.likelihoods' must be a likelihood table ({', '.join(names or ['none'])}"
+              f" or a .tsv file), got {_show(value)}{missing}")
 
 
 def _show(value: Any) -> str:

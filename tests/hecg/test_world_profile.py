@@ -77,6 +77,11 @@ MALFORMED = [
         "key 'consequences.fragile' must be a list of names (strings), got ['cup', 3]"]),
     ("number-for-text", "[world]\nname = 3\n", ["key 'world.name' must be a string, got 3"]),
     ("section-not-a-table", "faults = 0.1\n", ["'faults' must be a table of keys"]),
+    ("likelihoods-name", "[emc]\nlikelihoods = \"realistc\"\n", [
+        "key 'emc.likelihoods' must be a likelihood table (realistic or a .tsv file), "
+        "got 'realistc'"]),
+    ("likelihoods-file", "[emc]\nlikelihoods = \"no/such.tsv\"\n", [
+        "key 'emc.likelihoods' must be a likelihood table", "got 'no/such.tsv' (no such file)"]),
     ("missing", None, ["no such file"]),
     ("folder", "folder", ["is a folder, not a file"]),
     ("binary", bytes(range(256)) * 8, ["not UTF-8 text"]),
@@ -184,7 +189,7 @@ def _another(kind: str, value):
         return 0.5 if value != 0.5 else 0.25
     if kind == "seconds":
         return value + 1.0
-    return ["thing"] if kind == "names" else "other"
+    return ["thing"] if kind == "names" else "realistic"   # text: emc.likelihoods
 
 
 def test_ideal_property():

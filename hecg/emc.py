@@ -173,7 +173,15 @@ def read_likelihoods(path_or_text: str | Path, name: str = "likelihood table") -
             raise ConfigError(f"likelihood table {where}: row {i}: type {row['type']!r} "
                               f"twice in one pattern")
         seen[key].add(row["type"])
-        out.append({**{c: row[c] for c in LIKELIHOOD_COLUMNS[:-1]}, "p": p})
+        again = row.get("again") or "1"
+        try:
+            again_p = float(again)
+        except ValueError:
+            again_p = float("nan")
+        if not 0.0 <= again_p <= 1.0:
+            raise ConfigError(f"likelihood table {where}: row {i}: again must be a "
+                              f"probability in [0, 1], got {again!r}")
+        out.append({**{c: row[c] for c in LIKELIHOOD_COLUMNS[:-1]}, "p": p, "again": again_p})
     for key in seen:
         if sum(r["p"] for r in out if tuple(r[c] for c in PATTERN_COLUMNS) == key) <= 0:
             raise ConfigError(f"likelihood table {where}: pattern {' '.join(key)} has no "
@@ -320,7 +328,8 @@ class ErrorMatrix:
 
     # -- classification ---------------------------------------------------------------------
     def classify(self, obs: Observation, e: float, unmet: list | None = None,
-                 failures_at_node: int = 0, sensors_ok: bool = True) -> ErrorReport:
+                 failures_at_node: int = 0, sensors_ok: bool = True,
+                 failed: bool = False) -> ErrorReport:
         """Classify one observation.
 
         Parameters
@@ -329,6 +338,15 @@ class ErrorMatrix:
         e : the measured error ``e_i`` of the step.
         unmet : the expected post-conditions that did not hold (``None``: unknown).
         failures_at_node : failures seen at this node before this one (escalates severity).
+        failed : whether the step failed (``e > eps``): with a likelihood table, its top
+            type is then the most likely *error* type (``None`` keeps its share of the
+            belief, which the policy scores against, but names no handler).
+
+        With a likelihood table, each type's probability is weighed by ``again ** k``
+        (the table's ``again`` column: how likely that cause makes the next attempt at the
+        same node fail too; 1 where the table has none), ``k`` the failures at this node
+        before this one: a cause that lasts explains repeated failures, a transient one or a
+        misread check hardly does.
         """
         feats = self.features(obs, unmet, sensors_ok)
         sig = self._signature(feats)
@@ -339,10 +357,19 @@ class ErrorMatrix:
                         if all(pat[k] in ("*", feats[k]) for k in feats)), None)
         if pattern is None:
             pattern = [(sig, 1.0)]
+        if failures_at_node:
+            weighed = [(r, p * float(r.get("again", 1.0)) ** failures_at_node)
+                       for r, p in pattern]
+            total = sum(w for _, w in weighed)
+            if total > 0:
+                pattern = sorted(((r, w / total) for r, w in weighed), key=lambda rw: -rw[1])
         hyps = [(p, self._report(r["type"], r["source"], r["severity"], obs, e,
                                  failures_at_node, feats)) for r, p in pattern]
-        top = self._report(pattern[0][0]["type"], pattern[0][0]["source"],
-                           pattern[0][0]["severity"], obs, e, failures_at_node, feats)
+        first = pattern[0][0]
+        if failed and first["type"] == "None":
+            first = next((r for r, _ in pattern if r["type"] != "None"), first)
+        top = self._report(first["type"], first["source"], first["severity"], obs, e,
+                           failures_at_node, feats)
         top.belief = {h.type: round(p, 4) for p, h in hyps}
         top.hypotheses = hyps
         return top

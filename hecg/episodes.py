@@ -263,7 +263,8 @@ def episode_result(cfg: EpisodeConfig, ex: Executor, gold: list[Action], wall_s:
         if ev.chosen and ev.kind in (StepKind.ACTION, StepKind.OVERRIDE):
             kind = ev.chosen.rsplit(":", 1)[-1].split("/", 1)[0]
             transitions[kind] = transitions.get(kind, 0) + 1
-        if ev.kind == StepKind.ACTION and ev.injected:
+        if ev.kind == StepKind.ACTION and ev.injected and ev.injected != "false_alarm":
+            # one pair per injected fault (a misread check is no fault: not paired)
             emc_pairs.append((FAULT_TO_ERROR_TYPE[ev.injected].value, ev.report.type))
             belief = getattr(ev.report, "belief", None) or {}
             confidence.append(float(belief.get(ev.report.type, 1.0 if not belief else 0.0)))

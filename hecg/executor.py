@@ -353,7 +353,8 @@ class Executor:
         e, unmet, sensors_ok = measure(obs, node.o_hat, self.env)
         eps, eps_max = self.policy.thresholds(node)
         failed = e > eps
-        report = self.emc.classify(obs, e, unmet, self.node_failures[node.id], sensors_ok)
+        report = self.emc.classify(obs, e, unmet, self.node_failures[node.id], sensors_ok,
+                                   failed=failed)
         if failed and not sensors_ok and obs.status == OK:
             m.unobserved[node.id] = True
         if failed:

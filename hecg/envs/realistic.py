@@ -85,6 +85,10 @@ DETECTED = {GRASP_SLIP: "detect_grasp_slip", POSITIONING_ERROR: "detect_position
 _CARRIER = {STUCK: "CAN_OPEN", MISPLACED: "GRABBABLE", BROKEN_APPLIANCE: "HAS_SWITCH"}
 
 
+#: the objects of the scene of the task last used, by id
+_SCENE_OBJECTS: dict[str, dict[int, Any]] = {}
+
+
 @dataclass(frozen=True)
 class RealisticSnapshot:
     """A :class:`RealisticInjector` snapshot: the fault injector's and the world's state."""
@@ -132,8 +136,12 @@ class RealisticInjector(FaultInjector):
         return int.from_bytes(hashlib.blake2b(text, digest_size=8).digest(), "big") / 2**64
 
     def _object(self, object_id: int):
-        if self._objects is None:
-            self._objects = {o.id: o for o in self.env.objects()}
+        if self._objects is None:      # a task's scene objects and properties never change
+            task = self.env.task_id
+            if task not in _SCENE_OBJECTS:
+                _SCENE_OBJECTS.clear()  # one task's at a time: a bench runs a task's together
+                _SCENE_OBJECTS[task] = {o.id: o for o in self.env.objects()}
+            self._objects = _SCENE_OBJECTS[task]
         return self._objects.get(object_id)
 
     def latent(self, kind: str, object_id: int) -> bool:

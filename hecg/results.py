@@ -54,7 +54,8 @@ ROW_FIELDS = {
     "recovery_steps": "int", "llm_calls": "int", "llm_tokens": "int", "llm_s": "num",
     "emc_pairs": "list[list[str]]", "wall_s": "num", "unrecoverable": "bool",
     "exec_success": "bool", "session": "str?", "transitions": "dict[int]",
-    "plan_source": "str"}
+    "plan_source": "str", "end_reason": "str", "emc_confidence": "list[num]", "world": "str",
+    "robot_time": "num", "retries": "dict[list[int]]"}
 ROW_REQUIRED = ("key", "task_id", "variant", "seed", "fault_rate", "goal", "state")
 GOAL_FIELDS = {"node_total": "int", "node_met": "int", "edge_total": "int", "edge_met": "int",
                "action_total": "int", "action_met": "int", "unmet": "list[str]",

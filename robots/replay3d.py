@@ -33,6 +33,10 @@ def export_session(session: str | Path, out: str | Path, meshes: str = "visual")
 
     r = SessionReplayer.open(session)
     env = r.executor.env
+    from hecg.envs.world_env import WorldEnv
+
+    while isinstance(env, WorldEnv):        # a world profile's clock around the tabletop
+        env = env.env
     if not isinstance(env, TabletopEnv):
         raise ConfigError(f"{session} is not a tabletop session (its environment has no scene)")
     try:

@@ -78,3 +78,16 @@ def test_bench_runs_tabletop_episodes(tmp_path):
 
     rows = json.loads((tmp_path / "r.json").read_text())["episodes"]
     assert len(rows) == 4 and {r["task_id"] for r in rows} == {"noisy_mug"}
+
+
+def test_a_realistic_session_replays_and_exports_in_3d(tmp_path):
+    proc = hecg("run", "--env", "tabletop", "--task", "occluded_mug", "--seed", "2",
+                "--world", "realistic", "--sessions", tmp_path / "s", cwd=tmp_path)
+    assert proc.returncode in (0, 1), proc.stderr
+    assert "world realistic: ended by" in proc.stdout
+    session = next((tmp_path / "s").glob("*.jsonl"))
+    check = hecg("replay", "--check", "-q", session, cwd=tmp_path)
+    assert check.returncode == 0, check.stderr
+    from robots.replay3d import export_session
+
+    assert export_session(session, tmp_path / "run.html", meshes="collision") > 10

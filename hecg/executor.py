@@ -64,7 +64,6 @@ from hecg.events import (
     Escalation,
     HashingObserver,
     HumanAnswer,
-    LLMExchange,
     StepEvent,
 )
 from hecg.exceptions import ExecutorStateError
@@ -74,6 +73,7 @@ from hecg.grounding import repair_action
 from hecg.measure import PARSE_ERROR_STATUS, measure
 from hecg.policy import Context, TransitionPolicy
 from hecg.repair import repair_actions
+from hecg.replanning import Planner, ReplanRequest
 from hecg.vocab import AnswerKind, EndReason, Handler, Level, StepKind
 
 LEVEL_OF_KIND = {CORR: Level.L1, OPT: Level.L2}
@@ -88,45 +88,6 @@ class Retriever(Protocol):
     """Experience retrieval at decision points (CCGR plugs in here)."""
 
     def retrieve(self, context: dict[str, Any], k: int) -> list[dict[str, Any]]: ...
-
-
-class Planner(Protocol):
-    def replan(self, request: ReplanRequest) -> tuple[list[Action], list[LLMExchange]]: ...
-
-
-class ReplanRequest:
-    """What a replanner gets: the failed node, the failure history, rejected actions, a hint."""
-
-    def __init__(self, executor: Executor, failed_node: str, hint: str | None):
-        self.graph = executor.graph
-        self.env = executor.env
-        self.failed_node = failed_node
-        self.history = list(executor.failure_history)
-        self.rejected = sorted(executor.rejected)
-        self.executed = [a.script() for a in executor.executed]
-        self.hint = hint
-        self.task = executor.graph.task
-        # what experience retrieval returned at the last failure (candidate actions, known
-        # failure modes, recovery patterns), for planners that use it
-        last = next((ev for ev in reversed(executor.events) if ev.retrieved), None)
-        self.retrieved = list(last.retrieved) if last else []
-
-    def remaining(self) -> list[Action]:
-        """The nominal actions from the failed node to the end of the plan."""
-        out, cur, seen = [], self.failed_node, set()
-        g = self.graph
-        while cur and cur not in seen and g.has_node(cur):
-            seen.add(cur)
-            n = g.node(cur)
-            if n.corrects:
-                cur = n.corrects
-                continue
-            if n.action is not None:
-                out.append(n.action)
-            if n.terminal:
-                break
-            cur = g.main_successor(cur)
-        return out
 
 
 class Executor:

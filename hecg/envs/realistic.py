@@ -32,7 +32,7 @@ Examples
 >>> world = WorldProfile.from_json({"lasting": {"stuck": 1.0, "stuck_retry_frees": 0.0,
 ...                                             "stuck_approach_frees": 0.0}})
 >>> env = RealisticInjector(VirtualHomeEnv("11_1"), world, seed=1)
->>> env.latent("stuck", 67), env.latent("misplaced", 67)
+>>> env.latent("stuck", 37), env.latent("misplaced", 37)     # the toilet: it opens
 (True, False)
 """
 

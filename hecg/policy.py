@@ -335,3 +335,26 @@ class TransitionPolicy:
         for s, _ in admissible:
             s.p = 1.0 if s is best else 0.0
         return Decision(scores, best.key, "fixed edge priority")
+
+
+def probabilities(scores: list[EdgeScore], params: PolicyParams) -> dict[str, float]:
+    """What each edge's probability would be under ``params``, from the logged terms.
+
+    The softmax of ``(alpha Q - beta C - gamma R + lambda Phi) / T`` over the admissible
+    scores, with the weights and temperature of ``params`` and each edge's logged ``Q``,
+    ``C``, ``R`` and ``Phi`` (the terms are not scored again: a change of the value or risk
+    constants or of a handler's cost does not show here). Guarded edges get 0. Pass the
+    variant's parameters (``params.for_variant(variant)``) to compare with the logged ``p``.
+
+    >>> s = [EdgeScore("a", CORR, "n0", "retry", True, "", Q=1.0, C=0.2),
+    ...      EdgeScore("b", FB, "__replan__", "replan", True, "", Q=0.6, C=1.0),
+    ...      EdgeScore("c", MAIN, "n1", "", False, "e > eps")]
+    >>> {k: round(p, 3) for k, p in probabilities(s, PolicyParams()).items()}
+    {'a': 0.832, 'b': 0.168, 'c': 0.0}
+    >>> {k: round(p, 3) for k, p in probabilities(s, PolicyParams(beta=5.0)).items()}
+    {'a': 0.992, 'b': 0.008, 'c': 0.0}
+    """
+    logits = [params.alpha * s.Q - params.beta * s.C - params.gamma * s.R + params.lam * s.Phi
+              if s.admissible else float("-inf") for s in scores]
+    logits = [x if not math.isnan(x) else float("-inf") for x in logits]
+    return {s.key: p for s, p in zip(scores, softmax(logits, params.temperature), strict=True)}

@@ -104,6 +104,11 @@ class PolicyParams:
         ones).
     likelihoods : the error matrix's likelihood table, a packaged name (``"realistic"``) or
         a ``.tsv`` file, overriding the world profile's (``None``: the world's).
+    value_table : values learned from outcomes, ``(error type, handler, failures bucket,
+        q)`` rows (:mod:`hecg.learning.outcomes`): the policy's Q of a correction, option
+        or fallback edge whose row it holds (:class:`~hecg.policy.TableValue`); empty (the
+        default): :class:`~hecg.policy.ProgressValue` alone. In JSON a list of
+        ``[type, handler, bucket, q]``, left out when empty.
 
     Examples
     --------
@@ -161,8 +166,10 @@ class PolicyParams:
     signatures: str | None = None
     error_matrix: str | None = None
     likelihoods: str | None = None
+    value_table: tuple[tuple[str, str, int, float], ...] = ()
 
     def __post_init__(self):
+        object.__setattr__(self, "value_table", _value_rows(self.value_table))
         # the handlers named change their cost, the others keep theirs
         costs = {**HANDLER_COST, **dict(self.handler_cost)}
         object.__setattr__(self, "handler_cost", tuple(
@@ -205,6 +212,10 @@ class PolicyParams:
         out: dict[str, Any] = {}
         for f in _FIELDS:
             value = getattr(self, f.name)
+            if f.name == "value_table":
+                if value:
+                    out["value_table"] = [list(row) for row in value]
+                continue
             out[_KEY.get(f.name, f.name)] = dict(value) if f.name == "handler_cost" else value
         return out
 
@@ -310,6 +321,8 @@ def _kind_problem(name: str, value: Any) -> str | None:
     if name in _PATHS:
         return None if value is None or isinstance(value, str) else \
             "must be a file path (a string) or null"
+    if name == "value_table":
+        return _value_table_problem(value)
     if name in _INTS:
         return None if isinstance(value, int) and not isinstance(value, bool) else \
             "must be an integer"
@@ -331,6 +344,11 @@ def _problem(p: PolicyParams) -> tuple[str, str] | None:
             if value is not None and not isinstance(value, str):
                 return key, "must be a file path (a string) or null"
             continue
+        if name == "value_table":
+            why = _value_table_problem(value)
+            if why is not None:
+                return key, why
+            continue
         if not _number(value) or not math.isfinite(value):
             return key, "must be a finite number"
         least = _MIN.get(name)
@@ -340,6 +358,27 @@ def _problem(p: PolicyParams) -> tuple[str, str] | None:
             return key, f"must be within (0, 1], got {value:g}"
     if p.persistent_after < p.repeated_after:
         return "persistent_after", "must be at least repeated_after"
+    return None
+
+
+def _value_rows(value: Any) -> Any:
+    """``value_table`` as a tuple of ``(str, str, int, float)`` rows where it has that
+    shape (anything else is left for :func:`_value_table_problem` to name)."""
+    if _value_table_problem(value) is not None:
+        return value
+    return tuple((row[0], row[1], int(row[2]), float(row[3])) for row in value)
+
+
+def _value_table_problem(value: Any) -> str | None:
+    """Why ``value`` cannot be a value table (``None``: it can)."""
+    if not isinstance(value, list | tuple):
+        return "must be a list of [type, handler, failures bucket, q] rows"
+    for row in value:
+        if not isinstance(row, list | tuple) or len(row) != 4 \
+                or not isinstance(row[0], str) or not isinstance(row[1], str) \
+                or not isinstance(row[2], int) or isinstance(row[2], bool) or row[2] < 0 \
+                or not _number(row[3]) or not math.isfinite(row[3]):
+            return f"holds a row that is not [type, handler, bucket >= 0, q]: {_show(row)}"
     return None
 
 

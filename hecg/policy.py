@@ -140,6 +140,39 @@ class ProgressValue:
         return p.q_other
 
 
+class TableValue:
+    """Q looked up in a table learned from outcomes, :class:`ProgressValue` where it has no row.
+
+    ``params.value_table`` holds ``(error type, handler, failures bucket, q)`` rows
+    (:mod:`hecg.learning.outcomes`); a correction, option or fallback edge whose
+    ``(report type, handler, bucket)`` has a row gets its ``q``, the bucket being
+    ``min(failures at the node before this one, max bucket in the table)``. Main edges and
+    edges without a row keep :class:`ProgressValue`'s value.
+
+    >>> from hecg.graph import CORR, Node
+    >>> table = TableValue(PolicyParams(value_table=(("Timeout", "retry", 0, 0.42),)))
+    >>> ctx = Context(Node("n0"), 1.0, ErrorReport("Timeout", level="L1",
+    ...               handler="wait_retry"), 0.0, {}, 1)
+    >>> table.q(Edge("n0", "n0", CORR, "retry"), ctx), ProgressValue().q(
+    ...     Edge("n0", "n0", CORR, "retry"), ctx)
+    (0.42, 1.0)
+    """
+
+    def __init__(self, params: PolicyParams | None = None):
+        self.params = params or PolicyParams()
+        self.fallback = ProgressValue(self.params)
+        self.table = {(t, h, b): q for t, h, b, q in self.params.value_table}
+        self.top_bucket = max((b for _, _, b, _ in self.params.value_table), default=0)
+
+    def q(self, edge: Edge, ctx: Context) -> float:
+        if edge.kind != MAIN:
+            bucket = min(max(ctx.node_failures - 1, 0), self.top_bucket)
+            hit = self.table.get((ctx.report.type, edge.handler, bucket))
+            if hit is not None:
+                return hit
+        return self.fallback.q(edge, ctx)
+
+
 def _repositions(node: Node) -> bool:
     ids = set(node.action.object_ids) if node.action else set()
     return any(c.relation in ("CLOSE", "INSIDE") and c.to_id in ids for c in node.o_hat)
@@ -267,7 +300,8 @@ class TransitionPolicy:
             raise ConfigError("threshold scale must be positive")
         self.variant = variant
         self.params = self.weights = (params or PolicyParams()).for_variant(variant)
-        self.value = value or ProgressValue(self.params)
+        self.value = value or (TableValue(self.params) if self.params.value_table
+                               else ProgressValue(self.params))
         self.risk = risk or FailureRisk(params=self.params)
         self.phi = None if variant in ("no_llm", "flat", "no_transition") else phi
         self.threshold_scale = threshold_scale

@@ -349,9 +349,23 @@ class ErrorMatrix:
         misread check hardly does.
         """
         feats = self.features(obs, unmet, sensors_ok)
+        return self.classify_features(feats, e, failures_at_node, failed, obs.sim_error)
+
+    def classify_features(self, feats: dict[str, str], e: float = 1.0,
+                          failures_at_node: int = 0, failed: bool = True,
+                          sim_error: str | None = None) -> ErrorReport:
+        """Classify a step from its observable features (what a report logs as
+        ``features``: :meth:`features`), as :meth:`classify` does from the observation.
+
+        >>> emc = ErrorMatrix.default()
+        >>> feats = {"status": "timeout", "sensors": "ok", "perceived": "match",
+        ...          "sim_error": "-", "unmet": "none"}
+        >>> emc.classify_features(feats).type
+        'Timeout'
+        """
         sig = self._signature(feats)
         if not self._patterns:
-            return self._report(sig["type"], sig["source"], sig["severity"], obs, e,
+            return self._report(sig["type"], sig["source"], sig["severity"], sim_error, e,
                                 failures_at_node, feats)
         pattern = next((ranked for pat, ranked in self._patterns
                         if all(pat[k] in ("*", feats[k]) for k in feats)), None)
@@ -363,18 +377,18 @@ class ErrorMatrix:
             total = sum(w for _, w in weighed)
             if total > 0:
                 pattern = sorted(((r, w / total) for r, w in weighed), key=lambda rw: -rw[1])
-        hyps = [(p, self._report(r["type"], r["source"], r["severity"], obs, e,
+        hyps = [(p, self._report(r["type"], r["source"], r["severity"], sim_error, e,
                                  failures_at_node, feats)) for r, p in pattern]
         first = pattern[0][0]
         if failed and first["type"] == "None":
             first = next((r for r, _ in pattern if r["type"] != "None"), first)
-        top = self._report(first["type"], first["source"], first["severity"], obs, e,
+        top = self._report(first["type"], first["source"], first["severity"], sim_error, e,
                            failures_at_node, feats)
         top.belief = {h.type: round(p, 4) for p, h in hyps}
         top.hypotheses = hyps
         return top
 
-    def _report(self, type_: str, source: str, severity: str, obs: Observation, e: float,
+    def _report(self, type_: str, source: str, severity: str, sim_error: str | None, e: float,
                 failures_at_node: int, feats: dict[str, str]) -> ErrorReport:
         """The report of one ``(type, source, severity)``, escalated by repeated failure."""
         row = self.lookup(type_, source, severity)
@@ -389,7 +403,7 @@ class ErrorMatrix:
                 level = esc["level"] if esc["level"] != "*" else level
                 handler = esc["handler"] if esc["handler"] != "*" else handler
         return ErrorReport(type_, source, severity, category, level, handler, ev,
-                           obs.sim_error, e, failures_at_node, feats)
+                           sim_error, e, failures_at_node, feats)
 
     def render(self) -> str:
         """Both tables as aligned text."""

@@ -38,6 +38,7 @@ from hecg.exceptions import ConfigError, HECGError
 from hecg.executor import Executor
 from hecg.graph import PlanGraph
 from hecg.graph_draw import GraphDrawing, graph_drawing, layered_layout, statuses_of
+from hecg.params import PolicyParams
 from hecg.replay import SessionReplayer, fork, session_graph, step_events
 from hecg.session import Session, read_session
 from hecg.timeline import TimelinePoint, timeline_point
@@ -80,7 +81,10 @@ def timeline_of(events: list[StepEvent], known: tuple[TimelinePoint, ...] = ()
 
 def make_frame(events: list[StepEvent], graph: PlanGraph, current: str | None, state: str,
                goal_report: Any, names: dict[int, str], note: str = "",
-               timeline: tuple[TimelinePoint, ...] = (), draw: bool = False) -> Frame:
+               timeline: tuple[TimelinePoint, ...] = (), draw: bool = False,
+               defaults: PolicyParams | None = None) -> Frame:
+    """The frame after ``events``; ``defaults``: parameters the edge table compares the
+    logged p with (:func:`workbench.panels.default_comparison`; ``None``: one p column)."""
     ev = events[-1] if events else None
     decided = next((e for e in reversed(events) if e.scores), None)
     retrieved_ev = next((e for e in reversed(events) if e.retrieved), None)
@@ -91,7 +95,7 @@ def make_frame(events: list[StepEvent], graph: PlanGraph, current: str | None, s
     return Frame(
         index=ev.index if ev else -1, event=ev, state=state, current=current,
         nodes=nodes,
-        edges=panels.edge_rows(decided) if decided else [],
+        edges=panels.edge_rows(decided, defaults) if decided else [],
         emc=panels.emc_panel(ev) if ev else None,
         retrieved=panels.retrieval_items(retrieved_ev) if retrieved_ev else [],
         diff=panels.world_diff(ev, names.get) if ev else [],
@@ -185,6 +189,10 @@ class LiveDriver:
         self._stepping = _Stepping(self)
         self._timeline: tuple[TimelinePoint, ...] = ()
         self.draw = False     # frames carry the plan graph's drawing (a front end shows it)
+        # the edge table's second p column: the defaults, when the policy's numbers are not
+        pol = self.ex.policy
+        self.defaults = panels.default_comparison(getattr(pol, "params", None),
+                                                  getattr(pol, "variant", "full"))
 
     @classmethod
     def start(cls, cfg: EpisodeConfig, session_dir: str | Path | None = None,
@@ -221,7 +229,7 @@ class LiveDriver:
         with self.lock:
             f = make_frame(self.ex.events, self.ex.graph, None if self.ex.done else
                            self.ex.current, self.ex.state, self.ex.goal_report(), self.names,
-                           note, self._timeline, self.draw)
+                           note, self._timeline, self.draw, self.defaults)
             self._timeline = f.timeline   # the next frame adds its steps' points only
             return f
 
@@ -325,6 +333,8 @@ class ReplayDriver:
         self.events = step_events(self.session)   # every step record checked (one line)
         self.problem: str | None = None
         self._frames: list[Frame] = []
+        # the edge table's second p column: the defaults, when the header's policy is not
+        self.defaults = panels.recorded_comparison(self.session.header)
         self._replay(check)
         self.position = 0 if self.events else -1
         self.annotation_problem: str | None = None
@@ -349,7 +359,8 @@ class ReplayDriver:
         graph = ex.graph if ex is not None else _logged_graph(self.session)
         goal = ex.goal_report() if ex is not None else None
         state, current = (ex.state, ex.current) if ex is not None else (RUNNING, graph.root)
-        self._initial = make_frame([], graph, current, state, goal, names, draw=True)
+        self._initial = make_frame([], graph, current, state, goal, names, draw=True,
+                                   defaults=self.defaults)
         for k, rec in enumerate(self.session.steps):
             if r is not None and self.problem is None:
                 try:
@@ -364,7 +375,7 @@ class ReplayDriver:
             self._frames.append(make_frame(self.events[: k + 1], graph, current, state, goal,
                                            names, self.problem or "",
                                            self._frames[-1].timeline if self._frames else (),
-                                           draw=True))
+                                           draw=True, defaults=self.defaults))
 
     @property
     def frames(self) -> list[Frame]:

@@ -30,10 +30,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from hecg.events import StepEvent
+from hecg.exceptions import HECGError
 from hecg.formatting import as_event, num, step_line, verdict
 from hecg.graph import HUMAN_NODE, REPLAN_NODE, PlanGraph
 from hecg.graph_draw import statuses_of
 from hecg.jsonvalues import float_or_none
+from hecg.params import PolicyParams
+from hecg.policy import probabilities
 from hecg.vocab import EdgeKind, StepKind
 
 #: glyph of each edge kind (told apart without colour too)
@@ -46,6 +49,8 @@ STATUS_GLYPH = {"pending": "·", "current": "▶", "ok": "✓", "failed": "✗",
                 "recovered": "+", "skipped": "»", "awaiting": "?"}
 
 EDGE_COLUMNS = ("", "kind", "target", "handler", "Q", "C", "R", "Phi", "logit", "p", "guard")
+#: the two probability columns of an episode whose policy parameters are not the defaults
+P_POLICY, P_DEFAULTS = "p (policy)", "p (defaults)"
 
 
 # -- edge table -----------------------------------------------------------------------------
@@ -68,22 +73,82 @@ class EdgeRow:
     admissible: bool
     guard: str          # why it is admissible, or why it was guarded out
     chosen: bool
+    p_default: str | None = None   # p under the default parameters (None: not compared)
 
     def cells(self) -> tuple[str, ...]:
-        """The row's cells in :data:`EDGE_COLUMNS` order (first cell: the chosen mark)."""
+        """The row's cells in :func:`edge_columns` order (first cell: the chosen mark)."""
+        p = (self.p,) if self.p_default is None else (self.p, self.p_default)
         return ("*" if self.chosen else "", f"{self.glyph} {self.kind}", self.target,
-                self.handler or "-", self.Q, self.C, self.R, self.Phi, self.logit, self.p,
+                self.handler or "-", self.Q, self.C, self.R, self.Phi, self.logit, *p,
                 ("" if self.admissible else "guarded: ") + self.guard)
 
 
-def edge_rows(ev: StepEvent | dict[str, Any]) -> list[EdgeRow]:
-    """The edge table of a decision: every scored edge, admissible ones first by p."""
+def edge_columns(rows: list[EdgeRow]) -> tuple[str, ...]:
+    """The edge table's headers: :data:`EDGE_COLUMNS`, or with ``p`` split into
+    :data:`P_POLICY` and :data:`P_DEFAULTS` when the rows compare with the defaults.
+
+    >>> edge_columns([])[-2:]
+    ('p', 'guard')
+    """
+    if not any(r.p_default is not None for r in rows):
+        return EDGE_COLUMNS
+    k = EDGE_COLUMNS.index("p")
+    return EDGE_COLUMNS[:k] + (P_POLICY, P_DEFAULTS) + EDGE_COLUMNS[k + 1:]
+
+
+def default_comparison(params: PolicyParams | None, variant: str) -> PolicyParams | None:
+    """The parameters to show each edge's probability under beside the episode's: the
+    defaults of ``variant`` (``PolicyParams().for_variant(variant)``) when ``params`` under
+    that variant are not those; ``None`` (nothing to compare) when they are, when no
+    parameters are known, and for ``no_transition`` (its p is a fixed priority, not a
+    softmax).
+
+    >>> default_comparison(PolicyParams(), "full") is None
+    True
+    >>> default_comparison(PolicyParams(beta=5.0), "full").beta
+    1.0
+    >>> default_comparison(PolicyParams(beta=5.0), "no_cost") is None   # beta is 0 in both
+    True
+    """
+    if params is None or variant == "no_transition":
+        return None
+    defaults = PolicyParams().for_variant(variant)
+    return None if params.for_variant(variant) == defaults else defaults
+
+
+def recorded_comparison(header: dict[str, Any]) -> PolicyParams | None:
+    """:func:`default_comparison` of a session header's policy and variant (``None``
+    where the header holds no readable policy).
+
+    >>> recorded_comparison({"variant": "full", "policy": {"beta": 5.0}}).beta
+    1.0
+    >>> recorded_comparison({"variant": "full"}) is None
+    True
+    """
+    policy, variant = header.get("policy"), header.get("variant", "full")
+    if not isinstance(policy, dict) or not isinstance(variant, str):
+        return None
+    try:
+        return default_comparison(PolicyParams.from_json(policy), variant)
+    except HECGError:
+        return None
+
+
+def edge_rows(ev: StepEvent | dict[str, Any],
+              defaults: PolicyParams | None = None) -> list[EdgeRow]:
+    """The edge table of a decision: every scored edge, admissible ones first by p.
+
+    ``defaults``: parameters to compare with (:func:`default_comparison`); each row's
+    ``p_default`` is then its probability under them (:func:`hecg.policy.probabilities`).
+    """
     ev = as_event(ev)
+    other = probabilities(ev.scores, defaults) if defaults is not None else {}
     scores = sorted(ev.scores, key=lambda s: (not s.admissible,
                                                 -(float_or_none(s.p) or 0.0), s.key))
     return [EdgeRow(s.key, s.kind, EDGE_GLYPH.get(s.kind, "?"), EDGE_COLOUR.get(s.kind, "white"),
                     s.target, s.handler, num(s.Q), num(s.C), num(s.R), num(s.Phi), num(s.logit),
-                    num(s.p), bool(s.admissible), s.guard, s.key == ev.chosen)
+                    num(s.p), bool(s.admissible), s.guard, s.key == ev.chosen,
+                    num(other[s.key]) if defaults is not None else None)
             for s in scores]
 
 
@@ -360,4 +425,5 @@ __all__ = ["num", "as_event", "EdgeRow", "edge_rows", "override_choices", "EmcFi
            "emc_panel", "belief_text", "verdict", "RetrievalItem", "retrieval_items", "world_diff",
            "GoalProgress", "goal_progress", "object_names", "NodeRow", "node_rows", "node_statuses",
            "step_line", "escalation_lines", "EDGE_GLYPH", "EDGE_COLOUR", "STATUS_GLYPH",
-           "EDGE_COLUMNS"]
+           "EDGE_COLUMNS", "P_POLICY", "P_DEFAULTS", "edge_columns", "default_comparison",
+           "recorded_comparison"]

@@ -78,14 +78,15 @@ def edge_table_html(ev: StepEvent | dict[str, Any] | None) -> str:
 
 
 def edge_rows_html(rows: list[panels.EdgeRow]) -> str:
-    """The edge table of rows (a frame's ``edges``)."""
+    """The edge table of rows (a frame's ``edges``): ``p (policy)`` and ``p (defaults)``
+    side by side where the rows compare with the defaults (:func:`panels.edge_columns`)."""
     if not rows:
         return lines_html([], "edges", "no decision yet")
     styles = [("font-weight:bold;" if r.chosen else "")
               + ("" if r.admissible else "color:#999;") + f"border-left:3px solid {r.colour}"
               for r in rows]
-    return table_html(list(panels.EDGE_COLUMNS), [list(r.cells()) for r in rows], styles,
-                      name="edges")
+    return table_html(list(panels.edge_columns(rows)), [list(r.cells()) for r in rows],
+                      styles, name="edges")
 
 
 def emc_html(ev: StepEvent | dict[str, Any] | None) -> str:

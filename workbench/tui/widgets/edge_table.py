@@ -5,18 +5,26 @@ from __future__ import annotations
 from rich.text import Text
 
 from hecg.termtext import visible
-from workbench.panels import EdgeRow
+from workbench.panels import P_DEFAULTS, P_POLICY, EdgeRow
 from workbench.tui.widgets.panel import LinePanel
 
 # p first so that it stays in view on a narrow terminal; the handler beside the kind
 COLUMNS = ("*", "p", "kind/handler", "target", "Q", "C", "R", "Phi", "logit", "guard")
-RIGHT = {"p", "Q", "C", "R", "Phi", "logit"}
+#: the columns when the policy's parameters are not the defaults: p under both side by side
+COMPARED = ("*", P_POLICY, P_DEFAULTS) + COLUMNS[2:]
+RIGHT = {"p", P_POLICY, P_DEFAULTS, "Q", "C", "R", "Phi", "logit"}
+
+
+def columns(rows: list[EdgeRow]) -> tuple[str, ...]:
+    """:data:`COMPARED` when the rows carry p under the defaults, else :data:`COLUMNS`."""
+    return COMPARED if any(r.p_default is not None for r in rows) else COLUMNS
 
 
 def cells(r: EdgeRow) -> list[str]:
-    """The row's cells in :data:`COLUMNS` order, as shown (control characters visible)."""
+    """The row's cells in :func:`columns` order, as shown (control characters visible)."""
+    p = (r.p,) if r.p_default is None else (r.p, r.p_default)
     return [visible(c) for c in (
-        "*" if r.chosen else "", r.p, f"{r.glyph} {r.kind}/{r.handler or '-'}", r.target,
+        "*" if r.chosen else "", *p, f"{r.glyph} {r.kind}/{r.handler or '-'}", r.target,
         r.Q, r.C, r.R, r.Phi, r.logit, ("" if r.admissible else "guarded: ") + r.guard)]
 
 
@@ -28,21 +36,23 @@ class EdgeTable(LinePanel):
     def __init__(self, **kw):
         super().__init__(**kw)
         self.rows: list[list[str]] = []
+        self.headers: tuple[str, ...] = COLUMNS
 
     def on_mount(self) -> None:
         self.show([])
 
     def show(self, rows: list[EdgeRow]) -> None:
         self.rows = [cells(r) for r in rows]
-        table = [list(COLUMNS)] + self.rows
-        widths = [max(len(row[i]) for row in table) for i in range(len(COLUMNS))]
+        self.headers = head = columns(rows)
+        table = [list(head)] + self.rows
+        widths = [max(len(row[i]) for row in table) for i in range(len(head))]
         lines = []
         for j, row in enumerate(table):
             r = rows[j - 1] if j else None
             style = "bold" if j == 0 or r.chosen else ("" if r.admissible else "dim")
             t = Text()
             for i, (c, w) in enumerate(zip(row, widths, strict=True)):
-                cell = c.rjust(w) if COLUMNS[i] in RIGHT else c.ljust(w)
+                cell = c.rjust(w) if head[i] in RIGHT else c.ljust(w)
                 colour = f"{r.colour} " if r is not None and i == 2 else ""
                 t.append(cell + " ", style=(colour + style).strip())
             lines.append(t)

@@ -13,7 +13,8 @@ one the world profile names (``[emc] likelihoods``), and ``None`` keeps the worl
 Every session header records the parameters of its episode (``"policy": {...}``) and replay
 uses them; ``--policy PATH.json`` sets them on ``hecg run``, ``hecg bench`` and
 ``hecg-tui``. The file is either the bare parameters object or
-``{"format": "hecg-policy", "version": 1, "params": {...}}``; a key left out keeps its
+``{"format": "hecg-policy", "version": 1, "params": {...}}`` (which may also hold a
+``"provenance"`` object, what ``hecg learn`` fitted the parameters from: read and not used); a key left out keeps its
 default (``handler_cost`` names only the handlers whose cost changes), an unknown key, a value of the wrong kind or out of its range is a
 :class:`~hecg.exceptions.ConfigError` naming the file and the key.
 
@@ -255,17 +256,27 @@ class PolicyParams:
                 raise ConfigError(f"{where}: format must be {FORMAT!r}")
             if data.get("version") != VERSION:
                 raise ConfigError(f"{where}: version must be {VERSION}")
-            extra = sorted(set(data) - {"format", "version", "params"}, key=str)
+            extra = sorted(set(data) - {"format", "version", "params", "provenance"}, key=str)
             if extra:
                 raise ConfigError(f"{where}: unknown key {_show(extra[0])!r}")
             if "params" not in data:
                 raise ConfigError(f"{where}: no 'params' object")
+            if not isinstance(data.get("provenance", {}), dict):
+                raise ConfigError(f"{where}: 'provenance' must be a JSON object")
             data = data["params"]
         return cls.from_json(data, where=where)
 
-    def dump(self) -> dict[str, Any]:
-        """The policy file content of these parameters (what :meth:`load` reads)."""
-        return {"format": FORMAT, "version": VERSION, "params": self.to_json()}
+    def dump(self, provenance: dict[str, Any] | None = None) -> dict[str, Any]:
+        """The policy file content of these parameters (what :meth:`load` reads), with
+        ``provenance`` (where learned parameters came from: ``hecg learn``) when given.
+
+        >>> PolicyParams().dump({"from": "human"})["provenance"]
+        {'from': 'human'}
+        """
+        out = {"format": FORMAT, "version": VERSION, "params": self.to_json()}
+        if provenance is not None:
+            out["provenance"] = provenance
+        return out
 
 
 def resolve(policy: PolicyParams | str | os.PathLike[str] | dict | None) -> PolicyParams:

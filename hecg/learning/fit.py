@@ -1,0 +1,252 @@
+"""Maximum likelihood of the transition policy's softmax over labelled decisions.
+
+A decision (:class:`~hecg.learning.decisions.Decision`) is a choice among admissible edges
+with logged terms ``(Q, C, R, Phi)``. Under parameters
+``theta = (alpha, beta, gamma, lambda, log T)`` the policy gives edge ``j`` the probability
+``softmax((alpha Q - beta C - gamma R + lambda Phi) / T)_j``; with per-handler costs (the
+``costs`` option) an offset ``d_h`` is added to the logged ``C`` of every edge of handler
+``h``. :func:`fit` minimises the negative log likelihood of the labels plus a Gaussian prior
+toward the base parameters (default :class:`~hecg.params.PolicyParams`: 2, 1, 1, 1, T 1;
+scale ``prior`` on each weight and cost offset, ``prior / 2`` on ``log T``) with
+``scipy.optimize.minimize`` (L-BFGS-B, analytic gradient, vectorised over all decisions).
+
+The weights and the temperature are identified only jointly through the prior: the
+likelihood depends on ``(alpha, beta, gamma, lambda) / T`` alone, so scaling all four
+weights and ``T`` together leaves it unchanged, and the prior picks among those
+equivalent points the one nearest the defaults. Read the fitted numbers as ratios
+(``beta / alpha`` is what the choices say), not one by one. A term that never varies
+among a decision's edges (``Phi`` without a language model) is not identified at all and
+stays at its prior.
+
+Agreement is whether the argmax of the softmax is the label, ties broken as
+:meth:`~hecg.policy.TransitionPolicy.decide` breaks them (the higher probability, then the
+lower :data:`~hecg.policy.FIXED_PRIORITY` of the edge kind, then the first logged).
+
+Examples
+--------
+>>> from hecg.learning.decisions import Decision
+>>> d = [Decision("s", "t", 0, 0, "n", "override", 1, ("a", "b"), ("corr", "corr"),
+...               ("retry", "refind"), ((1.0, 0.2, 0.0, 0.0), (0.3, 0.1, 0.0, 0.0)))] * 20
+>>> data = pack(d)
+>>> evaluate(data, PolicyParams())["agreement"]
+0.0
+>>> res = fit(data)
+>>> res.params.beta > 1.0, evaluate(data, res.params)["agreement"]
+(True, 1.0)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from hecg.exceptions import ConfigError
+from hecg.learning.decisions import Decision
+from hecg.params import PolicyParams
+from hecg.policy import FIXED_PRIORITY
+
+#: names of the fitted numbers, in the order of theta
+WEIGHTS = ("alpha", "beta", "gamma", "lambda")
+_LOG_T_BOUNDS = (math.log(1e-3), math.log(1e3))
+
+
+@dataclass
+class Packed:
+    """Decisions as flat arrays: the candidates of decision ``i`` are rows
+    ``starts[i]:starts[i+1]`` of ``terms`` (``Q, C, R, Phi``)."""
+
+    terms: np.ndarray          # (M, 4) float
+    group: np.ndarray          # (M,) decision of each candidate
+    starts: np.ndarray         # (N + 1,) first row of each decision
+    label: np.ndarray          # (N,) row of the chosen edge
+    priority: np.ndarray       # (M,) FIXED_PRIORITY of the edge kind
+    handler: np.ndarray        # (M,) index into handlers
+    handlers: tuple[str, ...]
+
+    @property
+    def n(self) -> int:
+        return len(self.label)
+
+
+def pack(decisions: list[Decision]) -> Packed:
+    """:class:`Packed` arrays of ``decisions`` (each with two or more candidates)."""
+    sizes = np.array([len(d.keys) for d in decisions], dtype=np.int64)
+    starts = np.zeros(len(decisions) + 1, dtype=np.int64)
+    np.cumsum(sizes, out=starts[1:])
+    terms = np.array([t for d in decisions for t in d.terms], dtype=float).reshape(-1, 4)
+    handlers = tuple(sorted({h for d in decisions for h in d.handlers}))
+    index = {h: i for i, h in enumerate(handlers)}
+    return Packed(
+        terms=terms, group=np.repeat(np.arange(len(decisions)), sizes), starts=starts,
+        label=starts[:-1] + np.array([d.label for d in decisions], dtype=np.int64),
+        priority=np.array([FIXED_PRIORITY.get(k, 9) for d in decisions for k in d.kinds],
+                          dtype=np.int64),
+        handler=np.array([index[h] for d in decisions for h in d.handlers], dtype=np.int64),
+        handlers=handlers)
+
+
+def packed_arrays(terms: np.ndarray, sizes: np.ndarray, label: np.ndarray,
+                  priority: np.ndarray | None = None) -> Packed:
+    """:class:`Packed` straight from arrays (synthetic decisions: ``label`` is each
+    decision's chosen index within its own candidates); every handler is ``""``."""
+    sizes = np.asarray(sizes, dtype=np.int64)
+    starts = np.zeros(len(sizes) + 1, dtype=np.int64)
+    np.cumsum(sizes, out=starts[1:])
+    m = int(starts[-1])
+    return Packed(np.asarray(terms, dtype=float).reshape(m, 4),
+                  np.repeat(np.arange(len(sizes)), sizes), starts,
+                  starts[:-1] + np.asarray(label, dtype=np.int64),
+                  np.zeros(m, dtype=np.int64) if priority is None else np.asarray(priority),
+                  np.zeros(m, dtype=np.int64), ("",))
+
+
+# -- the likelihood -------------------------------------------------------------------------
+def _logits(data: Packed, w: np.ndarray, offsets: np.ndarray | None) -> np.ndarray:
+    c = data.terms[:, 1] if offsets is None else data.terms[:, 1] + offsets[data.handler]
+    return w[0] * data.terms[:, 0] - w[1] * c - w[2] * data.terms[:, 2] + w[3] * data.terms[:, 3]
+
+
+def _log_softmax(data: Packed, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Log probability of every candidate within its decision, and the probabilities."""
+    starts = data.starts[:-1]
+    m = np.maximum.reduceat(z, starts)[data.group]
+    ez = np.exp(z - m)
+    s = np.add.reduceat(ez, starts)[data.group]
+    return z - m - np.log(s), ez / s
+
+
+def nll(theta: np.ndarray, data: Packed, n_off: int) -> tuple[float, np.ndarray]:
+    """Negative log likelihood of the labels at ``theta`` and its gradient (no prior)."""
+    w, log_t = theta[:4], theta[4]
+    offsets = theta[5:5 + n_off] if n_off else None
+    t = math.exp(log_t)
+    u = _logits(data, w, offsets)
+    z = u / t
+    logp, p = _log_softmax(data, z)
+    r = p.copy()
+    r[data.label] -= 1.0                 # d nll / d z
+    grad = np.zeros_like(theta)
+    c = data.terms[:, 1] if offsets is None else data.terms[:, 1] + offsets[data.handler]
+    grad[0] = r @ data.terms[:, 0] / t
+    grad[1] = -(r @ c) / t
+    grad[2] = -(r @ data.terms[:, 2]) / t
+    grad[3] = r @ data.terms[:, 3] / t
+    grad[4] = -(r @ z)
+    if n_off:
+        grad[5:5 + n_off] = -w[1] / t * np.bincount(data.handler, weights=r, minlength=n_off)
+    return float(-logp[data.label].sum()), grad
+
+
+@dataclass
+class FitResult:
+    """What :func:`fit` found."""
+
+    params: PolicyParams
+    theta: list[float]
+    nll: float
+    iterations: int
+    converged: bool
+    message: str
+
+
+def _theta0(base: PolicyParams, handlers: tuple[str, ...], costs: bool) -> np.ndarray:
+    t = max(base.temperature, 1e-3)
+    head = [base.alpha, base.beta, base.gamma, base.lam, math.log(t)]
+    return np.array(head + ([0.0] * len(handlers) if costs else []), dtype=float)
+
+
+def fit(data: Packed, base: PolicyParams | None = None, prior: float = 1.0,
+        costs: bool = False, max_iter: int = 500) -> FitResult:
+    """Fit alpha, beta, gamma, lambda and the temperature (with ``costs``, per-handler cost
+    offsets too) to the labels of ``data`` by maximum likelihood with a Gaussian prior of
+    scale ``prior`` toward ``base`` (default :class:`PolicyParams`).
+
+    The fields not fitted are ``base``'s; fitted handler costs are ``base``'s cost of each
+    handler plus its offset (at least 0).
+    """
+    from scipy.optimize import minimize
+
+    if data.n == 0:
+        raise ConfigError("no decisions to learn from")
+    if not (prior > 0 and math.isfinite(prior)):
+        raise ConfigError(f"--prior must be a positive number, got {prior}")
+    base = base or PolicyParams()
+    theta0 = _theta0(base, data.handlers, costs)
+    n_off = len(data.handlers) if costs else 0
+    scale = np.array([prior] * 4 + [prior / 2] + [prior] * n_off)
+    if base.temperature <= 0:   # an argmax base: the prior centres on T = 1e-3
+        theta0[4] = _LOG_T_BOUNDS[0]
+
+    def objective(theta):
+        f, g = nll(theta, data, n_off)
+        dev = (theta - theta0) / scale
+        return f + 0.5 * float(dev @ dev), g + dev / scale
+
+    bounds = [(0.0, None)] * 4 + [_LOG_T_BOUNDS] + \
+        [(-base.cost(h), None) for h in data.handlers[:n_off]]
+    start = theta0.copy()
+    start[:4] = np.maximum(start[:4], 0.0)
+    res = minimize(objective, start, jac=True, method="L-BFGS-B", bounds=bounds,
+                   options={"maxiter": max_iter})
+    theta = res.x
+    changes: dict[str, Any] = dict(zip(("alpha", "beta", "gamma", "lam"),
+                                       (_round(max(x, 0.0)) for x in theta[:4]), strict=True))
+    changes["temperature"] = _round(math.exp(theta[4]))
+    if n_off:
+        changes["handler_cost"] = tuple(
+            (h, _round(max(base.cost(h) + theta[5 + i], 0.0)))
+            for i, h in enumerate(data.handlers) if h)
+    return FitResult(base.replace(**changes), [float(x) for x in theta], float(res.fun),
+                     int(res.nit), bool(res.success), str(res.message))
+
+
+def _round(x: float) -> float:
+    return float(f"{x:.6g}")
+
+
+# -- judging parameters ---------------------------------------------------------------------
+def evaluate(data: Packed, params: PolicyParams, costs: PolicyParams | None = None
+             ) -> dict[str, Any]:
+    """Agreement (share of decisions whose argmax is the label) and log likelihood (sum of
+    ``log p(label)``) of ``params`` on ``data``; ``None`` for both when ``data`` is empty.
+
+    ``costs``: the parameters whose handler costs replaced the logged ``C`` at fitting
+    (the logged ``C`` is shifted by ``params.cost(h) - costs.cost(h)``); without it the
+    logged ``C`` is used as it is.
+    """
+    if data.n == 0:
+        return {"agreement": None, "loglik": None, "decisions": 0}
+    w = np.array([params.alpha, params.beta, params.gamma, params.lam])
+    offsets = None
+    if costs is not None:
+        offsets = np.array([params.cost(h) - costs.cost(h) if h else 0.0
+                            for h in data.handlers])
+    u = _logits(data, w, offsets)
+    t = params.temperature
+    if t <= 0:   # the argmax policy: likelihood of the label 1 or 0
+        z = u / 1e-9
+    else:
+        z = u / t
+    logp, _ = _log_softmax(data, z)
+    pick = argmax_rows(data, logp)
+    return {"agreement": float(np.mean(pick == data.label)),
+            "loglik": float(logp[data.label].sum()), "decisions": data.n}
+
+
+def argmax_rows(data: Packed, score: np.ndarray) -> np.ndarray:
+    """The row each decision takes under ``score`` (log probabilities): the highest, ties
+    to the lower fixed priority of the edge kind, then the first logged."""
+    starts = data.starts[:-1]
+    top = np.maximum.reduceat(score, starts)[data.group]
+    m = len(score)
+    rows = np.arange(m, dtype=np.int64)
+    key = np.where(score >= top, data.priority * m + rows, np.iinfo(np.int64).max)
+    best = np.minimum.reduceat(key, starts)
+    return best % m
+
+
+__all__ = ["Packed", "FitResult", "pack", "packed_arrays", "fit", "evaluate", "nll",
+           "argmax_rows", "WEIGHTS"]

@@ -116,6 +116,9 @@ def episode_options(p: argparse.ArgumentParser) -> None:
                    help="world profile: ideal (default: transient faults, seen where they "
                         "happen), realistic (partial observability, lasting faults, "
                         "consequences, a robot-time budget) or a profile file of one's own")
+    p.add_argument("--operator", default=None, metavar="NAME|PATH.toml",
+                   help="a simulated operator answers the L4 escalations and overrides the "
+                        "policy by its stated rules (shipped: careful; see hecg/operator.py)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -244,6 +247,10 @@ def build_parser() -> argparse.ArgumentParser:
     ss.add_argument("--outcome", default=None, metavar="success|failure|aborted|interrupted",
                     help="one outcome or a comma list")
     ss.add_argument("--json", action="store_true", help="print JSON instead of a table")
+
+    from hecg.learning.cli import add_parser as add_learn
+
+    add_learn(sub)
     return p
 
 
@@ -253,7 +260,9 @@ def main(argv: list[str] | None = None) -> int:
     from hecg import commands
 
     try:
-        return getattr(commands, f"cmd_{args.command.replace('-', '_')}")(args)
+        handler = getattr(args, "handler", None) or \
+            getattr(commands, f"cmd_{args.command.replace('-', '_')}")
+        return handler(args)
     except HECGError as exc:
         from hecg.termtext import visible  # one line, no control character of the input
 

@@ -56,10 +56,11 @@ def episode_configs(tasks, variants, seeds, fault_rates, threshold_scales=(1.0,)
                     experience=None, llm: dict | None = None,
                     env: str = "virtualhome",
                     policy: PolicyParams | str | None = None,
-                    world=None) -> list[EpisodeConfig]:
+                    world=None, operator: str | None = None) -> list[EpisodeConfig]:
     """The sweep's episodes; ``policy`` (parameters or a policy file, read once) is each
     episode's base parameters, which every variant derives its own from; ``world`` the
-    world profile of every episode (read once)."""
+    world profile of every episode (read once); ``operator`` the simulated operator of
+    every episode (:mod:`hecg.operator`; ``None``: none)."""
     from hecg.world import resolve_world
 
     policy = resolve(policy) if policy is not None else None
@@ -67,7 +68,8 @@ def episode_configs(tasks, variants, seeds, fault_rates, threshold_scales=(1.0,)
     # a task's episodes stay together: its scene is loaded once per worker
     return [EpisodeConfig(t, v, s, fr, dict(faults or {}), hardware_rate, plans, ts,
                           prompts=prompts, retrieval=retrieval, experience=experience,
-                          **(llm or {}), env=env, policy=policy, world=world)
+                          **(llm or {}), env=env, policy=policy, world=world,
+                          operator=operator)
             for t in tasks for fr in fault_rates for ts in threshold_scales for v in variants
             for s in seeds]
 
@@ -163,12 +165,13 @@ def bench(tasks: list[str], variants: list[str], seeds: list[int], fault_rates: 
           resume: bool = False, learn: bool = False,
           notes: list[str] | None = None, llm: dict | None = None,
           env: str = "virtualhome", policy: PolicyParams | str | None = None,
-          world=None) -> dict[str, Any]:
+          world=None, operator: str | None = None) -> dict[str, Any]:
     """Run the sweep and summarise it.
 
     ``runner`` (:mod:`hecg.pool`; default a local pool of ``workers``), ``results``,
     ``resume`` and ``learn`` are those of :func:`hecg.sweep.run_sweep`; ``policy`` the
-    base parameters of every episode (default :class:`~hecg.params.PolicyParams`).
+    base parameters of every episode (default :class:`~hecg.params.PolicyParams`);
+    ``operator`` the simulated operator of every episode (a name or a TOML file).
     """
     from hecg.pool import LocalPool, describe
     from hecg.sweep import run_sweep
@@ -178,7 +181,8 @@ def bench(tasks: list[str], variants: list[str], seeds: list[int], fault_rates: 
     world = resolve_world(world)
     configs = episode_configs(tasks, variants, seeds, fault_rates, threshold_scales, faults,
                               hardware_rate, plans, prompts, retrieval, experience, llm=llm,
-                              env=env, policy=None if policy.default else policy, world=world)
+                              env=env, policy=None if policy.default else policy, world=world,
+                              operator=operator)
     runner = runner or LocalPool(workers)
     rows = run_sweep(configs, runner, results=results, resume=resume, session_dir=session_dir,
                      learn=learn, on_result=on_result, notes=notes)
@@ -188,6 +192,7 @@ def bench(tasks: list[str], variants: list[str], seeds: list[int], fault_rates: 
                      "faults": faults or {}, "hardware_rate": hardware_rate,
                      "plans": plans, "prompts": prompts, "retrieval": retrieval,
                      "policy": policy.to_json(), "world": world.name,
+                     **({"operator": operator} if operator is not None else {}),
                      "episodes": len(rows), "sessions": str(session_dir) if session_dir else None,
                      "runner": describe(runner),
                      "results": str(results) if results else None}

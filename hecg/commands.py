@@ -98,11 +98,11 @@ def cmd_run(args) -> int:
                         args.hardware_rate, args.plans, args.threshold_scale,
                         prompts=args.prompts, retrieval=args.retrieval,
                         experience=args.experience, **llm_options(args), env=args.env,
-                        policy=args.policy, world=args.world)
+                        policy=args.policy, world=args.world, operator=args.operator)
     if args.learn and not args.experience:
         raise ConfigError("--learn needs --experience PATH (the file to add the episode to)")
     check_task(args.env, args.task)
-    human = terminal_human if sys.stdin.isatty() else AutoHuman()
+    human = terminal_human if sys.stdin.isatty() and args.operator is None else AutoHuman()
     ep = start_episode(cfg, args.sessions, record=args.graph is None and not args.no_session,
                        human=human)
     if args.graph is not None:
@@ -120,7 +120,7 @@ def cmd_run(args) -> int:
         ep.writer = writer
     ex = ep.executor
     try:
-        for ev in run_answered(ex, human):     # escalate, then the answer through resume
+        for ev in run_answered(ex, human, ep.operator):   # escalate, then the answer
             if not args.quiet:
                 print_step(ev)
     except BaseException:
@@ -220,7 +220,7 @@ def cmd_bench(args) -> int:
                            experience=args.experience, runner=runner, results=args.results,
                            resume=args.resume, learn=args.learn, notes=notes,
                            llm=llm_options(args, resolve=True), env=args.env, policy=policy,
-                           world=world)
+                           world=world, operator=args.operator)
     finally:
         runner.close()
     for note in notes:

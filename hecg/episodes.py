@@ -35,6 +35,7 @@ from hecg.graph import PlanGraph
 from hecg.human import AutoHuman, Human, run_answered
 from hecg.llm.episode import check_config, initial_calls, make_phi
 from hecg.metrics import EpisodeResult
+from hecg.operator import Operator, load_rules
 from hecg.params import PolicyParams, resolve
 from hecg.policy import VARIANTS, TransitionPolicy
 from hecg.retrieval import RETRIEVALS, experience_models, make_retriever
@@ -73,9 +74,13 @@ class EpisodeConfig:
     # the world profile: ``ideal`` (default), a packaged name, a TOML file or a profile's
     # JSON; a WorldProfile once constructed
     world: WorldProfile | str | dict | None = None
+    # a simulated operator (hecg.operator): a shipped name or a TOML file; unset: none
+    operator: str | None = None
 
     def __post_init__(self):
         self.world = resolve_world(self.world)
+        if self.operator is not None:
+            load_rules(self.operator)   # checked once here (read once per file)
         if self.policy is None:
             self.policy = PolicyParams(temperature=self.temperature)
         else:
@@ -114,6 +119,8 @@ class EpisodeConfig:
         with this temperature (so the keys of earlier episodes stay as they were)."""
         d = asdict(self)
         del d["policy"], d["world"]
+        if self.operator is None:
+            del d["operator"]
         if self.policy != PolicyParams(temperature=self.temperature):
             d["policy"] = self.policy.to_json()
         if not self.world.ideal:
@@ -183,11 +190,13 @@ class Episode:
     gold: list[Action] | None
     t0: float
     human: Human | None = None      # answers L4 through resume in run() (batch runs)
+    operator: Operator | None = None    # cfg.operator's: answers L4 and overrides
 
     def run(self) -> list[StepEvent]:
         """Step to the end, each L4 escalation answered by :attr:`human` through
-        ``Executor.resume`` (without one, stop at the first escalation)."""
-        return list(run_answered(self.executor, self.human))
+        ``Executor.resume`` (without one, stop at the first escalation); with
+        :attr:`operator`, it answers them and overrides the policy."""
+        return list(run_answered(self.executor, self.human, self.operator))
 
     def result(self) -> EpisodeResult:
         if self.gold is None:
@@ -227,7 +236,9 @@ def start_episode(cfg: EpisodeConfig, session_dir: str | Path | None = None, rec
                                              likelihoods=cfg.world.emc.likelihoods or None))
     # the reference program for the metrics (AA, efficiency); recorded plans are scored
     # against it afterwards and never see it
-    return Episode(cfg, ex, writer, get_env(cfg.env).reference(cfg, planner), t0, human)
+    operator = Operator.load(cfg.operator) if cfg.operator is not None else None
+    return Episode(cfg, ex, writer, get_env(cfg.env).reference(cfg, planner), t0, human,
+                   operator)
 
 
 def run_episode(cfg: EpisodeConfig, session_dir: str | Path | None = None,
@@ -236,7 +247,7 @@ def run_episode(cfg: EpisodeConfig, session_dir: str | Path | None = None,
     """Run one episode to its end with the automatic L4 handler."""
     ep = start_episode(cfg, session_dir, record, session_path=session_path)
     try:
-        for ev in run_answered(ep.executor, ep.human):
+        for ev in run_answered(ep.executor, ep.human, ep.operator):
             if on_step is not None:
                 on_step(ev, ep.executor)
     except BaseException:

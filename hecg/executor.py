@@ -248,8 +248,9 @@ class Executor:
         ev = self._apply_answer(answer)
         return self._emit(ev, t0)
 
-    def override(self, edge_key: str) -> StepEvent:
-        """Take another outgoing edge of the node decided last (recorded as an override)."""
+    def override(self, edge_key: str, by: str | None = None) -> StepEvent:
+        """Take another outgoing edge of the node decided last (recorded as an override;
+        ``by`` names who chose it in the event's note)."""
         if self.done:
             raise ExecutorStateError(f"the episode is over ({self.state})")
         src = self.last_decided
@@ -265,7 +266,8 @@ class Executor:
         self.state = RUNNING
         edge = keys[edge_key]
         ev = StepEvent(len(self.events), StepKind.OVERRIDE, src, chosen=edge_key, chosen_by="human",
-                       correction=self._level_of(edge), handler=edge.handler)
+                       correction=self._level_of(edge), handler=edge.handler,
+                       note=f"override by {by}" if by else "")
         self._take(src, edge, None)
         return self._emit(ev, t0)
 

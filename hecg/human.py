@@ -19,10 +19,13 @@ Examples
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 from hecg.events import Escalation, HumanAnswer, StepEvent
 from hecg.vocab import AnswerKind
+
+if TYPE_CHECKING:
+    from hecg.operator import Operator
 
 #: what answers an escalation: a function of it
 Human = Callable[[Escalation], HumanAnswer]
@@ -39,6 +42,8 @@ class Resumable(Protocol):
     def resume(self, answer: HumanAnswer) -> StepEvent: ...
 
     def pending_escalation(self) -> Escalation | None: ...
+
+    def override(self, edge_key: str, by: str | None = None) -> StepEvent: ...
 
 
 class AutoHuman:
@@ -64,16 +69,26 @@ class AutoHuman:
         return HumanAnswer(AnswerKind.SKIP, by="auto")
 
 
-def run_answered(executor: Resumable, human: Human | None) -> Iterator[StepEvent]:
+def run_answered(executor: Resumable, human: Human | None,
+                 operator: Operator | None = None) -> Iterator[StepEvent]:
     """Step ``executor`` to the end, answering each escalation with ``human`` through
     :meth:`~hecg.executor.Executor.resume`; yield every event as it happens.
 
     Without ``human`` it stops at the first escalation (the executor ``AWAITING_HUMAN``).
+    With an ``operator`` (:class:`hecg.operator.Operator`), it answers the escalations
+    instead of ``human``, and after each failed action step it may take another edge
+    through :meth:`~hecg.executor.Executor.override` (logged as a human's choice).
     """
     while not executor.done:
         esc = executor.pending_escalation()
         if esc is None:
-            yield executor.step()
+            ev = executor.step()
+            yield ev
+            key = operator.decide(ev, executor) if operator is not None else None
+            if key is not None:
+                yield executor.override(key, by=operator.by)
+        elif operator is not None:
+            yield executor.resume(operator.answer(esc, executor))
         elif human is None:
             return
         else:

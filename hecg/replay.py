@@ -12,6 +12,7 @@ counted every ``human`` record against the step budget; both are read as they we
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -51,7 +52,7 @@ CONFIG_FIELDS = {
     "faults": "dict[num]", "hardware_rate": "num", "plans": "str", "threshold_scale": "num",
     "temperature": "num", "prompts": "str?", "retrieval": "str", "experience": "str?",
     "sample_policy": "bool", "planner": "str?", "llm": "str?", "model": "str?",
-    "ollama_host": "str?", "llm_timeout": "num?", "env": "str"}
+    "ollama_host": "str?", "llm_timeout": "num?", "env": "str", "operator": "str?"}
 
 #: the longest action line a replan step may hold (a recorded action is a few dozen bytes)
 MAX_ACTION_LINE = 2000
@@ -61,11 +62,16 @@ ANSWERS_IN_BUDGET = "answers_in_budget"
 
 
 class RecordedPlanner:
-    """Serves the plans a session's replan steps recorded, in order."""
+    """Serves the plans a session's replan steps recorded, in order.
+
+    A replan the executor refused is served again as what the log holds of it: no plan
+    (``replanner returned no plan``), or the rejected actions its note lists, which the
+    executor refuses again.
+    """
 
     def __init__(self, steps: list[dict[str, Any]]):
-        self.plans = [s["event"].get("new_plan") or [] for s in steps
-                      if s["event"].get("kind") == StepKind.REPLAN and s["event"].get("new_nodes")]
+        self.plans = [p for s in steps if s["event"].get("kind") == StepKind.REPLAN
+                      and (p := _answered_plan(s["event"])) is not None]
         self.i = 0
 
     def replan(self, request):
@@ -83,6 +89,24 @@ class RecordedPlanner:
                     f"a logged replan holds an unreadable action {short(a)!r}") from None
         self.i += 1
         return plan, []
+
+
+REFUSED_REPEATS = "new plan repeats rejected actions: "
+REFUSED_EMPTY = "replanner returned no plan"
+
+
+def _answered_plan(ev: dict[str, Any]) -> list[str] | None:
+    """What the planner answered at a logged replan step (``None``: it was not asked)."""
+    if ev.get("new_nodes"):
+        return ev.get("new_plan") or []
+    note = ev.get("note") or ""
+    if not isinstance(note, str):
+        return None
+    if note.startswith(REFUSED_EMPTY):
+        return []
+    if note.startswith(REFUSED_REPEATS):
+        return re.findall(r"\[\w+\][^\[;]*?(?=, \[|;|$)", note[len(REFUSED_REPEATS):])
+    return None
 
 
 class RecordedRetriever:
@@ -252,7 +276,8 @@ def session_config(s: Session) -> EpisodeConfig:
     for kind, rate in d.get("faults", {}).items():
         if kind not in FAULT_KINDS or not 0.0 <= rate <= 1.0:
             raise bad("faults", "holds an unknown fault kind or a rate outside [0, 1]")
-    d = {k: v for k, v in d.items() if k != "policy"}
+    # the operator's choices are in the log: replay needs no operator (nor its file)
+    d = {k: v for k, v in d.items() if k not in ("policy", "operator")}
     if s.header.get("policy") is not None:
         from hecg.params import PolicyParams
 

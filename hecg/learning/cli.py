@@ -29,6 +29,7 @@ from hecg.exceptions import ConfigError
 from hecg.learning import decisions as dec
 from hecg.learning import fit as fitting
 from hecg.params import PolicyParams
+from hecg.termtext import visible
 
 FROM = ("human", "outcomes", "both")
 
@@ -109,7 +110,11 @@ def learn_command(args) -> int:
         if args.json.resolve() == args.out.resolve():
             raise ConfigError("--json and --out name the same file")
     if args.emc:
-        report = _module("emc_learn").learn_emc(train_paths, held_paths, args.out)
+        emc = _module("emc_learn")
+        if not args.heldout:
+            train_paths, held_paths = _split_paths(train_paths)
+        report = emc.learn_emc(train_paths, held_paths, args.out)
+        sys.stdout.write(visible(emc.summary(report)) + "\n")
         _write_report(args, report)
         return 0
     base = PolicyParams.load(args.base) if args.base else PolicyParams()
@@ -118,21 +123,23 @@ def learn_command(args) -> int:
                "split": "heldout inputs" if args.heldout else
                f"by task id: {dec.HELDOUT_SHARE:.0%} of tasks held out"}
     if args.source == "outcomes":
+        # the weights and the value table from the outcomes (their base: the sessions' policy)
         outcomes = _module("outcomes")
         if not args.heldout:
             train_paths, held_paths = _split_paths(train_paths)
-        params, report = outcomes.learn_outcomes(
-            train_paths, held_paths, {**options, "base_params": base})
-        report = {"outcomes": report, "params": _fitted(params)}
+        params, more = outcomes.learn_outcomes(train_paths, held_paths, {})
+        report = {"from": "outcomes", "split": options["split"], "outcomes": more,
+                  "params": _fitted(params)}
         provenance = _provenance(options, args, train_paths, held_paths, [], report)
     else:
         params, report, sources = learn_human(train_paths, held_paths, base, options)
         if args.source == "both":
+            # the weights from the decisions, the value table from the outcomes
             outcomes = _module("outcomes")
             t, h = (train_paths, held_paths) if args.heldout else _split_paths(train_paths)
-            params, more = outcomes.learn_outcomes(
-                t, h, {**options, "base_params": params})
-            report = {**report, "outcomes": more, "params": _fitted(params)}
+            learned, more = outcomes.learn_outcomes(t, h, {"refit": False})
+            params = params.replace(value_table=learned.value_table)
+            report = {**report, "outcomes": more}
         provenance = _provenance(options, args, train_paths, held_paths, sources, report)
     from hecg.safeio import atomic_write
 
@@ -237,8 +244,6 @@ def _show(x: Any) -> str:
 
 
 def _print(report: dict[str, Any], out: Path) -> None:
-    from hecg.termtext import visible
-
     lines = []
     if "agreement_before" in report:
         lines += [
@@ -249,6 +254,10 @@ def _print(report: dict[str, Any], out: Path) -> None:
             "held-out log likelihood: "
             + (f"{report['loglik_before']:.2f} before, {report['loglik_after']:.2f} after"
                if report["loglik_before"] is not None else "-")]
+    more = report.get("outcomes")
+    if isinstance(more, dict):
+        lines.append(f"outcomes: {more.get('cases', '-')} recovery cases, a value table of "
+                     f"{more.get('table_size', '-')} rows")
     fitted = report.get("params", {})
     lines.append("fitted: " + ", ".join(f"{k} {v:.4g}" for k, v in fitted.items()
                                         if isinstance(v, float)))
@@ -260,7 +269,6 @@ def _write_report(args, report: dict[str, Any]) -> None:
     if args.json is None:
         return
     from hecg.safeio import atomic_write
-    from hecg.termtext import visible
 
     atomic_write(args.json, _json_text(report), error=ConfigError)
     sys.stdout.write(visible(f"report: {args.json}") + "\n")

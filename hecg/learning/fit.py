@@ -67,6 +67,13 @@ class Packed:
     handlers: tuple[str, ...]
 
     @property
+    def cols(self) -> np.ndarray:
+        """``terms`` as four contiguous rows (``Q``, ``C``, ``R``, ``Phi``)."""
+        if getattr(self, "_cols", None) is None or self._cols.shape[1] != len(self.terms):
+            self._cols = np.ascontiguousarray(self.terms.T)
+        return self._cols
+
+    @property
     def n(self) -> int:
         return len(self.label)
 
@@ -105,8 +112,10 @@ def packed_arrays(terms: np.ndarray, sizes: np.ndarray, label: np.ndarray,
 
 # -- the likelihood -------------------------------------------------------------------------
 def _logits(data: Packed, w: np.ndarray, offsets: np.ndarray | None) -> np.ndarray:
-    c = data.terms[:, 1] if offsets is None else data.terms[:, 1] + offsets[data.handler]
-    return w[0] * data.terms[:, 0] - w[1] * c - w[2] * data.terms[:, 2] + w[3] * data.terms[:, 3]
+    q, c, r, phi = data.cols
+    if offsets is not None:
+        c = c + offsets[data.handler]
+    return w[0] * q - w[1] * c - w[2] * r + w[3] * phi
 
 
 def _log_softmax(data: Packed, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -129,14 +138,13 @@ def nll(theta: np.ndarray, data: Packed, n_off: int) -> tuple[float, np.ndarray]
     r = p.copy()
     r[data.label] -= 1.0                 # d nll / d z
     grad = np.zeros_like(theta)
-    c = data.terms[:, 1] if offsets is None else data.terms[:, 1] + offsets[data.handler]
-    grad[0] = r @ data.terms[:, 0] / t
-    grad[1] = -(r @ c) / t
-    grad[2] = -(r @ data.terms[:, 2]) / t
-    grad[3] = r @ data.terms[:, 3] / t
-    grad[4] = -(r @ z)
+    g = data.cols @ r                    # sum over the edges of r times Q, C, R, Phi
     if n_off:
-        grad[5:5 + n_off] = -w[1] / t * np.bincount(data.handler, weights=r, minlength=n_off)
+        per_handler = np.bincount(data.handler, weights=r, minlength=n_off)
+        g[1] += offsets @ per_handler    # the offsets are part of C
+        grad[5:5 + n_off] = -w[1] / t * per_handler
+    grad[:4] = g * np.array([1.0, -1.0, -1.0, 1.0]) / t
+    grad[4] = -float(np.sum(r * z))
     return float(-logp[data.label].sum()), grad
 
 

@@ -9,8 +9,9 @@ An operator file (TOML, ``--operator NAME|PATH.toml``; shipped ones in
   any), ``when_action`` (action names), ``when_failures_at_least`` (failures at the node so
   far, this one included), ``when_fragile`` (the action's object is of a fragile class: the
   file's ``[operator] fragile`` list, else the world profile's ``consequences.fragile``).
-  ``prefer`` is an ordered list of handlers (``"emc"``: the handler the error matrix names,
-  carried out by a retry edge for the retry family; ``"cheapest"``: any edge); ``avoid_failed`` passes over an edge
+  ``prefer`` is an ordered list of handlers (``"value"``: the edges of highest value ``Q``;
+  ``"emc"``: the handler of the error matrix's most likely type, carried out by a retry edge
+  for the retry family; ``"cheapest"``: any edge); ``avoid_failed`` passes over an edge
   that already failed after being taken from this node. Of equal candidates the cheaper
   (lower ``C``) wins.
 - ``[escalation]`` answers for L4: by error type (``HardwareFault = "retry"``), else
@@ -33,7 +34,7 @@ Examples
 >>> Operator.from_json({"prefer": [{"prefer": ["teleport"]}]}, where="x.toml")
 Traceback (most recent call last):
 ...
-hecg.exceptions.ConfigError: operator file x.toml: key 'prefer[1].prefer': unknown handler 'teleport'; choose from emc, cheapest, retry, wait_retry, reinit_sensors, recalibrate, reposition, refind, repair_precondition, repair_name, reroute, alternative, replan, human, clear
+hecg.exceptions.ConfigError: operator file x.toml: key 'prefer[1].prefer': unknown handler 'teleport'; choose from value, emc, cheapest, retry, wait_retry, reinit_sensors, recalibrate, reposition, refind, repair_precondition, repair_name, reroute, alternative, replan, human, clear
 """
 
 from __future__ import annotations
@@ -54,7 +55,7 @@ from hecg.policy import RETRY_FAMILY, EdgeScore
 from hecg.vocab import AnswerKind, Handler
 
 #: what a ``prefer`` list may name: the error matrix's handler, or an edge's handler
-HANDLERS = ("emc", "cheapest", *(h.value for h in Handler if h.value))
+HANDLERS = ("value", "emc", "cheapest", *(h.value for h in Handler if h.value))
 #: the error types a rule may name (``"*"``: any)
 TYPES = tuple(t.value for t in ErrorType if t is not ErrorType.NONE)
 #: the answers an operator gives (``alternative`` needs an edge: a prefer rule does that)
@@ -169,6 +170,9 @@ class Operator:
               and not (rule.avoid_failed and tried.get(s.key, 0) > 0)]
         for handler in rule.prefer:
             cands = [s for s in ok if _carries(s, handler, event.report.handler)]
+            if handler == "value" and cands:
+                top = max(s.Q for s in cands)
+                cands = [s for s in cands if s.Q >= top - 1e-9]
             if cands:
                 return min(cands, key=lambda s: (s.C, -s.p, s.key)).key
         return None
@@ -212,7 +216,7 @@ class Operator:
 
 def _carries(s: EdgeScore, handler: str, emc_handler: str) -> bool:
     """Whether the edge of ``s`` carries out ``handler`` (``emc``: the error matrix's)."""
-    if handler == "cheapest":
+    if handler in ("cheapest", "value"):
         return True
     if handler != "emc":
         return s.handler == handler

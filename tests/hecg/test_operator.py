@@ -20,8 +20,8 @@ from hecg.session import read_session
 from tests.hecg.cli_helpers import hecg, one_error_line
 
 # episodes where the careful operator overrides the policy and answers an escalation
-REALISTIC = dict(task_id="27_2", seed=1, world="realistic", operator="careful")
-IDEAL = dict(task_id="27_2", seed=0, fault_rate=0.3, hardware_rate=0.15, operator="careful")
+REALISTIC = dict(task_id="27_2", seed=21, world="realistic", operator="careful")
+IDEAL = dict(task_id="27_2", seed=2, fault_rate=0.3, hardware_rate=0.15, operator="careful")
 
 
 def steps(path) -> list[dict]:
@@ -63,7 +63,7 @@ def test_operator_changes_the_episode_and_counts_its_decisions():
     ep = start_episode(EpisodeConfig(**REALISTIC), record=False)
     evs = ep.run()
     op = ep.operator
-    base = start_episode(EpisodeConfig("27_2", seed=1, world="realistic"), record=False)
+    base = start_episode(EpisodeConfig("27_2", seed=21, world="realistic"), record=False)
     base_evs = base.run()
     assert [e.kind for e in evs] != [e.kind for e in base_evs]
     assert op.overrode == sum(e.kind == "override" for e in evs) > 0
@@ -146,17 +146,21 @@ def test_bench_with_operator(tmp_path):
 
 
 def test_run_with_operator_and_replay_check(tmp_path):
-    proc = hecg("run", "--task", "27_2", "--seed", "1", "--world", "realistic", "--operator",
+    proc = hecg("run", "--task", "27_2", "--seed", "21", "--world", "realistic", "--operator",
                 "careful", "--sessions", tmp_path, "-q", cwd=tmp_path)
     assert "Traceback" not in proc.stderr
     (session,) = tmp_path.glob("*.jsonl")
-    assert any(e["kind"] == "override" for e in steps(session))
+    evs = steps(session)
+    assert any(e["kind"] == "override" for e in evs)
+    # a replan the executor refused (it repeats rejected actions) replays from the log too
+    assert any(e["kind"] == "replan" and not e["new_nodes"]
+               and e["note"].startswith("new plan repeats rejected actions") for e in evs)
     check = hecg("replay", "--check", "-q", session, cwd=tmp_path)
     assert check.returncode == 0, check.stderr
     # replay needs no operator file: a session of an operator file that is gone replays
     f = tmp_path / "mine.toml"
     f.write_text((Path(load_rules("careful").source)).read_text())
-    run = hecg("run", "--task", "27_2", "--seed", "1", "--world", "realistic", "--operator", f,
+    run = hecg("run", "--task", "27_2", "--seed", "21", "--world", "realistic", "--operator", f,
                "--sessions", tmp_path / "own", "-q", cwd=tmp_path)
     assert "Traceback" not in run.stderr
     (own,) = (tmp_path / "own").glob("*.jsonl")

@@ -146,7 +146,8 @@ def visible_text(t: Text) -> Text:
     for piece in t.divide(cuts):
         shown = Text(visible(piece.plain))
         for span in piece.spans:   # each covers the whole piece after the cuts
-            shown.stylize(span.style)
+            if span.end > span.start:   # a span left empty (its characters dropped) styles none
+                shown.stylize(span.style)
         out.append_text(shown)
     return out
 

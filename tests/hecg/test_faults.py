@@ -51,7 +51,9 @@ def added(obs):
 
 
 def test_every_kind_has_a_ground_truth_type():
-    assert set(FAULT_TO_ERROR_TYPE) == set(FAULT_KINDS)
+    from hecg.envs.realistic import FALSE_ALARM, LASTING_KINDS
+
+    assert set(FAULT_TO_ERROR_TYPE) == {*FAULT_KINDS, *LASTING_KINDS, FALSE_ALARM}
     assert all(isinstance(t, ErrorType) for t in FAULT_TO_ERROR_TYPE.values())
     assert HARDWARE_FAULT not in RECOVERABLE_KINDS
     assert isinstance(injector(), Environment)

@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from rich.console import Console
 
@@ -249,6 +249,7 @@ def test_printed_lines_show_the_text_as_it_is(a, b):
 @settings(max_examples=200, deadline=None)
 @given(st.lists(st.tuples(ANY_TEXT, st.sampled_from(["", "bold", "red", "dim italic"])),
                 max_size=5))
+@example([("\x1f", ""), ("\r", "bold")])    # a styled part whose characters a Text drops
 def test_visible_text_keeps_each_style_on_its_characters(parts):
     from rich.control import strip_control_codes
     from rich.text import Text

@@ -325,3 +325,34 @@ def test_policy_files_carry_provenance(tmp_path):
     path.write_text(json.dumps({**PolicyParams().dump(), "provenance": [1]}))
     with pytest.raises(ConfigError, match="provenance"):
         PolicyParams.load(path)
+
+
+def dev_tasks() -> list[str]:
+    text = (Path(__file__).resolve().parents[2] / "benchmarks" / "dev_tasks.txt").read_text()
+    return [ln.split("#")[0].strip() for ln in text.splitlines() if ln.split("#")[0].strip()]
+
+
+def test_the_careful_operator_is_learned_on_heldout_tasks_and_seeds(tmp_path):
+    """The shipped careful operator on the dev tasks, trained on the training tasks' seeds
+    0-1 and judged on the held-out tasks' seeds 2-3: the learned parameters agree with it
+    more often than the defaults. (Its rules are lexicographic, value then cost, which a
+    linear logit matches only in part; on the larger set of
+    ``benchmarks/learn_operator.py`` the agreement is above 95 %.)"""
+    from hecg.episodes import run_episode
+
+    train, held = tmp_path / "train", tmp_path / "held"
+    for task in dev_tasks():
+        out, seeds = (held, (2, 3)) if dec.heldout_task(task) else (train, (0, 1))
+        for seed in seeds:
+            run_episode(EpisodeConfig(task, "full", seed=seed, fault_rate=0.3,
+                                      operator="careful"), session_dir=out)
+    got = dec.harvest(dec.session_paths([train]))
+    assert got.by_source()["operator"] > 0 and got.by_source()["override"] > 0
+    report = tmp_path / "r.json"
+    proc = hecg("learn", train, "--heldout", held, "--out", tmp_path / "p.json", "--json",
+                report, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    rep = json.loads(report.read_text())
+    assert rep["heldout"] >= 100
+    assert rep["agreement_after"] >= 0.85 and rep["agreement_after"] > rep["agreement_before"]
+    assert rep["loglik_after"] > rep["loglik_before"]

@@ -206,7 +206,7 @@ def fit(data: Packed, base: PolicyParams | None = None, prior: float = 1.0,
     if n_off:
         changes["handler_cost"] = tuple(
             (h, _round(max(base.cost(h) + theta[5 + i], 0.0)))
-            for i, h in enumerate(data.handlers) if h)
+            for i, h in enumerate(data.handlers))
     return FitResult(base.replace(**changes), [float(x) for x in theta], float(res.fun),
                      int(res.nit), bool(res.success), str(res.message))
 
@@ -230,8 +230,7 @@ def evaluate(data: Packed, params: PolicyParams, costs: PolicyParams | None = No
     w = np.array([params.alpha, params.beta, params.gamma, params.lam])
     offsets = None
     if costs is not None:
-        offsets = np.array([params.cost(h) - costs.cost(h) if h else 0.0
-                            for h in data.handlers])
+        offsets = np.array([params.cost(h) - costs.cost(h) for h in data.handlers])
     u = _logits(data, w, offsets)
     t = params.temperature
     if t <= 0:   # the argmax policy: likelihood of the label 1 or 0

@@ -52,12 +52,12 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="write the report here as JSON")
     p.add_argument("--base", type=Path, default=None, metavar="PATH.json",
                    help="the parameters to start from and to keep where not fitted "
-                        "(default: the defaults)")
+                        "(default: the defaults; --from human and both)")
     p.add_argument("--prior", type=float, default=1.0, metavar="S",
                    help="scale of the Gaussian prior toward the base on each weight "
-                        "(half of it on log T; default 1)")
+                        "(half of it on log T; default 1; --from human and both)")
     p.add_argument("--costs", action="store_true",
-                   help="fit a cost offset for each handler too")
+                   help="fit a cost offset for each handler too (--from human and both)")
     p.add_argument("--emc", action="store_true",
                    help="learn the error matrix's likelihood table from annotations instead")
     p.set_defaults(handler=learn_command)

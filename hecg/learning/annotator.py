@@ -36,13 +36,14 @@ from hecg.session import read_session
 AUTHOR = "annotator:truth"
 
 
-def chosen(session_id: str, share: float, seed: int = 0) -> bool:
-    """Whether the session ``session_id`` is among the seeded ``share`` annotated.
+def chosen(episode: str, share: float, seed: int = 0) -> bool:
+    """Whether the episode named ``episode`` (``task:variant:seed``, the same in every
+    recording of it) is among the seeded ``share`` annotated.
 
-    >>> chosen("s1", 1.0), chosen("s1", 0.0)
+    >>> chosen("3_1:full:1", 1.0), chosen("3_1:full:1", 0.0)
     (True, False)
     """
-    return random.Random(f"{seed}:{session_id}").random() < share
+    return random.Random(f"{seed}:{episode}").random() < share
 
 
 def truth(event: StepEvent) -> str | None:
@@ -70,7 +71,8 @@ def annotate_truth(session_path: str | os.PathLike[str], share: float = 1.0,
         session = read_session(session_path)
     except HECGError as exc:
         raise ConfigError(str(exc)) from None
-    if not chosen(session.session_id, share, seed):
+    h = session.header
+    if not chosen(f"{h.get('task_id')}:{h.get('variant')}:{h.get('seed')}", share, seed):
         return 0
     n = 0
     for rec in session.steps:

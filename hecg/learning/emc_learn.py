@@ -15,7 +15,10 @@ Estimator: each pattern's distribution over types is a Dirichlet posterior mean,
 a categorical distribution: with no annotations the table is the base one, with many the
 annotated frequencies win, and a type never annotated keeps a share of its prior. Only first
 failures at a node are counted (``failures_at_node`` 0): the ``p`` column is the belief at a
-first failure, the ``again`` column already weighs the repeated ones. A type new to a pattern
+first failure, the ``again`` column weighs the repeated ones. That column is corrected too:
+each annotated type's ``again`` is the beta posterior mean ``(k a0 + f) / (k + m)`` of its
+``m`` annotated failures (at any attempt) whose node was tried again, ``f`` of which failed
+again, ``a0`` the base table's value. A type new to a pattern
 takes its source and severity from the signature table (checked with
 :meth:`~hecg.emc.ErrorMatrix.lookup`) and ``again`` from the base table's rows of that type.
 
@@ -102,8 +105,10 @@ def _pattern_of(keys: list[tuple[str, ...]], feats: dict[str, str]) -> tuple[str
     return None
 
 
-def cases(paths: list[Path]) -> list[tuple[dict[str, str], str]]:
-    """``(features, right type)`` of every annotated first failure in these sessions."""
+def annotated(paths: list[Path]) -> list[tuple[dict[str, str], str, int, bool | None]]:
+    """``(features, right type, failures at the node before, whether the node's next
+    attempt failed too)`` of every annotated failed step in these sessions (the last
+    ``None`` where the node was not tried again)."""
     out = []
     for path in paths:
         session = _read(path)
@@ -115,16 +120,49 @@ def cases(paths: list[Path]) -> list[tuple[dict[str, str], str]]:
         for a in notes:                        # a later verdict on a step supersedes
             if a.label in ("emc_wrong", "emc_correct"):
                 verdict[a.step] = (a.label, a.right_class)
-        for ev in _events(session):
-            if ev.index not in verdict or not ev.failed or ev.report.failures_at_node:
+        events = _events(session)
+        for i, ev in enumerate(events):
+            if ev.index not in verdict or not ev.failed:
                 continue
             label, right = verdict[ev.index]
             feats = dict(ev.report.features or {})
             if set(feats) != set(PATTERN_COLUMNS):
                 raise ConfigError(f"{session.path}: step {ev.index}: the report logs no "
                                   f"features")
-            out.append((feats, right if label == "emc_wrong" else ev.report.type))
+            again = next((later.failed for later in events[i + 1:]
+                          if later.kind == "action" and later.node == ev.node), None)
+            out.append((feats, right if label == "emc_wrong" else ev.report.type,
+                        ev.report.failures_at_node, again))
     return out
+
+
+def cases(paths: list[Path]) -> list[tuple[dict[str, str], str]]:
+    """``(features, right type)`` of every annotated first failure in these sessions."""
+    return [(f, t) for f, t, n, _ in annotated(paths) if n == 0]
+
+
+def corrected_again(rows: list[dict], found: list[tuple[dict[str, str], str, int, bool | None]],
+                    k: float = PRIOR_STRENGTH) -> dict[str, float]:
+    """Each annotated type's ``again`` as a beta posterior mean, ``(k a0 + f) / (k + m)``:
+    ``f`` of its ``m`` annotated failures whose node failed again at its next attempt, ``a0``
+    its ``again`` in ``rows``; the rows are changed in place, the new values returned.
+
+    >>> rows = [{"type": "Timeout", "again": 0.0}]
+    >>> corrected_again(rows, [({}, "Timeout", 0, True)] * 10), rows[0]["again"]
+    ({'Timeout': 0.5}, 0.5)
+    """
+    tries: dict[str, list[bool]] = {}
+    for _, t, _, again in found:
+        if again is not None:
+            tries.setdefault(t, []).append(again)
+    new = {}
+    for t, seen in tries.items():
+        a0 = _again(rows, t)
+        new[t] = round((k * a0 + sum(seen)) / (k + len(seen)), 6)
+    for r in rows:
+        if r["type"] in new:
+            r["again"] = new[r["type"]]
+    return new
 
 
 def corrected_rows(base: list[dict], found: list[tuple[dict[str, str], str]],
@@ -251,18 +289,23 @@ def learn_emc(train_paths: list[Path], heldout_paths: list[Path], out_path: Path
     name = names.pop()
     params = session_params(sessions[0])
     before = ErrorMatrix.for_params(params.replace(likelihoods=None), likelihoods=name)
-    found = cases(train_paths)
+    every = annotated(train_paths)
+    found = [(f, t) for f, t, n, _ in every if n == 0]
     if not found:
         raise ConfigError("no emc_wrong or emc_correct annotation of a failed step in the "
                           "training sessions")
     base = base_rows(before)
     rows = corrected_rows(base, found, before)
+    again = corrected_again(rows, every)
     changed = len({_key(r) for r in rows if r not in base})
     comment = [f"Likelihood table corrected from {len(found)} annotated failed steps of "
                f"{len(train_paths)} sessions (hecg learn --emc).",
                f"Base: {name or 'the signature table (no likelihood table)'}; each "
                f"annotated pattern's p is the Dirichlet posterior mean",
-               f"(k p0 + n) / (k + N), prior strength k = {PRIOR_STRENGTH:g}."]
+               f"(k p0 + n) / (k + N), prior strength k = {PRIOR_STRENGTH:g}; each annotated "
+               f"type's again the beta posterior",
+               "(k a0 + f) / (k + m) of its failures whose node failed again at the next "
+               "attempt."]
     text = render(rows, comment)
     read_likelihoods(text, str(out_path))      # what is written reads back
     safeio.atomic_write(out_path, text, error=ConfigError)
@@ -274,6 +317,7 @@ def learn_emc(train_paths: list[Path], heldout_paths: list[Path], out_path: Path
     return {"cases": len(found), "train": len(train_paths), "heldout": len(heldout_paths),
             "heldout_steps": len(steps), "table_size": len(rows), "patterns_changed": changed,
             "base": name, "prior_strength": PRIOR_STRENGTH, "out": str(out_path),
+            "again": again,
             "accuracy_before": accuracy(before, steps), "accuracy_after": accuracy(after, steps)}
 
 
@@ -287,5 +331,5 @@ def summary(report: dict[str, Any]) -> str:
             f"{report['table_size']} rows written to {report['out']}")
 
 
-__all__ = ["learn_emc", "corrected_rows", "cases", "truth_steps", "accuracy", "summary",
+__all__ = ["learn_emc", "corrected_rows", "corrected_again", "annotated", "cases", "truth_steps", "accuracy", "summary",
            "PRIOR_STRENGTH"]

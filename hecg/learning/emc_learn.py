@@ -267,8 +267,10 @@ def truth_steps(paths: list[Path]) -> list[tuple[dict[str, str], int, float, str
     return out
 
 
-def learn_emc(train_paths: list[Path], heldout_paths: list[Path], out_path: Path) -> dict:
-    """Write the likelihood table corrected from the training sessions' annotations.
+def learn_emc(train_paths: list[Path], heldout_paths: list[Path], out_path: Path,
+              prior_strength: float = PRIOR_STRENGTH) -> dict:
+    """Write the likelihood table corrected from the training sessions' annotations
+    (``prior_strength``: the ``k`` of both posteriors).
 
     Returns the report: ``cases`` (annotated first failures used), ``train`` and
     ``heldout`` (sessions), ``heldout_steps`` (scored steps), ``table_size`` (rows written),
@@ -295,14 +297,16 @@ def learn_emc(train_paths: list[Path], heldout_paths: list[Path], out_path: Path
         raise ConfigError("no emc_wrong or emc_correct annotation of a failed step in the "
                           "training sessions")
     base = base_rows(before)
-    rows = corrected_rows(base, found, before)
-    again = corrected_again(rows, every)
+    if not prior_strength > 0:
+        raise ConfigError(f"prior strength must be above 0, got {prior_strength}")
+    rows = corrected_rows(base, found, before, prior_strength)
+    again = corrected_again(rows, every, prior_strength)
     changed = len({_key(r) for r in rows if r not in base})
     comment = [f"Likelihood table corrected from {len(found)} annotated failed steps of "
                f"{len(train_paths)} sessions (hecg learn --emc).",
                f"Base: {name or 'the signature table (no likelihood table)'}; each "
                f"annotated pattern's p is the Dirichlet posterior mean",
-               f"(k p0 + n) / (k + N), prior strength k = {PRIOR_STRENGTH:g}; each annotated "
+               f"(k p0 + n) / (k + N), prior strength k = {prior_strength:g}; each annotated "
                f"type's again the beta posterior",
                "(k a0 + f) / (k + m) of its failures whose node failed again at the next "
                "attempt."]
@@ -316,7 +320,7 @@ def learn_emc(train_paths: list[Path], heldout_paths: list[Path], out_path: Path
     steps = truth_steps(heldout_paths)
     return {"cases": len(found), "train": len(train_paths), "heldout": len(heldout_paths),
             "heldout_steps": len(steps), "table_size": len(rows), "patterns_changed": changed,
-            "base": name, "prior_strength": PRIOR_STRENGTH, "out": str(out_path),
+            "base": name, "prior_strength": prior_strength, "out": str(out_path),
             "again": again,
             "accuracy_before": accuracy(before, steps), "accuracy_after": accuracy(after, steps)}
 

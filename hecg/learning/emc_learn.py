@@ -27,6 +27,13 @@ The corrected table is written with :func:`hecg.safeio.atomic_write` as a ``.tsv
 held-out sessions' failed steps with an injected fault (mapped with
 :data:`~hecg.envs.faults.FAULT_TO_ERROR_TYPE`; misread checks, ``false_alarm``, left out)
 from their logged features, with the base table and with the corrected one.
+
+Under the realistic world (``benchmarks/learn_emc.py``: every other dev task annotated by
+the annotator that knows the faults, the other tasks held out), held-out accuracy rose from
+73.0 % to 74.7 % (178 steps, seeds 1-5) and from 70.7 % to 72.1 % (348 steps, seeds 1-10)
+with every training session annotated; with half of them annotated it moved by +1.1, -1.1
+and 0.0 points over three draws of the annotated half (seeds 1-5), +1.7 and -0.9 (seeds
+1-10): small gains, not robust with few annotations.
 """
 
 from __future__ import annotations

@@ -1,0 +1,526 @@
+"""The experience store: an experience graph in an SQLite file that grows by appending.
+
+A ``.json`` experience file is read whole and rewritten whole to add one episode, which at
+a million nodes costs seconds for an episode that ran in milliseconds. An experience file
+named ``*.sqlite`` or ``*.db`` is an :class:`ExperienceStore` instead:
+
+* adding an episode is one transaction that inserts that episode's nodes, edges and cases
+  (its cost is in proportion to the episode, not to the graph);
+* several processes can learn into one store at once: a writer takes SQLite's write lock
+  (``BEGIN IMMEDIATE``), reads the next episode and case ids inside it, and commits; the
+  others wait (``busy_timeout``) and lose nothing; readers are never blocked (WAL);
+* opening reads only the cases and the episodes' task names, from which retrieval's index
+  is built; a node's fields are read from the file when a result shows its subgraph (the
+  nodes of one episode are one range of rows).
+
+Why SQLite: it is in the standard library, its transactions are atomic across processes
+and survive a crash mid-write (an append-only JSON-lines file would need its own lock, its
+own repair of a torn last line and its own offsets to read one episode back), and one file
+is easy to copy and share. ``journal_mode=WAL`` lets readers run beside the writer;
+``synchronous=FULL`` syncs the log at every commit, so an episode reported as added
+survives a power cut as well as a crash (``NORMAL`` would only survive a crash of the
+process, and may lose the last commits when the machine goes down; the sync costs a few
+milliseconds per episode, which is affordable here).
+
+The JSON file stays the format for sharing: :func:`export_json` writes a store as the JSON
+file that :meth:`ExperienceGraph.save` would write for the same episodes, and
+:func:`import_json` adds a JSON file's episodes to a store
+(``python -m hecg.ccgr.store export STORE OUT.json`` / ``import IN.json STORE``).
+:func:`open_experience` and :func:`updating` choose the format by the file's suffix.
+
+Examples
+--------
+>>> import tempfile, pathlib
+>>> path = pathlib.Path(tempfile.mkdtemp()) / "xp.sqlite"
+>>> ev = [{"kind": "action", "node": "n0", "action": "[GRAB] <cup> (7)", "e": 1.0,
+...        "eps": 0.1, "report": {"type": "Timeout"}, "chosen": "n0>n0:corr/retry",
+...        "handler": "retry"},
+...       {"kind": "action", "node": "n0", "action": "[GRAB] <cup> (7)", "e": 0.0,
+...        "eps": 0.1, "report": {"type": "None"}}]
+>>> with updating(path) as xp:
+...     xp.add_episode(ev, "grab cup", success=True)
+0
+>>> xp = open_experience(path)
+>>> xp.n_nodes, xp.n_cases, xp.cases[0].handler
+(8, 1, 'retry')
+>>> xp.close()
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import os
+import sqlite3
+import sys
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+from hecg.ccgr.model import Case, ExperienceGraph, tokens
+from hecg.ccgr.schema import CAUSES, FLR, FORMAT, VERSION
+from hecg.exceptions import ConfigError, HECGError
+
+SUFFIXES = (".sqlite", ".db")
+_MAGIC = b"SQLite format 3\x00"
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS meta(key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS episodes(id INTEGER PRIMARY KEY, task TEXT NOT NULL,
+    success INTEGER NOT NULL, steps INTEGER NOT NULL, node_lo INTEGER NOT NULL,
+    node_hi INTEGER NOT NULL, edge_lo INTEGER NOT NULL, edge_hi INTEGER NOT NULL);
+CREATE TABLE IF NOT EXISTS nodes(seq INTEGER PRIMARY KEY, id TEXT NOT NULL, attrs TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS edges(seq INTEGER PRIMARY KEY, u TEXT NOT NULL, v TEXT NOT NULL,
+    kind TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS cases(cid INTEGER PRIMARY KEY, episode INTEGER NOT NULL,
+    outcome TEXT NOT NULL, action TEXT NOT NULL, objects TEXT NOT NULL, error TEXT NOT NULL,
+    prev_action TEXT NOT NULL, prev_error TEXT NOT NULL, attempt INTEGER NOT NULL, kind TEXT,
+    handler TEXT, worked INTEGER NOT NULL, recovered INTEGER NOT NULL, steps INTEGER NOT NULL,
+    next_action TEXT, next_objects TEXT NOT NULL, after_error TEXT);
+CREATE TABLE IF NOT EXISTS merged(name TEXT PRIMARY KEY);
+"""
+_SEP = "\x1f"                 # joins object classes in one column (never in a class name)
+
+
+def is_store(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` names a store (by its suffix) rather than a JSON file.
+
+    >>> is_store("xp.sqlite"), is_store("runs/xp.DB"), is_store("xp.json")
+    (True, True, False)
+    """
+    return Path(path).suffix.lower() in SUFFIXES
+
+
+def _join(items: Sequence[str]) -> str:
+    return _SEP.join(items)
+
+
+def _split(text: str) -> tuple[str, ...]:
+    return tuple(text.split(_SEP)) if text else ()
+
+
+class _Merged:
+    """The store's record of what was merged in (``name in merged``, ``merged.add(name)``)."""
+
+    def __init__(self, store: ExperienceStore):
+        self._store = store
+
+    def __contains__(self, name: object) -> bool:
+        return self._store._conn.execute("SELECT 1 FROM merged WHERE name = ?",
+                                         (str(name),)).fetchone() is not None
+
+    def add(self, name: str) -> None:
+        with self._store.transaction():
+            self._store._conn.execute("INSERT OR IGNORE INTO merged VALUES (?)", (str(name),))
+
+    def __iter__(self) -> Iterator[str]:
+        rows = self._store._conn.execute("SELECT name FROM merged ORDER BY name").fetchall()
+        return iter([r[0] for r in rows])
+
+    def __len__(self) -> int:
+        return self._store._conn.execute("SELECT COUNT(*) FROM merged").fetchone()[0]
+
+
+class ExperienceStore:
+    """An experience graph kept in an SQLite file (see the module's text).
+
+    It offers what retrieval reads of an :class:`ExperienceGraph` (``cases``, ``episodes``,
+    ``episode_cases``, :meth:`case_subgraph`, ``n_nodes``, ``n_edges``) and what learning
+    writes (:meth:`add_episode`, :meth:`add_executor`, :meth:`add_session`, ``merged``).
+    The cases and episodes are read on first use and kept in step with the file after each
+    of this object's transactions; :meth:`refresh` reads what other processes added since.
+
+    Parameters
+    ----------
+    path : the store's file (created, with its tables, unless ``readonly``).
+    readonly : open for reading only (the file must exist).
+
+    Raises
+    ------
+    ConfigError
+        The file is not an SQLite database, not a hecg experience store, or from a newer
+        version (a one-line message naming the file).
+    """
+
+    def __init__(self, path: str | os.PathLike[str], readonly: bool = False):
+        self.path = Path(path)
+        self.readonly = readonly
+        self._depth = 0
+        self._cases: list[Case] | None = None
+        self._episodes: list[dict[str, Any]] = []
+        self._episode_cases: list[list[int]] = []
+        self._tokens: list[frozenset[str]] = []
+        what = f"experience store {self.path}"
+        try:
+            if readonly:
+                if not self.path.is_file():
+                    raise ConfigError(f"{what} does not exist")
+                uri = self.path.resolve().as_uri() + "?mode=ro"
+                self._conn = sqlite3.connect(uri, uri=True, timeout=60.0, isolation_level=None)
+            else:
+                self._conn = sqlite3.connect(self.path, timeout=60.0, isolation_level=None)
+            self._conn.execute("PRAGMA busy_timeout = 60000")
+            if not readonly:
+                self._conn.execute("PRAGMA journal_mode = WAL")
+                self._conn.execute("PRAGMA synchronous = FULL")
+                with self.transaction():
+                    for stmt in _SCHEMA.split(";"):
+                        if stmt.strip():
+                            self._conn.execute(stmt)
+                    self._conn.execute("INSERT OR IGNORE INTO meta VALUES ('format', ?)", (FORMAT,))
+                    self._conn.execute("INSERT OR IGNORE INTO meta VALUES ('version', ?)",
+                                       (str(VERSION),))
+            meta = dict(self._conn.execute("SELECT key, value FROM meta").fetchall())
+        except sqlite3.Error as exc:
+            raise ConfigError(f"{what} cannot be opened: {exc}") from None
+        if meta.get("format") != FORMAT:
+            self._conn.close()
+            raise ConfigError(f"{self.path} is not a hecg experience store (format {FORMAT!r})")
+        if not str(meta.get("version", "")).isdigit() or int(meta["version"]) > VERSION:
+            self._conn.close()
+            raise ConfigError(f"{what} has version {meta.get('version')!r}; "
+                              f"this hecg reads version {VERSION}")
+        self.merged = _Merged(self)
+
+    def close(self) -> None:
+        """Close the connection (what was committed stays)."""
+        self._conn.close()
+
+    # -- transactions -------------------------------------------------------------------------
+    @contextlib.contextmanager
+    def transaction(self) -> Iterator[ExperienceStore]:
+        """One write transaction (nested calls join the outer one): all or nothing, durable
+        when the outermost block ends; other writers wait for it."""
+        if self.readonly:
+            raise ConfigError(f"experience store {self.path} is open for reading only")
+        if self._depth == 0:
+            self._conn.execute("BEGIN IMMEDIATE")
+        self._depth += 1
+        try:
+            yield self
+        except BaseException:
+            self._depth -= 1
+            if self._depth == 0:
+                self._conn.execute("ROLLBACK")
+            raise
+        self._depth -= 1
+        if self._depth == 0:
+            self._conn.execute("COMMIT")
+            if self._cases is not None:
+                self.refresh()
+
+    # -- size ---------------------------------------------------------------------------------
+    def _max(self, table: str, col: str) -> int:
+        row = self._conn.execute(f"SELECT MAX({col}) FROM {table}").fetchone()
+        return -1 if row[0] is None else int(row[0])
+
+    @property
+    def n_nodes(self) -> int:
+        return self._max("nodes", "seq") + 1
+
+    @property
+    def n_edges(self) -> int:
+        return self._max("edges", "seq") + 1
+
+    @property
+    def n_cases(self) -> int:
+        return self._max("cases", "cid") + 1
+
+    @property
+    def n_episodes(self) -> int:
+        return self._max("episodes", "id") + 1
+
+    def __len__(self) -> int:
+        return self.n_nodes
+
+    # -- reading ------------------------------------------------------------------------------
+    @property
+    def cases(self) -> list[Case]:
+        """Every failure case, in the order added (read from the file on first use)."""
+        self._read()
+        return self._cases
+
+    @property
+    def episodes(self) -> list[dict[str, Any]]:
+        """One dict per episode (``id, task, success, steps``), in the order added."""
+        self._read()
+        return self._episodes
+
+    @property
+    def episode_cases(self) -> list[list[int]]:
+        self._read()
+        return self._episode_cases
+
+    def _read(self) -> None:
+        if self._cases is None:
+            self.refresh()
+
+    def refresh(self) -> None:
+        """Read the episodes and cases added to the file since they were last read."""
+        if self._cases is None:
+            self._cases = []
+        conn = self._conn
+        for ep, task, ok, steps in conn.execute(
+                "SELECT id, task, success, steps FROM episodes WHERE id >= ? ORDER BY id",
+                (len(self._episodes),)):
+            self._episodes.append({"id": ep, "task": task, "success": bool(ok), "steps": steps})
+            self._episode_cases.append([])
+            self._tokens.append(tokens(task))
+        toks, cases, per_ep = self._tokens, self._cases, self._episode_cases
+        for (cid, ep, outcome, action, objects, error, prev_action, prev_error, attempt, kind,
+             handler, worked, recovered, steps, next_action, next_objects,
+             after_error) in conn.execute("SELECT * FROM cases WHERE cid >= ? ORDER BY cid",
+                                          (len(cases),)):
+            cases.append(Case(cid, ep, outcome, toks[ep], action, frozenset(_split(objects)),
+                              error, prev_action, prev_error, attempt, kind, handler,
+                              bool(worked), bool(recovered), steps, next_action,
+                              _split(next_objects), after_error))
+            per_ep[ep].append(cid)
+
+    def episode_graph(self, ep: int) -> ExperienceGraph:
+        """An :class:`ExperienceGraph` holding the nodes and edges of episode ``ep`` only
+        (with their ids as in the store), in the order the store holds them."""
+        row = self._conn.execute("SELECT node_lo, node_hi, edge_lo, edge_hi FROM episodes "
+                                 "WHERE id = ?", (ep,)).fetchone()
+        xg = ExperienceGraph()
+        if row is None:
+            return xg
+        for nid, attrs in self._conn.execute("SELECT id, attrs FROM nodes WHERE seq >= ? "
+                                             "AND seq < ? ORDER BY seq", row[:2]):
+            xg.g.add_node(nid, **json.loads(attrs))
+        for u, v, k in self._conn.execute("SELECT u, v, kind FROM edges WHERE seq >= ? "
+                                          "AND seq < ? ORDER BY seq", row[2:]):
+            xg._edge(u, v, k)
+        return xg
+
+    def case_subgraph(self, case: Case) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+        """The nodes and typed edges around a case, exactly as
+        :meth:`ExperienceGraph.case_subgraph` gives them, read from the case's episode
+        (only the fields of the nodes shown are decoded)."""
+        row = self._conn.execute("SELECT node_lo, node_hi, edge_lo, edge_hi FROM episodes "
+                                 "WHERE id = ?", (case.episode,)).fetchone()
+        attrs = dict(self._conn.execute("SELECT id, attrs FROM nodes WHERE seq >= ? AND "
+                                        "seq < ?", row[:2]).fetchall())
+        succ: dict[str, dict[str, list[str]]] = {}
+        pred: dict[str, dict[str, list[str]]] = {}
+        for u, v, k in self._conn.execute("SELECT u, v, kind FROM edges WHERE seq >= ? AND "
+                                          "seq < ? ORDER BY seq", row[2:]):
+            keys = succ.setdefault(u, {}).setdefault(v, [])
+            if k not in keys:                  # (a multigraph keeps one edge per key)
+                keys.append(k)
+                pred.setdefault(v, {}).setdefault(u, []).append(k)
+        ep, step = case.episode, json.loads(attrs[case.outcome])["step"]
+        ids = [f"ep{ep}", f"ep{ep}/s{step}", f"ep{ep}/a{step}", case.outcome]
+        rec = f"ep{ep}/r{step}"
+        if rec in attrs:
+            ids.append(rec)
+            for v in [v for v, keys in succ.get(rec, {}).items() if FLR in keys]:
+                ids.extend(u for u, keys in pred.get(v, {}).items() if CAUSES in keys)
+                ids.append(v)
+        keep = set(ids)
+        nodes = [{"id": n, **json.loads(attrs[n])} for n in ids]
+        edges = [{"source": u, "target": v, "type": k}
+                 for u in ids for v, keys in succ.get(u, {}).items() if v in keep for k in keys]
+        return nodes, edges
+
+    def to_graph(self) -> ExperienceGraph:
+        """The whole store as an in-memory :class:`ExperienceGraph` (for export, and for the
+        flat baseline, which reads every episode)."""
+        xg = ExperienceGraph()
+        for nid, attrs in self._conn.execute("SELECT id, attrs FROM nodes ORDER BY seq"):
+            xg.g.add_node(nid, **json.loads(attrs))
+        for u, v, k in self._conn.execute("SELECT u, v, kind FROM edges ORDER BY seq"):
+            xg._edge(u, v, k)
+        xg.episodes = [dict(e) for e in self.episodes]
+        xg.cases = list(self.cases)
+        xg.episode_cases = [list(c) for c in self.episode_cases]
+        xg.merged = set(self.merged)
+        return xg
+
+    # -- writing ------------------------------------------------------------------------------
+    def add_episode(self, events: Sequence[Any], task: str, success: bool) -> int:
+        """Add one episode's StepEvents (or their ``to_json()`` dicts) in one transaction
+        (or in the enclosing one); returns its id. The graph built is the one
+        :meth:`ExperienceGraph.add_episode` builds."""
+        one = ExperienceGraph()
+        one.add_episode(events, task, success)
+        return self._append(one)
+
+    add_executor = ExperienceGraph.add_executor
+    add_session = ExperienceGraph.add_session
+
+    def _append(self, one: ExperienceGraph) -> int:
+        """Write the single episode of ``one`` (its id 0) as the store's next episode."""
+        with self.transaction():
+            conn = self._conn
+            ep, cid0 = self.n_episodes, self.n_cases
+            node0, edge0 = self.n_nodes, self.n_edges
+            head = f"ep{ep}"
+
+            def rename(nid: str) -> str:
+                return head + nid[3:]          # "ep0..." -> "ep<ep>..."
+
+            nodes = [(node0 + i, rename(n), json.dumps({**d, "episode": ep},
+                                                       separators=(",", ":")))
+                     for i, (n, d) in enumerate(one.g.nodes(data=True))]
+            edges = [(edge0 + i, rename(u), rename(v), k)
+                     for i, (u, v, k) in enumerate(one.g.edges(keys=True))]
+            info = one.episodes[0]
+            conn.execute("INSERT INTO episodes VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                         (ep, info["task"], int(info["success"]), info["steps"], node0,
+                          node0 + len(nodes), edge0, edge0 + len(edges)))
+            conn.executemany("INSERT INTO nodes VALUES (?, ?, ?)", nodes)
+            conn.executemany("INSERT INTO edges VALUES (?, ?, ?, ?)", edges)
+            conn.executemany(
+                "INSERT INTO cases VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                [(cid0 + i, ep, rename(c.outcome), c.action, _join(sorted(c.objects)), c.error,
+                  c.prev_action, c.prev_error, c.attempt, c.kind, c.handler, int(c.worked),
+                  int(c.recovered), c.steps, c.next_action, _join(c.next_objects),
+                  c.after_error) for i, c in enumerate(one.cases)])
+        return ep
+
+    def add_graph(self, xg: ExperienceGraph) -> int:
+        """Add every episode of an in-memory graph (and its merge record) in one
+        transaction; returns how many episodes were added."""
+        nodes: list[list[tuple[str, dict]]] = [[] for _ in xg.episodes]
+        edges: list[list[tuple[str, str, str]]] = [[] for _ in xg.episodes]
+        for n, d in xg.g.nodes(data=True):
+            nodes[d["episode"]].append((n, d))
+        for u, v, k in xg.g.edges(keys=True):
+            edges[xg.g.nodes[u]["episode"]].append((u, v, k))
+        with self.transaction():
+            for ep in range(len(xg.episodes)):
+                self._append(_one_episode(xg, ep, nodes[ep], edges[ep]))
+            for name in sorted(xg.merged):
+                self.merged.add(name)
+        return len(xg.episodes)
+
+
+def _one_episode(xg: ExperienceGraph, ep: int, nodes: list[tuple[str, dict]],
+                 edges: list[tuple[str, str, str]]) -> ExperienceGraph:
+    """Episode ``ep`` of ``xg`` (its ``nodes`` and ``edges`` in order) as a graph of its
+    own, renumbered as episode 0."""
+    cut = len(f"ep{ep}")
+    one = ExperienceGraph()
+    for n, d in nodes:
+        one.g.add_node("ep0" + n[cut:], **{**d, "episode": 0})
+    for u, v, k in edges:
+        one._edge("ep0" + u[cut:], "ep0" + v[cut:], k)
+    one.episodes.append({**xg.episodes[ep], "id": 0})
+    one.episode_cases.append([])
+    for i, cid in enumerate(xg.episode_cases[ep]):
+        c = xg.cases[cid]
+        one.cases.append(dataclasses.replace(c, cid=i, episode=0, outcome="ep0" + c.outcome[cut:]))
+        one.episode_cases[0].append(i)
+    return one
+
+
+# -- choosing the format by suffix ------------------------------------------------------------
+def open_experience(path: str | os.PathLike[str] | None, readonly: bool = True
+                    ) -> ExperienceGraph | ExperienceStore:
+    """The experience at ``path`` for retrieval: a store (``.sqlite``/``.db``, opened for
+    reading), else the JSON file loaded; a missing file (or ``None``) is an empty graph."""
+    if path is None or not Path(path).exists():
+        return ExperienceGraph()
+    if is_store(path):
+        return ExperienceStore(path, readonly=readonly)
+    return ExperienceGraph.load(path)
+
+
+@contextlib.contextmanager
+def updating(path: str | os.PathLike[str]) -> Iterator[ExperienceGraph | ExperienceStore]:
+    """Add to the experience at ``path`` in one atomic step that concurrent learners do not
+    undo: a store's transaction (created if absent), or for a JSON file
+    :meth:`ExperienceGraph.updating` (locked load, add, rename)."""
+    if not is_store(path):
+        with ExperienceGraph.updating(path) as xg:
+            yield xg
+        return
+    store = ExperienceStore(path)
+    try:
+        with store.transaction():
+            yield store
+    finally:
+        store.close()
+
+
+def export_json(store: str | os.PathLike[str], out: str | os.PathLike[str]) -> int:
+    """Write the store at ``store`` as a JSON experience file; returns its episodes."""
+    xs = ExperienceStore(store, readonly=True)
+    try:
+        xg = xs.to_graph()
+    finally:
+        xs.close()
+    xg.save(out)
+    return len(xg.episodes)
+
+
+def import_json(src: str | os.PathLike[str], store: str | os.PathLike[str]) -> int:
+    """Add the episodes of the JSON experience file ``src`` to ``store`` (created if
+    absent) in one transaction; returns how many were added."""
+    xg = ExperienceGraph.load(src)
+    with updating(store) as xs:
+        return xs.add_graph(xg)
+
+
+def snapshot(source: str | os.PathLike[str], dest: str | os.PathLike[str]) -> None:
+    """A consistent copy of the store ``source`` at ``dest``, as one self-contained file
+    (no write-ahead log beside it), put in place by a rename."""
+    dest = Path(dest)
+    tmp = dest.with_name(f".{dest.name}.{os.getpid()}.tmp")
+    try:
+        src = ExperienceStore(source, readonly=True)
+        try:
+            tmp.unlink(missing_ok=True)
+            out = sqlite3.connect(tmp)
+            try:
+                src._conn.backup(out)
+                out.execute("PRAGMA journal_mode = DELETE")
+            finally:
+                out.close()
+        finally:
+            src.close()
+        os.replace(tmp, dest)
+    except (sqlite3.Error, OSError) as exc:
+        tmp.unlink(missing_ok=True)
+        raise ConfigError(f"cannot copy experience store {source} to {dest}: {exc}") from None
+
+
+def suffix_of(content: bytes) -> str:
+    """The file suffix for an experience snapshot's bytes (``.sqlite`` for a store).
+
+    >>> suffix_of(b"SQLite format 3\\x00..."), suffix_of(b'{"format": ...')
+    ('.sqlite', '.json')
+    """
+    return ".sqlite" if content.startswith(_MAGIC) else ".json"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m hecg.ccgr.store export STORE OUT.json | import IN.json STORE``."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    try:
+        if len(args) != 3 or args[0] not in ("export", "import"):
+            raise ConfigError("usage: python -m hecg.ccgr.store export STORE OUT.json | "
+                              "import IN.json STORE")
+        verb, a, b = args
+        if verb == "export":
+            if not is_store(a) or not Path(a).is_file():
+                raise ConfigError(f"{a} is not an experience store (.sqlite or .db)")
+            n = export_json(a, b)
+        else:
+            if not is_store(b):
+                raise ConfigError(f"{b} should be named *.sqlite or *.db")
+            n = import_json(a, b)
+    except HECGError as exc:
+        sys.stderr.write(f"hecg: error: {exc}\n")
+        return getattr(exc, "exit_code", 2)
+    print(f"{verb}ed {n} episodes")
+    return 0
+
+
+__all__ = ["ExperienceStore", "SUFFIXES", "is_store", "open_experience", "updating",
+           "export_json", "import_json", "snapshot", "suffix_of"]
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -130,12 +130,13 @@ def cmd_run(args) -> int:
     res = ep.close()
     print_result(res)
     if args.learn:
-        from hecg.ccgr import ExperienceGraph
+        from hecg.ccgr.store import updating
 
         path = Path(args.experience)
-        with ExperienceGraph.updating(path) as xg:     # locked: other learners wait
+        with updating(path) as xg:     # a store's transaction, or a JSON file's lock
             xg.add_executor(ex)
-        out.print(line(f"  experience: {path} ({len(xg.cases)} failure cases)"))
+            cases = xg.n_cases
+        out.print(line(f"  experience: {path} ({cases} failure cases)"))
     return 0 if res.goal["success"] else 1
 
 

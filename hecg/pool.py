@@ -87,9 +87,11 @@ def local_snapshot(sha: str, content: bytes) -> str:
     path = _SNAPSHOTS.get(sha)
     if path is not None and _digest(path) == sha:
         return str(path)
+    from hecg.ccgr.store import suffix_of
+
     folder = Path(tempfile.mkdtemp(prefix="hecg-experience-"))
     atexit.register(shutil.rmtree, folder, True)
-    path = folder / "experience.json"
+    path = folder / ("experience" + suffix_of(content))    # a store's snapshot: .sqlite
     atomic_write(path, content, error=ConfigError)
     _SNAPSHOTS[sha] = path
     return str(path)

@@ -100,13 +100,19 @@ def take_snapshot(source: Path | None, results: Path | None, recorded: dict | No
         return Snapshot()
     if source.is_dir():
         raise ConfigError(f"experience file {source} is a folder")
+    from hecg.ccgr.store import is_store, snapshot
+
+    store = is_store(source)     # a store is copied by SQLite's backup: one consistent file
+    ext = ".sqlite" if store else ".json"
     if results is not None:
-        path, temporary = results.with_name(results.name + ".experience.json"), False
+        path, temporary = results.with_name(results.name + ".experience" + ext), False
     else:
-        path, temporary = Path(tempfile.mkdtemp(prefix="hecg-sweep-")) / "experience.json", True
+        path, temporary = Path(tempfile.mkdtemp(prefix="hecg-sweep-")) / ("experience" + ext), True
     want = ((recorded or {}).get("experience") or {}).get("sha256")
     if not (recorded is not None and path.exists()):
-        if source.exists():
+        if source.exists() and store:
+            snapshot(source, path)
+        elif source.exists():
             content = read_bytes(source, kind="experience", error=ConfigError,
                                  what=f"experience file {source}")
             atomic_write(path, content, error=ConfigError)
@@ -262,16 +268,17 @@ def merge_experience(rows: Sequence[dict], experience: Path,
     """Add the episodes of ``rows`` (read from their session files, in this order) to the
     experience file; returns its number of failure cases and how many episodes were added.
 
-    The load -> add -> save holds the file's lock, so concurrent learners lose nothing.
+    The load -> add -> save holds the file's lock (a store: all of it is one transaction),
+    so concurrent learners lose nothing.
     With ``sweep`` (the id of the sweep's results file), each episode is recorded in the
     file as merged (``<sweep>/<episode key>``) in the same atomic save, and one recorded
     already is skipped: a merge interrupted before the results file noted it, then
     resumed, adds nothing twice.
     """
-    from hecg.ccgr import ExperienceGraph
+    from hecg.ccgr.store import updating
 
     added = 0
-    with ExperienceGraph.updating(experience) as xg:
+    with updating(experience) as xg:
         for row in rows:
             mark = f"{sweep}/{row.get('key')}" if sweep else None
             if mark is not None and mark in xg.merged:
@@ -284,7 +291,8 @@ def merge_experience(rows: Sequence[dict], experience: Path,
             added += 1
             if mark is not None:
                 xg.merged.add(mark)
-    return len(xg.cases), added
+        cases = xg.n_cases
+    return cases, added
 
 
 __all__ = ["run_sweep", "check_options", "take_snapshot", "Snapshot", "session_path", "merge_experience",

@@ -55,7 +55,6 @@ Examples
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
 from hecg.ccgr.flat import FlatRetriever
 from hecg.ccgr.hooks import ExperienceRisk, ExperienceValue, handler_evidence, handler_steps
@@ -100,15 +99,19 @@ from hecg.ccgr.scoring import (
     score_parts,
 )
 from hecg.ccgr.search import CCGR, brute_force_retrieve
+from hecg.ccgr.store import ExperienceStore, is_store, open_experience, updating
 from hecg.exceptions import ConfigError
 
 
 def make_retriever(kind: str, experience: str | os.PathLike[str] | None
-                   ) -> tuple[CCGR | FlatRetriever | None, ExperienceGraph | None]:
+                   ) -> tuple[CCGR | FlatRetriever | None,
+                              ExperienceGraph | ExperienceStore | None]:
     """The retriever of ``--retrieval ccgr|flat|none`` over ``--experience PATH``.
 
     A missing experience file starts an empty graph (to be filled and saved); a corrupt one
-    is a :class:`~hecg.exceptions.ConfigError`.
+    is a :class:`~hecg.exceptions.ConfigError`. A store (``.sqlite``/``.db``) is opened for
+    reading (:func:`~hecg.ccgr.store.open_experience`); the flat baseline reads every
+    episode, so it gets the store as an in-memory graph.
 
     >>> make_retriever("none", None)
     (None, None)
@@ -117,12 +120,13 @@ def make_retriever(kind: str, experience: str | os.PathLike[str] | None
         return None, None
     if kind not in ("ccgr", "flat"):
         raise ConfigError(f"unknown retrieval {kind!r}; choose from none, ccgr, flat")
-    xg = ExperienceGraph.load(experience) if experience and Path(experience).exists() \
-        else ExperienceGraph()
+    xg = open_experience(experience)
+    if kind == "flat" and isinstance(xg, ExperienceStore):
+        xg = xg.to_graph()
     return (CCGR(xg) if kind == "ccgr" else FlatRetriever(xg)), xg
 
 
-__all__ = ["ExperienceGraph", "CaseIndex", "Case", "Query", "CCGR", "FlatRetriever",
+__all__ = ["ExperienceGraph", "ExperienceStore", "open_experience", "updating", "is_store", "CaseIndex", "Case", "Query", "CCGR", "FlatRetriever",
            "brute_force_retrieve", "ExperienceValue", "ExperienceRisk", "handler_evidence",
            "handler_steps", "make_retriever", "tokens", "parse_script", "attempt_bucket",
            "jsonable", "case_keys", "score", "score_parts", "PrevTracker",

@@ -217,6 +217,12 @@ class ExperienceGraph:
     def n_edges(self) -> int:
         return self.g.number_of_edges()
 
+    @property
+    def n_cases(self) -> int:
+        """How many failure cases (as :class:`~hecg.ccgr.store.ExperienceStore` counts
+        them, without reading them)."""
+        return len(self.cases)
+
     def node_types(self) -> Counter:
         """How many nodes of each type."""
         return Counter(t for _, t in self.g.nodes(data="type"))

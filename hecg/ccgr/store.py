@@ -153,17 +153,11 @@ class ExperienceStore:
         self._tokens: list[frozenset[str]] = []
         what = f"experience store {self.path}"
         try:
-            if readonly:
-                if not self.path.is_file():
-                    raise ConfigError(f"{what} does not exist")
-                uri = self.path.resolve().as_uri() + "?mode=ro"
-                self._conn = sqlite3.connect(uri, uri=True, timeout=60.0, isolation_level=None)
-            else:
-                self._conn = sqlite3.connect(self.path, timeout=60.0, isolation_level=None)
-            self._conn.execute("PRAGMA busy_timeout = 60000")
+            if readonly and not self.path.is_file():
+                raise ConfigError(f"{what} does not exist")
+            self._connect()
             if not readonly:
                 self._conn.execute("PRAGMA journal_mode = WAL")
-                self._conn.execute("PRAGMA synchronous = FULL")
                 with self.transaction():
                     for stmt in _SCHEMA.split(";"):
                         if stmt.strip():
@@ -183,9 +177,30 @@ class ExperienceStore:
                               f"this hecg reads version {VERSION}")
         self.merged = _Merged(self)
 
+    def _connect(self) -> None:
+        if self.readonly:
+            uri = self.path.resolve().as_uri() + "?mode=ro"
+            conn = sqlite3.connect(uri, uri=True, timeout=60.0, isolation_level=None,
+                                   check_same_thread=False)
+        else:
+            conn = sqlite3.connect(self.path, timeout=60.0, isolation_level=None,
+                                   check_same_thread=False)
+        conn.execute("PRAGMA busy_timeout = 60000")
+        if not self.readonly:
+            conn.execute("PRAGMA synchronous = FULL")
+        self._pid, self._connection = os.getpid(), conn
+
+    @property
+    def _conn(self) -> sqlite3.Connection:
+        """The connection (a process forked from the one that opened it opens its own: a
+        connection must not cross a fork)."""
+        if self._pid != os.getpid():
+            self._connect()
+        return self._connection
+
     def close(self) -> None:
         """Close the connection (what was committed stays)."""
-        self._conn.close()
+        self._connection.close()
 
     # -- transactions -------------------------------------------------------------------------
     @contextlib.contextmanager

@@ -25,8 +25,10 @@ import errno
 import fcntl
 import json
 import os
+import re
 import tempfile
 from collections.abc import Iterator
+from itertools import accumulate
 from pathlib import Path
 from typing import Any
 
@@ -51,39 +53,29 @@ MAX_DEPTH = 200
 
 
 def _depth_ok(text: str | bytes, limit: int = MAX_DEPTH) -> bool:
-    """Whether brackets nest at most ``limit`` deep (strings are skipped), in linear time."""
+    """Whether brackets nest at most ``limit`` deep (strings are skipped), in linear time.
+
+    >>> _depth_ok("[" * 3 + "]" * 3, limit=3), _depth_ok("[" * 4 + "]" * 4, limit=3)
+    (True, False)
+    >>> _depth_ok('["[[[[", {"a": "]]"}]', limit=2)
+    True
+    """
     if isinstance(text, bytes):
         text = text.decode("utf-8", "replace")
     # only run the scan when the text has enough brackets to matter
     if text.count("[") + text.count("{") <= limit:
         return True
-    depth, i, n = 0, 0, len(text)
-    find = text.find
-    while i < n:
-        c = text[i]
-        if c == '"':
-            # skip the string: find its closing quote not preceded by an odd run of backslashes
-            j = i + 1
-            while True:
-                j = find('"', j)
-                if j < 0:
-                    return True  # unterminated string: the parser will say so
-                k = j - 1
-                while text[k] == "\\":
-                    k -= 1
-                if (j - 1 - k) % 2 == 0:
-                    break
-                j += 1
-            i = j + 1
-            continue
-        if c in "[{":
-            depth += 1
-            if depth > limit:
-                return False
-        elif c in "]}":
-            depth -= 1
-        i += 1
-    return True
+    bare = _STRING.sub("", text)          # strings (escapes and all) hold no structure
+    if '"' in bare:                        # an unterminated string: the parser will say so;
+        bare = bare[:bare.index('"')]      # only the brackets before it count
+    brackets = _NOT_BRACKET.sub("", bare)
+    if brackets.count("[") + brackets.count("{") <= limit:
+        return True
+    return max(accumulate(1 if c in "[{" else -1 for c in brackets)) <= limit
+
+
+_STRING = re.compile(r'"[^"\\]*(?:\\.[^"\\]*)*"', re.DOTALL)
+_NOT_BRACKET = re.compile(r"[^\[\]{}]+")
 
 
 def loads(text: str | bytes, *, error: type[HECGError] = HECGError, what: str = "input",

@@ -209,19 +209,31 @@ class ExperienceStore:
         when the outermost block ends; other writers wait for it."""
         if self.readonly:
             raise ConfigError(f"experience store {self.path} is open for reading only")
+        what = f"experience store {self.path}"
         if self._depth == 0:
-            self._conn.execute("BEGIN IMMEDIATE")
+            try:
+                self._conn.execute("BEGIN IMMEDIATE")
+            except sqlite3.Error as exc:
+                raise ConfigError(f"{what}: cannot write: {exc}") from None
         self._depth += 1
         try:
             yield self
-        except BaseException:
+        except BaseException as exc:
             self._depth -= 1
             if self._depth == 0:
-                self._conn.execute("ROLLBACK")
+                with contextlib.suppress(sqlite3.Error):
+                    self._conn.execute("ROLLBACK")
+            if isinstance(exc, sqlite3.Error):
+                raise ConfigError(f"{what}: cannot write: {exc}") from None
             raise
         self._depth -= 1
         if self._depth == 0:
-            self._conn.execute("COMMIT")
+            try:
+                self._conn.execute("COMMIT")
+            except sqlite3.Error as exc:
+                with contextlib.suppress(sqlite3.Error):
+                    self._conn.execute("ROLLBACK")
+                raise ConfigError(f"{what}: cannot write: {exc}") from None
             if self._cases is not None:
                 self.refresh()
 

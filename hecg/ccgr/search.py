@@ -60,12 +60,14 @@ def _results(xg: ExperienceGraph, q: Query, ranked: dict[tuple[str, str], list[t
         if not top:
             continue
         best = top[0][0]
-        members = [xg.cases[cid] for s, cid in top if s * 1000 >= best * permille]
-        groups.append((-best, -len(members), group, top[0][1], members))
+        n_in = sum(1 for s, _ in top if s * 1000 >= best * permille)
+        groups.append((-best, -n_in, group, top[0][1], top))
     groups.sort(key=lambda t: t[:3])
     out = []
-    for neg_best, _, (kind, handler), best_cid, members in groups[:k]:
-        best = xg.cases[best_cid]
+    cases = xg.cases
+    for neg_best, _, (kind, handler), best_cid, top in groups[:k]:
+        members = [cases[cid] for s, cid in top if s * 1000 >= -neg_best * permille]
+        best = cases[best_cid]
         sem, st, matched = score_parts(q, best)
         n = len(members)
         worked = sum(c.worked for c in members)

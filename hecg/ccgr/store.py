@@ -329,23 +329,18 @@ class ExperienceStore:
                                  "WHERE id = ?", (case.episode,)).fetchone()
         attrs = dict(self._conn.execute("SELECT id, attrs FROM nodes WHERE seq >= ? AND "
                                         "seq < ?", row[:2]).fetchall())
-        succ: dict[str, dict[str, list[str]]] = {}
-        pred: dict[str, dict[str, list[str]]] = {}
-        for u, v, k in self._conn.execute("SELECT u, v, kind FROM edges WHERE seq >= ? AND "
-                                          "seq < ? ORDER BY seq", row[2:]):
-            keys = succ.setdefault(u, {}).setdefault(v, [])
-            if k not in keys:                  # (a multigraph keeps one edge per key)
-                keys.append(k)
-                pred.setdefault(v, {}).setdefault(u, []).append(k)
+        rows = self._conn.execute("SELECT u, v, kind FROM edges WHERE seq >= ? AND seq < ? "
+                                  "ORDER BY seq", row[2:]).fetchall()
         ep, step = case.episode, json.loads(attrs[case.outcome])["step"]
         ids = [f"ep{ep}", f"ep{ep}/s{step}", f"ep{ep}/a{step}", case.outcome]
         rec = f"ep{ep}/r{step}"
         if rec in attrs:
             ids.append(rec)
-            for v in [v for v, keys in succ.get(rec, {}).items() if FLR in keys]:
-                ids.extend(u for u, keys in pred.get(v, {}).items() if CAUSES in keys)
+            for v in _ends(rows, {rec}, FLR, 0).get(rec, ()):
+                ids.extend(_ends(rows, {v}, CAUSES, 1).get(v, ()))
                 ids.append(v)
         keep = set(ids)
+        succ = _succ(rows, keep)
         nodes = [{"id": n, **json.loads(attrs[n])} for n in ids]
         edges = [{"source": u, "target": v, "type": k}
                  for u in ids for v, keys in succ.get(u, {}).items() if v in keep for k in keys]
@@ -422,6 +417,31 @@ class ExperienceStore:
             for name in sorted(xg.merged):
                 self.merged.add(name)
         return len(xg.episodes)
+
+
+def _succ(rows: list[tuple[str, str, str]], of: set[str]) -> dict[str, dict[str, list[str]]]:
+    """For the sources ``of``: each target with its edge keys, in the order networkx keeps
+    them when the edges ``rows`` are added in turn (one edge per key)."""
+    succ: dict[str, dict[str, list[str]]] = {}
+    for u, v, k in rows:
+        if u in of:
+            keys = succ.setdefault(u, {}).setdefault(v, [])
+            if k not in keys:
+                keys.append(k)
+    return succ
+
+
+def _ends(rows: list[tuple[str, str, str]], of: set[str], kind: str, side: int
+          ) -> dict[str, list[str]]:
+    """For the nodes ``of``: their successors (``side`` 0) or predecessors (1) joined by an
+    edge of ``kind``, in networkx's order (the first edge between the two places them)."""
+    out: dict[str, dict[str, bool]] = {}
+    for u, v, k in rows:
+        me, other = (u, v) if side == 0 else (v, u)
+        if me in of:
+            seen = out.setdefault(me, {})
+            seen[other] = seen.get(other, False) or k == kind
+    return {n: [m for m, has in d.items() if has] for n, d in out.items()}
 
 
 def _one_episode(xg: ExperienceGraph, ep: int, nodes: list[tuple[str, dict]],

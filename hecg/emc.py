@@ -306,7 +306,25 @@ class ErrorMatrix:
         return {"status": obs.status, "sensors": sensors, "perceived": perceived,
                 "sim_error": obs.sim_error or "-", "unmet": unmet_kind}
 
+    def _memo(self, table: str) -> dict:
+        """Answers already found in one of the tables (``signatures``, ``matrix``), kept
+        while that table is the same list of the same length."""
+        rows = getattr(self, table)
+        memos = self.__dict__.setdefault("_memos", {})
+        held = memos.get(table)
+        if held is None or held[0] is not rows or held[1] != len(rows):
+            held = memos[table] = (rows, len(rows), {})
+        return held[2]
+
     def _signature(self, feats: dict[str, str]) -> dict[str, str]:
+        memo = self._memo("signatures")
+        key = tuple(feats.items())
+        row = memo.get(key)
+        if row is None:
+            row = memo[key] = self._match_signature(feats)
+        return row
+
+    def _match_signature(self, feats: dict[str, str]) -> dict[str, str]:
         for row in self.signatures:
             if all(row[k] in ("*", feats[k]) for k in feats):
                 return row
@@ -315,6 +333,10 @@ class ErrorMatrix:
 
     def lookup(self, type_: str, source: str, severity: str) -> dict[str, str]:
         """The most specific matrix row for ``(type, source, severity)``."""
+        memo = self._memo("matrix")
+        best = memo.get((type_, source, severity))
+        if best is not None:
+            return best
         best, best_wild = None, 99
         for row in self.matrix:
             keys = (("type", type_), ("source", source), ("severity", severity))
@@ -324,6 +346,7 @@ class ErrorMatrix:
                     best, best_wild = row, wild
         if best is None:
             raise ConfigError(f"error matrix has no row for ({type_}, {source}, {severity})")
+        memo[(type_, source, severity)] = best
         return best
 
     # -- classification ---------------------------------------------------------------------

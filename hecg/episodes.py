@@ -22,6 +22,7 @@ from __future__ import annotations
 import random
 import time
 from dataclasses import asdict, dataclass, field
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -82,7 +83,7 @@ class EpisodeConfig:
         if self.operator is not None:
             load_rules(self.operator)   # checked once here (read once per file)
         if self.policy is None:
-            self.policy = PolicyParams(temperature=self.temperature)
+            self.policy = _default_policy(type(self.temperature), self.temperature)
         else:
             self.policy = resolve(self.policy)
             self.temperature = self.policy.temperature
@@ -121,7 +122,7 @@ class EpisodeConfig:
         del d["policy"], d["world"]
         if self.operator is None:
             del d["operator"]
-        if self.policy != PolicyParams(temperature=self.temperature):
+        if self.policy != _default_policy(type(self.temperature), self.temperature):
             d["policy"] = self.policy.to_json()
         if not self.world.ideal:
             d["world"] = self.world.to_json()
@@ -130,6 +131,12 @@ class EpisodeConfig:
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> EpisodeConfig:
         return cls(**{k: v for k, v in d.items() if k in cls.__dataclass_fields__})
+
+
+@lru_cache(maxsize=64)
+def _default_policy(kind: type, temperature: float) -> PolicyParams:
+    """The default parameters with this temperature, made once (they are immutable)."""
+    return PolicyParams(temperature=temperature)
 
 
 def make_env(cfg: EpisodeConfig):

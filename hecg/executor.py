@@ -54,6 +54,7 @@ from hecg.envs.base import (
     Action,
     Clocked,
     Environment,
+    MeasuresError,
     Observation,
 )
 from hecg.events import (
@@ -152,14 +153,14 @@ class Executor:
         self.observers = list(observers or [])
         self.max_node_attempts = max_node_attempts or p.max_node_attempts
         self.max_replans = p.max_replans if max_replans is None else max_replans
-        n_plan = sum(1 for n in graph.nodes() if n.origin == "plan")
-        self.max_steps = max_steps or p.step_budget(n_plan)
+        self.max_steps = max_steps or p.step_budget(graph.plan_size())
         self.hash_states = hash_states or any(isinstance(o, HashingObserver) and o.wants_hashes
                                               for o in self.observers)
         self.track_goals = track_goals
         self.retrieve_k = retrieve_k or p.retrieve_k
         # a world with a robot-time budget and irreversible consequences (a world profile)
         self.clock: Clocked | None = env if isinstance(env, Clocked) else None
+        self._measures = (env, isinstance(env, MeasuresError))   # asked once, not per step
         self.memory = ExecutorState(graph, current=graph.root,
                                     status=RUNNING if graph.root else DONE)
 
@@ -313,7 +314,9 @@ class Executor:
             self.attempted.append(action)
             if obs.status == OK:
                 self.executed.append(obs.action)
-        e, unmet, sensors_ok = measure(obs, node.o_hat, self.env)
+        if self._measures[0] is not self.env:       # the environment was swapped: ask again
+            self._measures = (self.env, isinstance(self.env, MeasuresError))
+        e, unmet, sensors_ok = measure(obs, node.o_hat, self.env, self._measures[1])
         eps, eps_max = self.policy.thresholds(node)
         failed = e > eps
         report = self.emc.classify(obs, e, unmet, self.node_failures[node.id], sensors_ok,
@@ -524,8 +527,7 @@ class Executor:
         return LEVEL_OF_KIND.get(edge.kind, "-") if edge.kind != MAIN else "-"
 
     def _progress(self, node) -> float:
-        n = max(1, sum(1 for x in self.graph.nodes() if x.origin in ("plan",)))
-        return (node.index or 0) / n
+        return (node.index or 0) / max(1, self.graph.plan_size())
 
     def _retrieval_context(self, node, report: ErrorReport) -> dict[str, Any]:
         prev = next((ev for ev in reversed(self.events) if ev.kind == StepKind.ACTION), None)

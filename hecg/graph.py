@@ -26,6 +26,7 @@ from __future__ import annotations
 import json
 import os
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from typing import Any
 
 import networkx as nx
@@ -39,6 +40,7 @@ from hecg.vocab import EdgeKind
 
 MAIN, OPT, CORR, FB = EdgeKind.MAIN, EdgeKind.OPT, EdgeKind.CORR, EdgeKind.FB
 EDGE_KINDS = tuple(EdgeKind)
+_KIND_ORDER = {k: i for i, k in enumerate(EDGE_KINDS)}
 
 ACTION, REPLAN, HUMAN = "action", "replan", "human"
 NODE_KINDS = (ACTION, REPLAN, HUMAN)
@@ -176,7 +178,7 @@ class Edge:
     cost: float | None = None
     substitute: tuple[tuple[int, int], ...] = ()
 
-    @property
+    @cached_property
     def key(self) -> str:
         return edge_key(self.source, self.target, self.kind, self.handler)
 
@@ -205,6 +207,14 @@ class Edge:
                    tuple((a, b) for a, b in d.get("substitute", [])))
 
 
+def _copy_node(node: Node) -> Node:
+    """A copy of a node with its own ``o_hat`` list (what ``replace`` makes, quicker)."""
+    other = object.__new__(Node)
+    other.__dict__.update(node.__dict__)
+    other.o_hat = list(node.o_hat)
+    return other
+
+
 def edge_key(source: str, target: str, kind: str, handler: str = "") -> str:
     """The unique key of an edge: ``source>target:kind[/handler]``."""
     return f"{source}>{target}:{kind}" + (f"/{handler}" if handler else "")
@@ -217,12 +227,20 @@ class PlanGraph:
         self.g = nx.MultiDiGraph()
         self.task = task
         self.root = root
+        self._out: dict[str, list[Edge]] = {}    # node id -> its sorted out-edges
+        self._plan_size: int | None = None       # nodes of origin ``plan``
+
+    def _changed(self) -> None:
+        """Forget what was derived from the nodes and edges (after any change)."""
+        self._out.clear()
+        self._plan_size = None
 
     # -- building ---------------------------------------------------------------------------
     def add_node(self, node: Node) -> Node:
         if node.id in self.g:
             raise PlanError(f"duplicate node id {node.id!r}")
         self.g.add_node(node.id, node=node)
+        self._changed()
         if self.root is None and node.kind == ACTION:
             self.root = node.id
         return node
@@ -231,14 +249,17 @@ class PlanGraph:
                  cost: float | None = None, substitute: tuple = ()) -> str:
         edge = Edge(source, target, kind, handler, cost, tuple(substitute))
         self.g.add_edge(source, target, key=edge.key, edge=edge)
+        self._changed()
         return edge.key
 
     def remove_edge(self, key: str) -> None:
         e = self.edge(key)
         self.g.remove_edge(e.source, e.target, key=key)
+        self._changed()
 
     def replace_node(self, node: Node) -> None:
         self.g.nodes[node.id]["node"] = node
+        self._changed()
 
     # -- reading ----------------------------------------------------------------------------
     def node(self, node_id: str) -> Node:
@@ -263,16 +284,27 @@ class PlanGraph:
         raise PlanError(f"no edge {key!r} in the plan graph")
 
     def out_edges(self, node_id: str) -> list[Edge]:
-        """The outgoing edges ``n_i`` of a node, in a stable order (main, opt, corr, fb)."""
-        order = {k: i for i, k in enumerate(EDGE_KINDS)}
-        es = [d["edge"] for _, _, d in self.g.out_edges(node_id, data=True)]
-        return sorted(es, key=lambda e: (order.get(e.kind, 9), e.handler, e.target))
+        """The outgoing edges ``n_i`` of a node, in a stable order (main, opt, corr, fb);
+        sorted once until the graph changes."""
+        es = self._out.get(node_id)
+        if es is None:
+            es = [d["edge"] for _, _, d in self.g.out_edges(node_id, data=True)]
+            es.sort(key=lambda e: (_KIND_ORDER.get(e.kind, 9), e.handler, e.target))
+            self._out[node_id] = es
+        return list(es)
 
     def main_successor(self, node_id: str) -> str | None:
-        for e in self.out_edges(node_id):
+        es = self._out.get(node_id)
+        for e in es if es is not None else self.out_edges(node_id):
             if e.kind == MAIN:
                 return e.target
         return None
+
+    def plan_size(self) -> int:
+        """How many nodes come from the plan (origin ``plan``), counted once per change."""
+        if self._plan_size is None:
+            self._plan_size = sum(1 for n in self.nodes() if n.origin == "plan")
+        return self._plan_size
 
     def main_path(self) -> list[Node]:
         """The nominal path from the root along main edges."""
@@ -295,6 +327,23 @@ class PlanGraph:
             other.g.add_node(n.id, node=replace(n))
         for e in self.edges():
             other.g.add_edge(e.source, e.target, key=e.key, edge=e)
+        return other
+
+    def clone(self) -> PlanGraph:
+        """An exact copy, node and edge order included (what :meth:`to_json` writes), that
+        changes independently: its nodes are copies (their ``o_hat`` lists too), its edges
+        the same immutable :class:`Edge` s. Faster than building the graph again."""
+        other = PlanGraph(self.task, self.root)
+        g, h = self.g, other.g
+        h.graph.update(g.graph)
+        h._node.update((k, {a: (_copy_node(v) if a == "node" else v) for a, v in d.items()})
+                       for k, d in g._node.items())
+        succ = {u: {v: {k: dict(d) for k, d in kd.items()} for v, kd in nbrs.items()}
+                for u, nbrs in g._succ.items()}
+        h._succ.update(succ)    # the same key dicts under _succ[u][v] and _pred[v][u]
+        h._pred.update((v, {u: succ[u][v] for u in preds}) for v, preds in g._pred.items())
+        other._plan_size = self._plan_size
+        other._out.update((k, list(v)) for k, v in self._out.items())
         return other
 
     # -- io ---------------------------------------------------------------------------------

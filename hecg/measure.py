@@ -29,15 +29,16 @@ from hecg.envs.base import (
 PARSE_ERROR_STATUS = "parse_error"
 
 
-def measure(obs: Observation, o_hat: list[Condition],
-            env: Environment) -> tuple[float, list[Condition] | None, bool]:
+def measure(obs: Observation, o_hat: list[Condition], env: Environment,
+            measures_error: bool | None = None) -> tuple[float, list[Condition] | None, bool]:
     """The local error ``e_i = delta(o_t, o_hat_i)``.
 
     Returns ``(e, unmet, sensors_ok)``: ``e`` is the fraction of expected post-conditions
     that do not hold (0 when all hold); 1 when the action did not run (refused, timed out,
     blocked, unknown) or when the sensors could not tell; infinity on a hardware fault. A
     perception mismatch (the action reached another instance) adds 0.5. An environment that is
-    :class:`~hecg.envs.base.MeasuresError` measures ``e`` itself for executed actions.
+    :class:`~hecg.envs.base.MeasuresError` measures ``e`` itself for executed actions
+    (``measures_error``: whether it is, when the caller knows already; ``None``: ask).
     """
     if obs.status == FAULT:
         return math.inf, None, True
@@ -49,7 +50,9 @@ def measure(obs: Observation, o_hat: list[Condition],
         return 1.0, None, True
     if obs.diff is None:
         return 1.0, None, False
-    if isinstance(env, MeasuresError) and obs.status == OK:
+    if measures_error is None:
+        measures_error = isinstance(env, MeasuresError)
+    if measures_error and obs.status == OK:
         return env.measure_error(obs, o_hat)  # continuous deviations (robots/)
     held = [env.holds(c) for c in o_hat]
     if any(h is None for h in held):

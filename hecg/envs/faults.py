@@ -237,7 +237,7 @@ class FaultInjector:
     def applicable(self, action: Action) -> list[str]:
         """The fault kinds that can hit this action (in :data:`FAULT_KINDS` order)."""
         name, ids = action.name, action.object_ids
-        can_perturb = isinstance(self.env, Perturbable)
+        can_perturb = self._can_perturb()
         kinds = []
         for kind in FAULT_KINDS:
             if kind == GRASP_SLIP:
@@ -257,24 +257,39 @@ class FaultInjector:
                 kinds.append(kind)
         return kinds
 
+    def _can_perturb(self) -> bool:
+        """Whether the wrapped environment is :class:`Perturbable` (asked once per
+        environment: a protocol check costs more than a step's bookkeeping)."""
+        known = self.__dict__.get("_perturbable")
+        if known is None or known[0] is not self.env:
+            known = self._perturbable = (self.env, isinstance(self.env, Perturbable))
+        return known[1]
+
     def _stand_in(self, object_id: int) -> SceneObject | None:
         others = self.env.alternatives(object_id)
         return others[0] if others else None
 
     def _draw(self, action: Action) -> str | None:
-        """Which fault (if any) hits this step; consumes the RNG the same way every time."""
-        kinds = self.applicable(action)
+        """Which fault (if any) hits this step; consumes the RNG the same way every time.
+
+        The applicable kinds are only asked for when a rate needs them (they draw nothing).
+        """
+        kinds: list[str] | None = None
         chosen = None
         if self.hardware_rate > 0 and self.rng.random() < self.hardware_rate:
             chosen = HARDWARE_FAULT
         for kind in FAULT_KINDS:
             rate = self.rates.get(kind, 0.0)
-            if rate > 0 and kind in kinds and self.rng.random() < rate and chosen is None:
-                chosen = kind
-        if self.fault_rate > 0:
+            if rate > 0:
+                if kinds is None:
+                    kinds = self.applicable(action)
+                if kind in kinds and self.rng.random() < rate and chosen is None:
+                    chosen = kind
+        if self.fault_rate > 0 and self.rng.random() < self.fault_rate:
+            if kinds is None:
+                kinds = self.applicable(action)
             recoverable = [k for k in kinds if k in RECOVERABLE_KINDS]
-            hit = self.rng.random() < self.fault_rate
-            if hit and recoverable:
+            if recoverable:
                 pick = recoverable[self.rng.randrange(len(recoverable))]
                 chosen = chosen or pick
         return chosen

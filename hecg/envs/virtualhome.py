@@ -150,6 +150,13 @@ class VirtualHomeEnv:
         """Back to the task's initial state, with no executed actions."""
         self._state = EnvironmentState(self._graph, name_equivalence(), instance_selection=True)
         self.executed: list[Action] = []
+        self._pristine = True
+
+    @property
+    def pristine(self) -> bool:
+        """Whether the world is the task's initial state: reset, and nothing executed,
+        perturbed or restored since (what may be derived once per task is derived there)."""
+        return self._pristine
 
     def reinit_sensors(self) -> None:
         """No-op: the simulator's sensors never fail (see :mod:`hecg.envs.faults`)."""
@@ -186,6 +193,7 @@ class VirtualHomeEnv:
         objects, ``perceived`` the action's object ids.
         """
         start = time.perf_counter()
+        self._pristine = False
         ids = action.object_ids
         problem = self._vet(action)
         if problem is not None:
@@ -264,6 +272,7 @@ class VirtualHomeEnv:
         >>> env.perturb(add=[Condition("OPEN", 1000)])["added"]
         [{'relation': 'OPEN', 'from_id': 1000}]
         """
+        self._pristine = False
         old, new = self._state, self._state.change_state([])
         touched = {CHARACTER_ID}
         for cond in remove:
@@ -470,6 +479,7 @@ class VirtualHomeEnv:
          state.executor_data, state._script_objects, state._max_node_id) = copy.deepcopy(snap.delta)
         self._state = state
         self.executed = list(snap.executed)
+        self._pristine = False
 
     def state_hash(self) -> str:
         """sha256 (hex) of the task id and the world's normalised delta against the base graph.

@@ -94,9 +94,7 @@ class VirtualHomeFamily:
             from hecg.planners.oracle import OraclePlanner
 
             planner = OraclePlanner(self.reference(cfg))
-            graph = from_actions(planner.plan(), env, task=task)
-            check(graph, env.action_vocabulary())
-            return graph, planner
+            return gold_graph(cfg.task_id, task, env, planner.plan()), planner
         from hecg.planners.recorded import RecordedAnswerPlanner, load_recorded_plan
 
         plan = load_recorded_plan(cfg.plans, cfg.prompts, cfg.task_id, env,
@@ -114,6 +112,41 @@ class VirtualHomeFamily:
         return gold_program(cfg.task_id)
 
 
+_GOLD_GRAPHS: dict[tuple[str, str], PlanGraph] = {}
+_GOLD_GRAPHS_MAX = 1024
+
+
+def gold_graph(task_id: str, task: str, env, program: list[Action]) -> PlanGraph:
+    """The validated plan graph of a task's gold program, derived edges included.
+
+    The graph depends only on the program and the task's initial scene, so in a
+    :attr:`~hecg.envs.virtualhome.VirtualHomeEnv.pristine` environment it is built and
+    validated once per task and each episode gets a :meth:`~hecg.graph.PlanGraph.clone`
+    (the same graph, node and edge order included); elsewhere it is built afresh.
+
+    >>> from hecg.envs.virtualhome import VirtualHomeEnv, gold_program
+    >>> env = VirtualHomeEnv("11_1")
+    >>> a = gold_graph("11_1", "11_1 Turn on light", env, gold_program("11_1"))
+    >>> b = gold_graph("11_1", "11_1 Turn on light", env, gold_program("11_1"))
+    >>> a is not b and a.to_json() == b.to_json()
+    True
+    """
+    key = (task_id, task)
+    fresh = getattr(env, "pristine", False) is True
+    template = _GOLD_GRAPHS.get(key) if fresh else None
+    if template is not None and [n.action for n in template.main_path()] == program:
+        return template.clone()
+    graph = check(from_actions(program, env, task=task), env.action_vocabulary())
+    if fresh:
+        if len(_GOLD_GRAPHS) >= _GOLD_GRAPHS_MAX:
+            _GOLD_GRAPHS.clear()
+        template = _GOLD_GRAPHS[key] = graph.clone()
+        for node in template.nodes():       # sorted out-edges and the plan's size, once
+            template.out_edges(node.id)
+        template.plan_size()
+    return graph
+
+
 def unreadable_plan(task: str, env, why: str | None) -> PlanGraph:
     """The plan graph of an answer that holds no usable plan: one node that fails with a
     ScriptParsingError when executed, with fallbacks to replanning and to a human."""
@@ -128,4 +161,4 @@ def unreadable_plan(task: str, env, why: str | None) -> PlanGraph:
 
 FAMILY = VirtualHomeFamily()
 
-__all__ = ["VirtualHomeFamily", "FAMILY", "unreadable_plan"]
+__all__ = ["VirtualHomeFamily", "FAMILY", "unreadable_plan", "gold_graph"]

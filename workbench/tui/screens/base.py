@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from textual.binding import Binding
 from textual.screen import Screen
-from textual.widgets import Footer, Header
+from textual.widgets import Header
 
 from workbench.tui.text import PlainNotify
+from workbench.tui.widgets.footer import StepFooter
 from workbench.tui.widgets.panel import LinePanel
 from workbench.tui.widgets.step_view import StepView
 
@@ -39,7 +40,7 @@ class StepScreen(PlainNotify, Screen):
         yield Header(show_clock=False)
         yield LinePanel(id="status")
         yield StepView()
-        yield Footer()
+        yield StepFooter()
 
     def action_toggle_drawing(self) -> None:
         """Draw the plan graph as a graph across the top row, or list it again."""

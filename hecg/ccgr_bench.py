@@ -231,7 +231,8 @@ def run(nodes: int, queries: int, k: int = 3, seed: int = 0, real: int = 342,
         fault_rate: float = 0.2, progress: Any = None, store: str | Path | None = None,
         adds: int = 20) -> dict[str, Any]:
     """Build the graph into a store, open it, time ``queries`` retrievals both ways and
-    ``adds`` durable additions of one episode; the figures as a dict.
+    ``adds`` durable additions of one episode (twice: to an open store, and opening it each
+time); the figures as a dict.
 
     ``store``: the store's file (it must not exist yet; default: a temporary file, removed
     afterwards).
@@ -240,8 +241,9 @@ def run(nodes: int, queries: int, k: int = 3, seed: int = 0, real: int = 342,
     ccgr_p50_ms, ccgr_p95_ms, brute_p50_ms, brute_p95_ms, speedup`` (median brute force over
     median CCGR), ``agree`` (fraction of queries where both returned identical results),
     ``load_s`` (opening the store until the first query can run: cases read, index built),
-    ``index_s`` (the index part of it), ``add_episode_ms`` (median of the durable adds),
-    ``add_episode_p95_ms``, ``store_mb`` (the file), ``build_s, episodes_s, rss_mb,
+    ``index_s`` (the index part of it), ``add_episode_ms`` (median of the durable adds to
+    an open store), ``add_episode_p95_ms``, ``learn_ms`` (median of as many adds that each
+    open the store first, as ``hecg run --learn`` does), ``store_mb`` (the file), ``build_s, episodes_s, rss_mb,
     peak_rss_mb``.
     """
     import shutil
@@ -266,6 +268,7 @@ def run(nodes: int, queries: int, k: int = 3, seed: int = 0, real: int = 342,
 
 def _measure(path, nodes, queries, k, seed, real, fault_rate, progress, adds):
     from hecg.ccgr.store import ExperienceStore as store_cls
+    from hecg.ccgr.store import updating
 
     contexts, eps, info = build_store(path, nodes, real, fault_rate, seed, progress)
     if not contexts:
@@ -308,6 +311,13 @@ def _measure(path, nodes, queries, k, seed, real, fault_rate, progress, adds):
             t_add.append(time.perf_counter() - a)
     finally:
         writer.close()
+    t_learn = []
+    for i in range(max(adds, 1)):  # as `hecg run --learn` does it: open, add, commit, close
+        task, events, ok = eps[i % len(eps)]
+        a = time.perf_counter()
+        with updating(path) as xs:
+            xs.add_episode(events, task, ok)
+        t_learn.append(time.perf_counter() - a)
     p50, b50 = percentile_ms(t_ccgr, 50), percentile_ms(t_brute, 50)
     out = {**figures, **{k_: info[k_] for k_ in ("real_episodes", "perturbed_episodes")},
            "queries": queries, "k": k,
@@ -317,6 +327,7 @@ def _measure(path, nodes, queries, k, seed, real, fault_rate, progress, adds):
            "agree": round(agree / queries, 4), "load_s": round(t2 - t0, 3),
            "index_s": round(t2 - t1, 3), "add_episode_ms": percentile_ms(t_add, 50),
            "add_episode_p95_ms": percentile_ms(t_add, 95),
+           "learn_ms": percentile_ms(t_learn, 50),
            "store_mb": round(path.stat().st_size / 1e6, 1),
            "build_s": info["build_s"], "episodes_s": info["episodes_s"], **memory_mb()}
     out["rss_mb"] = out.get("rss_mb", 0.0)
@@ -407,7 +418,8 @@ def _main(args) -> int:
               f"({res['real_episodes']} real + {res['perturbed_episodes']} copied episodes)")
     out.print(f"store: opened in {res['load_s']} s (load_s, index {res['index_s']} s), one "
               f"episode added durably in {res['add_episode_ms']} ms (add_episode_ms, median; "
-              f"p95 {res['add_episode_p95_ms']} ms), {res['store_mb']} MB on disk")
+              f"p95 {res['add_episode_p95_ms']} ms; opening the store too: {res['learn_ms']} "
+              f"ms), {res['store_mb']} MB on disk")
     if args.json is not None:
         from hecg.safeio import atomic_write  # renamed into place; never over a session
 

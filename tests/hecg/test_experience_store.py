@@ -282,8 +282,9 @@ def test_a_worker_writes_a_shipped_store_snapshot_as_a_store(tmp_path):
 def test_bench_ccgr_reports_the_store_figures(tmp_path):
     res = bench_run(nodes=1500, queries=5, real=6, store=tmp_path / "b.sqlite", adds=3)
     assert res["agree"] == 1.0 and res["load_s"] >= 0 and res["add_episode_ms"] > 0
+    assert res["learn_ms"] > 0
     assert res["rss_mb"] > 0 and res["store_mb"] > 0
     xs = open_experience(tmp_path / "b.sqlite")
-    assert len(xs.episodes) == res["episodes"] + 3          # the timed adds are kept
+    assert len(xs.episodes) == res["episodes"] + 6          # the timed adds are kept
     with pytest.raises(ConfigError, match="exists already"):
         bench_run(nodes=10, queries=1, real=1, store=tmp_path / "b.sqlite")

@@ -49,8 +49,16 @@ class HecgApp(PlainNotify, App):
         self.started_at = time.perf_counter()
         self.ready_at: float | None = None
 
+    def get_default_screen(self) -> Screen:
+        """The live screen itself for a live episode (its first frame the app's first, with
+        no empty screen under it to lay out and render before it); else an empty one."""
+        if self.diff is None and self.replay is None and self.driver is not None:
+            from workbench.tui.screens.live import LiveScreen
+
+            return LiveScreen(self.driver)
+        return super().get_default_screen()
+
     def on_mount(self) -> None:
-        from workbench.tui.screens.live import LiveScreen
         from workbench.tui.screens.picker import TaskPickerScreen
         from workbench.tui.screens.replay import ReplayScreen
 
@@ -61,7 +69,7 @@ class HecgApp(PlainNotify, App):
         elif self.replay is not None:
             self.push_screen(ReplayScreen(self.replay, self.fork_dir))
         elif self.driver is not None:
-            self.push_screen(LiveScreen(self.driver))
+            pass                # the default screen is the live one
         else:
             self.push_screen(TaskPickerScreen(self.env_name, self.sessions_dir), self._picked)
         self.call_after_refresh(self._mark_ready)

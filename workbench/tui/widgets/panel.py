@@ -103,7 +103,9 @@ class LinePanel(Widget):
                 segments = t.render(console, end="")
             else:
                 segments = [Segment(t.plain, console.get_style(t.style) if t.style else None)]
-            segments = Segment.apply_style(segments, style)
+            # one segment per run of a style (a row of bars is a span per bar): the
+            # compositor divides and filters each segment of a changed line again
+            segments = Segment.simplify(Segment.apply_style(segments, style))
             strip = Strip(list(segments)).extend_cell_length(width, style)
             self._strips[key] = strip
         return strip

@@ -136,6 +136,7 @@ class CCGR(PrevTracker):
         self.pool = max(int(pool), 1)
         self.band = band
         self.weights = weights
+        self._arange = np.arange(0, dtype=np.int64)
         self.index.sync(graph.cases)
 
     def ranked(self, q: Query) -> dict[tuple[str, str], list[tuple[int, int]]]:
@@ -150,18 +151,24 @@ class CCGR(PrevTracker):
             ids = self.index.postings(key)
             if ids is not None:
                 scores[ids] += w
+        ranks = scores * _TIE            # rank keys of every case: a score of 0 gives < _TIE
+        ranks += self._ids(n)
         for group in sorted(self.index.groups):
-            ids = self.index.groups[group].view()
-            s = scores[ids]
-            hit = s > 0
-            if not hit.any():
+            keys = ranks[self.index.groups[group].view()]
+            keys = keys[keys >= _TIE]
+            if not len(keys):
                 continue
-            keys = s[hit] * _TIE + ids[hit]
             if len(keys) > self.pool:
-                keys = keys[np.argpartition(keys, len(keys) - self.pool)[-self.pool:]]
+                keys = np.partition(keys, len(keys) - self.pool)[-self.pool:]
             keys = np.sort(keys)[::-1]
             out[group] = [divmod(x, _TIE) for x in keys.tolist()]
         return out
+
+    def _ids(self, n: int) -> np.ndarray:
+        """``0, 1, ..., n - 1`` (kept between queries)."""
+        if len(self._arange) < n:
+            self._arange = np.arange(max(n, 2 * len(self._arange)), dtype=np.int64)
+        return self._arange[:n]
 
     def retrieve(self, context: dict[str, Any], k: int = 3) -> list[dict[str, Any]]:
         """The ``k`` best-matching recovery subgraphs for a failure context, best first.

@@ -25,7 +25,7 @@ milliseconds per episode, which is affordable here).
 The JSON file stays the format for sharing: :func:`export_json` writes a store as the JSON
 file that :meth:`ExperienceGraph.save` would write for the same episodes, and
 :func:`import_json` adds a JSON file's episodes to a store
-(``python -m hecg.ccgr.store export STORE OUT.json`` / ``import IN.json STORE``).
+(``python -m hecg.ccgr export STORE OUT.json`` / ``import IN.json STORE``).
 :func:`open_experience` and :func:`updating` choose the format by the file's suffix.
 
 Examples
@@ -544,11 +544,11 @@ def suffix_of(content: bytes) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m hecg.ccgr.store export STORE OUT.json | import IN.json STORE``."""
+    """``python -m hecg.ccgr export STORE OUT.json | import IN.json STORE``."""
     args = list(sys.argv[1:] if argv is None else argv)
     try:
         if len(args) != 3 or args[0] not in ("export", "import"):
-            raise ConfigError("usage: python -m hecg.ccgr.store export STORE OUT.json | "
+            raise ConfigError("usage: python -m hecg.ccgr export STORE OUT.json | "
                               "import IN.json STORE")
         verb, a, b = args
         if verb == "export":
@@ -568,6 +568,3 @@ def main(argv: list[str] | None = None) -> int:
 
 __all__ = ["ExperienceStore", "SUFFIXES", "is_store", "open_experience", "updating",
            "export_json", "import_json", "snapshot", "suffix_of"]
-
-if __name__ == "__main__":
-    raise SystemExit(main())

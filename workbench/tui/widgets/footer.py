@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from textual.screen import Screen
 from textual.widgets import Footer
-from textual.widgets._footer import FooterKey
 
 
 class StepFooter(Footer):
@@ -33,12 +32,7 @@ class StepFooter(Footer):
 
     def compose(self):
         self._composed = self.shown_keys()
-        for widget in super().compose():
-            if isinstance(widget, FooterKey):
-                # the footer's style from the start: the key's own default (compact)
-                # would restyle it once on mount and once more when bound to the footer's
-                widget.set_reactive(FooterKey.compact, self.compact)
-            yield widget
+        yield from super().compose()
 
     def bindings_changed(self, screen: Screen) -> None:
         if not self._recompose_pending:

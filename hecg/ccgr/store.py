@@ -59,7 +59,7 @@ from pathlib import Path
 from typing import Any
 
 from hecg.ccgr.model import Case, ExperienceGraph, tokens
-from hecg.ccgr.schema import CAUSES, FLR, FORMAT, VERSION
+from hecg.ccgr.schema import CAUSES, FLR, FORMAT, VERSION, show
 from hecg.exceptions import ConfigError, HECGError
 
 SUFFIXES = (".sqlite", ".db")
@@ -90,6 +90,16 @@ def is_store(path: str | os.PathLike[str]) -> bool:
     (True, True, False)
     """
     return Path(path).suffix.lower() in SUFFIXES
+
+
+_S, _N, _I = str, (str, type(None)), int
+_EPISODE_TYPES = (_I, _S, _I, _I)
+_CASE_TYPES = (_I, _I, _S, _S, _S, _S, _S, _S, _I, _N, _N, _I, _I, _I, _N, _S, _N)
+
+
+def _typed(row: tuple, types: tuple) -> bool:
+    """Whether a row has its columns' types (SQLite keeps whatever a column was given)."""
+    return len(row) == len(types) and all(isinstance(v, t) for v, t in zip(row, types, strict=True))
 
 
 def _join(items: Sequence[str]) -> str:
@@ -281,24 +291,33 @@ class ExperienceStore:
 
     def _read(self) -> None:
         if self._cases is None:
-            self.refresh()
+            try:
+                self.refresh()
+            except sqlite3.Error as exc:
+                self._cases = None
+                raise ConfigError(f"experience store {self.path} is damaged: {exc}") from None
 
     def refresh(self) -> None:
         """Read the episodes and cases added to the file since they were last read."""
         if self._cases is None:
             self._cases = []
         conn = self._conn
-        for ep, task, ok, steps in conn.execute(
-                "SELECT id, task, success, steps FROM episodes WHERE id >= ? ORDER BY id",
-                (len(self._episodes),)):
+        what = f"experience store {self.path} is damaged"
+        for row in conn.execute("SELECT id, task, success, steps FROM episodes WHERE id >= ? "
+                                "ORDER BY id", (len(self._episodes),)):
+            if not _typed(row, _EPISODE_TYPES) or row[0] != len(self._episodes):
+                raise ConfigError(f"{what}: episode row {show(row, 80)}")
+            ep, task, ok, steps = row
             self._episodes.append({"id": ep, "task": task, "success": bool(ok), "steps": steps})
             self._episode_cases.append([])
             self._tokens.append(tokens(task))
         toks, cases, per_ep = self._tokens, self._cases, self._episode_cases
-        for (cid, ep, outcome, action, objects, error, prev_action, prev_error, attempt, kind,
-             handler, worked, recovered, steps, next_action, next_objects,
-             after_error) in conn.execute("SELECT * FROM cases WHERE cid >= ? ORDER BY cid",
-                                          (len(cases),)):
+        for row in conn.execute("SELECT * FROM cases WHERE cid >= ? ORDER BY cid",
+                                (len(cases),)):
+            if not _typed(row, _CASE_TYPES) or row[0] != len(cases) or row[1] >= len(toks):
+                raise ConfigError(f"{what}: case row {show(row, 80)}")
+            (cid, ep, outcome, action, objects, error, prev_action, prev_error, attempt, kind,
+             handler, worked, recovered, steps, next_action, next_objects, after_error) = row
             cases.append(Case(cid, ep, outcome, toks[ep], action, frozenset(_split(objects)),
                               error, prev_action, prev_error, attempt, kind, handler,
                               bool(worked), bool(recovered), steps, next_action,
@@ -325,6 +344,13 @@ class ExperienceStore:
         """The nodes and typed edges around a case, exactly as
         :meth:`ExperienceGraph.case_subgraph` gives them, read from the case's episode
         (only the fields of the nodes shown are decoded)."""
+        try:
+            return self._subgraph(case)
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
+            raise ConfigError(f"experience store {self.path} is damaged: the nodes of case "
+                              f"{case.cid} ({type(exc).__name__})") from None
+
+    def _subgraph(self, case: Case) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
         row = self._conn.execute("SELECT node_lo, node_hi, edge_lo, edge_hi FROM episodes "
                                  "WHERE id = ?", (case.episode,)).fetchone()
         attrs = dict(self._conn.execute("SELECT id, attrs FROM nodes WHERE seq >= ? AND "

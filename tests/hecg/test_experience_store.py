@@ -234,6 +234,38 @@ def test_damaged_stores_are_one_line_errors(tmp_path, capsys, content, words):
     assert words in msg and "\n" not in msg and "Traceback" not in msg
 
 
+@pytest.mark.parametrize("damage, words", [
+    ("UPDATE cases SET attempt = 'many' WHERE cid = 0", "case row"),
+    ("UPDATE cases SET episode = 7 WHERE cid = 0", "case row"),
+    ("UPDATE episodes SET task = x'41'", "episode row"),
+    ("DROP TABLE cases", "no such table"),
+])
+def test_damaged_rows_are_one_line_errors(tmp_path, damage, words):
+    path = tmp_path / "xp.sqlite"
+    with updating(path) as xs:
+        xs.add_episode(EVENTS, "one", True)
+    con = sqlite3.connect(path)
+    con.execute(damage)
+    con.commit()
+    con.close()
+    with pytest.raises(ConfigError, match=words) as err:
+        CCGR(open_experience(path))
+    assert "\n" not in str(err.value) and "is damaged" in str(err.value)
+
+
+def test_a_case_whose_nodes_are_gone_is_a_one_line_error(tmp_path):
+    path = tmp_path / "xp.sqlite"
+    with updating(path) as xs:
+        xs.add_episode(EVENTS, "one", True)
+    con = sqlite3.connect(path)
+    con.execute("DELETE FROM nodes")
+    con.commit()
+    con.close()
+    xs = open_experience(path)
+    with pytest.raises(ConfigError, match="the nodes of case 0"):
+        CCGR(xs).retrieve({"task": "one", "action": "[GRAB] <cup> (7)", "error": "Timeout"})
+
+
 def test_the_command_refuses_bad_arguments_in_one_line(tmp_path, capsys):
     assert main(["export"]) == 2
     assert main(["import", str(EXAMPLE), str(tmp_path / "xp.json")]) == 2

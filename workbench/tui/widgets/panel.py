@@ -48,6 +48,7 @@ class LinePanel(Widget):
         super().__init__(**kw)
         self._rows: list[Text] = []
         self._strips: dict = {}
+        self._keys: dict[int, tuple[Text, tuple]] = {}
         self._shown: tuple[int, list[Text], list[tuple], object] | None = None
 
     def set_rows(self, rows: list[Text]) -> None:
@@ -62,6 +63,18 @@ class LinePanel(Widget):
         """The rows shown in ``height`` lines (default: the first ones)."""
         return self._rows[:height]
 
+    def _row_key(self, t: Text) -> tuple:
+        """:func:`_key` of a row, once for a row shown again (a panel that keeps the lines
+        of its unchanged items hands the same Text objects in)."""
+        known = self._keys.get(id(t))
+        if known is not None and known[0] is t:
+            return known[1]
+        if len(self._keys) > 4096:
+            self._keys.clear()
+        key = _key(t)
+        self._keys[id(t)] = (t, key)     # the row kept: its id is not reused meanwhile
+        return key
+
     def refresh(self, *regions, **kw):
         if not regions:             # a full repaint (theme, size, focus): read all again
             self._shown = None
@@ -75,7 +88,7 @@ class LinePanel(Widget):
             self.refresh()
             return
         rows = self.window(height)
-        keys = [_key(t) for t in rows]
+        keys = [self._row_key(t) for t in rows]
         self._shown = (height, rows, keys, old[3])
         for y in range(max(len(keys), len(old[2]))):
             if y >= len(keys) or y >= len(old[2]) or keys[y] != old[2][y]:
@@ -85,7 +98,7 @@ class LinePanel(Widget):
         width, height = self.size
         if self._shown is None or self._shown[0] != height:
             rows = self.window(height)   # the widget's style is read once per full repaint
-            self._shown = (height, rows, [_key(t) for t in rows], self.rich_style)
+            self._shown = (height, rows, [self._row_key(t) for t in rows], self.rich_style)
         _, rows, keys, style = self._shown
         if y >= len(rows):
             return Strip.blank(width, style)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from itertools import groupby
 
 from rich.text import Text
@@ -49,9 +50,11 @@ def node_line(r: NodeRow) -> Text:
     return t
 
 
-def window_rows(rows: list[NodeRow], height: int | None = None) -> list[Text]:
-    """The shown rows as lines; with ``height``, a window of that many lines around the
-    current node (the panel shows where the run is without scrolling)."""
+def window_rows(rows: list[NodeRow], height: int | None = None,
+                line: Callable[[NodeRow], Text] = node_line) -> list[Text]:
+    """The shown rows as lines (``line`` makes each); with ``height``, a window of that
+    many lines around the current node (the panel shows where the run is without
+    scrolling)."""
     shown = shown_rows(rows)
     hidden = len(rows) - len(shown)
     if height is not None and len(shown) + (1 if hidden else 0) > height:
@@ -64,7 +67,7 @@ def window_rows(rows: list[NodeRow], height: int | None = None) -> list[Text]:
         shown = shown[first:first + room]
     else:
         note = f"+ {hidden} correction / option nodes, shown once used" if hidden else ""
-    lines = [node_line(r) for r in shown]
+    lines = [line(r) for r in shown]
     if note:
         lines.append(Text(note, style="dim"))
     return lines
@@ -79,9 +82,23 @@ class PlanGraphPanel(WindowPanel):
 
     BORDER_TITLE = "plan graph (d: drawn)"
 
+    def __init__(self, **kw):
+        super().__init__(**kw)
+        self._lines: dict[tuple, Text] = {}
+
+    def node_line(self, r: NodeRow) -> Text:
+        """:func:`node_line`, made once for a row that a step leaves as it was (most)."""
+        key = (r.id, r.label, r.status, r.glyph, r.current, r.replanned, tuple(r.out_edges))
+        t = self._lines.get(key)
+        if t is None:
+            if len(self._lines) > 4096:
+                self._lines.clear()
+            t = self._lines[key] = node_line(r)
+        return t
+
     @property
     def rows(self) -> list[NodeRow]:
         return self.items
 
     def lines(self, items: list[NodeRow], height: int) -> list[Text]:
-        return window_rows(items, height)
+        return window_rows(items, height, self.node_line)

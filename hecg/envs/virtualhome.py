@@ -135,7 +135,7 @@ class VirtualHomeEnv:
         self.task_id = task_id
         self.task_name = self.task.task_name
         self._graph = self.task.graph
-        self._nodes = {n.id: n for n in self._graph.get_nodes()}
+        self._nodes = self.task.nodes_by_id     # shared by the task's episodes, read only
         self._vocabulary = dict(action_vocabulary())
         self.reset()
 

@@ -16,7 +16,7 @@ import json
 import os
 import re
 from dataclasses import dataclass
-from functools import cache, lru_cache
+from functools import cache, cached_property, lru_cache
 from typing import Any
 
 import virtualhome_eval
@@ -134,6 +134,11 @@ class TaskData:
     node_goals: tuple[dict, ...]
     edge_goals: tuple[dict, ...]
     action_goals: tuple[str, ...]
+
+    @cached_property
+    def nodes_by_id(self) -> dict[int, Any]:
+        """The scene's initial nodes by id, made once per task (read it, do not change it)."""
+        return {n.id: n for n in self.graph.get_nodes()}
 
 
 @cache

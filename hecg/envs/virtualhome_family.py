@@ -112,7 +112,7 @@ class VirtualHomeFamily:
         return gold_program(cfg.task_id)
 
 
-_GOLD_GRAPHS: dict[tuple[str, str], PlanGraph] = {}
+_GOLD_GRAPHS: dict[tuple[str, str], tuple[tuple[Action, ...], PlanGraph]] = {}
 _GOLD_GRAPHS_MAX = 1024
 
 
@@ -133,14 +133,15 @@ def gold_graph(task_id: str, task: str, env, program: list[Action]) -> PlanGraph
     """
     key = (task_id, task)
     fresh = getattr(env, "pristine", False) is True
-    template = _GOLD_GRAPHS.get(key) if fresh else None
-    if template is not None and [n.action for n in template.main_path()] == program:
-        return template.clone()
+    held = _GOLD_GRAPHS.get(key) if fresh else None
+    if held is not None and held[0] == tuple(program):
+        return held[1].clone()
     graph = check(from_actions(program, env, task=task), env.action_vocabulary())
     if fresh:
         if len(_GOLD_GRAPHS) >= _GOLD_GRAPHS_MAX:
             _GOLD_GRAPHS.clear()
-        template = _GOLD_GRAPHS[key] = graph.clone()
+        template = graph.clone()
+        _GOLD_GRAPHS[key] = (tuple(program), template)
         for node in template.nodes():       # sorted out-edges and the plan's size, once
             template.out_edges(node.id)
         template.plan_size()

@@ -53,8 +53,13 @@ def delta_diff(old: EnvironmentState, new: EnvironmentState, graph: EnvironmentG
     removed: list[tuple] = []
     on, rn = old._new_edges_from, new._new_edges_from
     orm, nrm = old._removed_edges_from, new._removed_edges_from
-    for key in on.keys() | rn.keys() | orm.keys() | nrm.keys():
-        if on.get(key) == rn.get(key) and orm.get(key) == nrm.get(key):
+    changed = _changed_keys(on, rn)
+    changed.update(_changed_keys(orm, nrm))
+    for key in changed:
+        # an edge can only differ where the deltas do: skip a key of another node whose
+        # delta entries name none of ``ids``
+        if key[0] not in ids and ids.isdisjoint(
+                _moved(on.get(key), rn.get(key)) | _moved(orm.get(key), nrm.get(key))):
             continue
         before, after = _effective(old, graph, key), _effective(new, graph, key)
         f, rel = key
@@ -72,6 +77,19 @@ def delta_diff(old: EnvironmentState, new: EnvironmentState, graph: EnvironmentG
         removed += [(s.name, node_id, None) for s in a.states - b.states]
     return {"added": [_cond(*c) for c in sorted(added, key=_order)],
             "removed": [_cond(*c) for c in sorted(removed, key=_order)]}
+
+
+def _changed_keys(before: dict, after: dict) -> set:
+    """The keys whose entry differs between two deltas (each key looked up once: a key
+    holds a relation, whose hash is slow)."""
+    changed = {key for key, value in after.items() if before.get(key) != value}
+    changed.update(key for key in before if key not in after)
+    return changed
+
+
+def _moved(before: set | None, after: set | None) -> set:
+    """The to-ids in one of two delta entries but not in both."""
+    return (before or set()) ^ (after or set())
 
 
 def _order(c: tuple) -> tuple:

@@ -22,9 +22,9 @@ survives a power cut as well as a crash (``NORMAL`` would only survive a crash o
 process, and may lose the last commits when the machine goes down; the sync costs a few
 milliseconds per episode, which is affordable here).
 
-The JSON file stays the format for sharing: :func:`export_json` writes a store as the JSON
-file that :meth:`ExperienceGraph.save` would write for the same episodes, and
-:func:`import_json` adds a JSON file's episodes to a store
+The JSON file stays the format for sharing: :func:`hecg.ccgr.share.export_json` writes a
+store as the JSON file that :meth:`ExperienceGraph.save` would write for the same
+episodes, and :func:`hecg.ccgr.share.import_json` adds a JSON file's episodes to a store
 (``python -m hecg.ccgr export STORE OUT.json`` / ``import IN.json STORE``).
 :func:`open_experience` and :func:`updating` choose the format by the file's suffix.
 
@@ -53,14 +53,13 @@ import dataclasses
 import json
 import os
 import sqlite3
-import sys
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
 from hecg.ccgr.model import Case, ExperienceGraph, tokens
 from hecg.ccgr.schema import CAUSES, FLR, FORMAT, VERSION, show
-from hecg.exceptions import ConfigError, HECGError
+from hecg.exceptions import ConfigError
 
 SUFFIXES = (".sqlite", ".db")
 _MAGIC = b"SQLite format 3\x00"
@@ -497,8 +496,24 @@ def open_experience(path: str | os.PathLike[str] | None, readonly: bool = True
     if path is None or not Path(path).exists():
         return ExperienceGraph()
     if is_store(path):
+        if readonly and _blank(Path(path)):
+            return ExperienceGraph()         # a learner is creating it this moment
         return ExperienceStore(path, readonly=readonly)
     return ExperienceGraph.load(path)
+
+
+def _blank(path: Path) -> bool:
+    """Whether ``path`` is an SQLite file without any table yet (or empty)."""
+    try:
+        if path.stat().st_size == 0:
+            return True
+        con = sqlite3.connect(path.resolve().as_uri() + "?mode=ro", uri=True, timeout=60.0)
+        try:
+            return con.execute("SELECT COUNT(*) FROM sqlite_master").fetchone()[0] == 0
+        finally:
+            con.close()
+    except (sqlite3.Error, OSError):
+        return False                         # (opening it says what is wrong)
 
 
 @contextlib.contextmanager
@@ -516,25 +531,6 @@ def updating(path: str | os.PathLike[str]) -> Iterator[ExperienceGraph | Experie
             yield store
     finally:
         store.close()
-
-
-def export_json(store: str | os.PathLike[str], out: str | os.PathLike[str]) -> int:
-    """Write the store at ``store`` as a JSON experience file; returns its episodes."""
-    xs = ExperienceStore(store, readonly=True)
-    try:
-        xg = xs.to_graph()
-    finally:
-        xs.close()
-    xg.save(out)
-    return len(xg.episodes)
-
-
-def import_json(src: str | os.PathLike[str], store: str | os.PathLike[str]) -> int:
-    """Add the episodes of the JSON experience file ``src`` to ``store`` (created if
-    absent) in one transaction; returns how many were added."""
-    xg = ExperienceGraph.load(src)
-    with updating(store) as xs:
-        return xs.add_graph(xg)
 
 
 def snapshot(source: str | os.PathLike[str], dest: str | os.PathLike[str]) -> None:
@@ -569,28 +565,5 @@ def suffix_of(content: bytes) -> str:
     return ".sqlite" if content.startswith(_MAGIC) else ".json"
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``python -m hecg.ccgr export STORE OUT.json | import IN.json STORE``."""
-    args = list(sys.argv[1:] if argv is None else argv)
-    try:
-        if len(args) != 3 or args[0] not in ("export", "import"):
-            raise ConfigError("usage: python -m hecg.ccgr export STORE OUT.json | "
-                              "import IN.json STORE")
-        verb, a, b = args
-        if verb == "export":
-            if not is_store(a) or not Path(a).is_file():
-                raise ConfigError(f"{a} is not an experience store (.sqlite or .db)")
-            n = export_json(a, b)
-        else:
-            if not is_store(b):
-                raise ConfigError(f"{b} should be named *.sqlite or *.db")
-            n = import_json(a, b)
-    except HECGError as exc:
-        sys.stderr.write(f"hecg: error: {exc}\n")
-        return getattr(exc, "exit_code", 2)
-    print(f"{verb}ed {n} episodes")
-    return 0
-
-
 __all__ = ["ExperienceStore", "SUFFIXES", "is_store", "open_experience", "updating",
-           "export_json", "import_json", "snapshot", "suffix_of"]
+           "snapshot", "suffix_of"]

@@ -19,15 +19,8 @@ import pytest
 
 from hecg.bench import episode_configs
 from hecg.ccgr import CCGR, ExperienceGraph, FlatRetriever, brute_force_retrieve
-from hecg.ccgr.store import (
-    ExperienceStore,
-    export_json,
-    import_json,
-    is_store,
-    main,
-    open_experience,
-    updating,
-)
+from hecg.ccgr.share import export_json, import_json, main
+from hecg.ccgr.store import ExperienceStore, is_store, open_experience, updating
 from hecg.ccgr_bench import _one_real, build, perturb
 from hecg.ccgr_bench import run as bench_run
 from hecg.exceptions import ConfigError
@@ -214,6 +207,11 @@ def test_json_files_still_open_and_learn_as_before(tmp_path):
     assert ExperienceGraph.load(path).episodes[-1] == {"id": n, "task": "one", "success": True,
                                                        "steps": 3}
     assert isinstance(open_experience(tmp_path / "absent.sqlite"), ExperienceGraph)
+    (tmp_path / "new.sqlite").write_bytes(b"")    # a learner creating it this moment
+    sqlite3.connect(tmp_path / "new.db").execute("PRAGMA journal_mode = WAL").connection.close()
+    for blank in ("new.sqlite", "new.db"):
+        xg = open_experience(tmp_path / blank)
+        assert isinstance(xg, ExperienceGraph) and not xg.cases
 
 
 @pytest.mark.parametrize("content, words", [

@@ -183,6 +183,10 @@ def build_parser() -> argparse.ArgumentParser:
     bc.add_argument("--nodes", type=int, default=100000)
     bc.add_argument("--queries", type=int, default=200)
     bc.add_argument("--json", type=Path, default=None)
+    bc.add_argument("--store", type=Path, default=None, metavar="PATH.sqlite",
+                    help="build the experience store here (a new file; default a temporary one)")
+    bc.add_argument("--adds", type=int, default=20,
+                    help="durable one-episode additions to time (add_episode_ms, median)")
 
     t = sub.add_parser("tasks", help="list task ids and names")
     t.add_argument("search", nargs="?", default="", help="filter by id or name")

@@ -258,9 +258,11 @@ def cmd_bench(args) -> int:
 def cmd_bench_ccgr(args) -> int:
     from hecg.ccgr_bench import main as bench_main
 
-    argv = ["--nodes", str(args.nodes), "--queries", str(args.queries)]
+    argv = ["--nodes", str(args.nodes), "--queries", str(args.queries), "--adds", str(args.adds)]
     if args.json is not None:
         argv += ["--json", str(args.json)]
+    if args.store is not None:
+        argv += ["--store", str(args.store)]
     return bench_main(argv)
 
 

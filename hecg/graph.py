@@ -207,6 +207,19 @@ class Edge:
                    tuple((a, b) for a, b in d.get("substitute", [])))
 
 
+def _copy_nx(g: nx.MultiDiGraph) -> nx.MultiDiGraph:
+    """A copy of a plan graph's networkx graph, dict order included, with its own nodes."""
+    h = nx.MultiDiGraph()
+    h.graph.update(g.graph)
+    h._node.update((k, {a: (_copy_node(v) if a == "node" else v) for a, v in d.items()})
+                   for k, d in g._node.items())
+    succ = {u: {v: {k: dict(d) for k, d in kd.items()} for v, kd in nbrs.items()}
+            for u, nbrs in g._succ.items()}
+    h._succ.update(succ)    # the same key dicts under _succ[u][v] and _pred[v][u]
+    h._pred.update((v, {u: succ[u][v] for u in preds}) for v, preds in g._pred.items())
+    return h
+
+
 def _copy_node(node: Node) -> Node:
     """A copy of a node with its own ``o_hat`` list (what ``replace`` makes, quicker)."""
     other = object.__new__(Node)
@@ -224,11 +237,24 @@ class PlanGraph:
     """Nodes and typed edges on a ``networkx.MultiDiGraph`` (edge key = :func:`edge_key`)."""
 
     def __init__(self, task: str = "", root: str | None = None):
-        self.g = nx.MultiDiGraph()
+        self._g = nx.MultiDiGraph()
+        self._shared = False                     # _g is another graph's (a clone's, unchanged)
         self.task = task
         self.root = root
         self._out: dict[str, list[Edge]] = {}    # node id -> its sorted out-edges
         self._plan_size: int | None = None       # nodes of origin ``plan``
+
+    @property
+    def g(self) -> nx.MultiDiGraph:
+        """The networkx graph; a :meth:`clone` makes its own copy on first use of this or on
+        its first change (until then it reads the graph it was cloned from)."""
+        if self._shared:
+            self._g, self._shared = _copy_nx(self._g), False
+        return self._g
+
+    @g.setter
+    def g(self, value: nx.MultiDiGraph) -> None:
+        self._g, self._shared = value, False
 
     def _changed(self) -> None:
         """Forget what was derived from the nodes and edges (after any change)."""
@@ -264,21 +290,21 @@ class PlanGraph:
     # -- reading ----------------------------------------------------------------------------
     def node(self, node_id: str) -> Node:
         try:
-            return self.g.nodes[node_id]["node"]
+            return self._g.nodes[node_id]["node"]
         except KeyError:
             raise PlanError(f"no node {node_id!r} in the plan graph") from None
 
     def has_node(self, node_id: str) -> bool:
-        return node_id in self.g and "node" in self.g.nodes[node_id]
+        return node_id in self._g and "node" in self._g.nodes[node_id]
 
     def nodes(self) -> list[Node]:
-        return [d["node"] for _, d in self.g.nodes(data=True) if "node" in d]
+        return [d["node"] for _, d in self._g.nodes(data=True) if "node" in d]
 
     def edges(self) -> list[Edge]:
-        return [d["edge"] for _, _, d in self.g.edges(data=True)]
+        return [d["edge"] for _, _, d in self._g.edges(data=True)]
 
     def edge(self, key: str) -> Edge:
-        for _, _, k, d in self.g.edges(keys=True, data=True):
+        for _, _, k, d in self._g.edges(keys=True, data=True):
             if k == key:
                 return d["edge"]
         raise PlanError(f"no edge {key!r} in the plan graph")
@@ -288,7 +314,7 @@ class PlanGraph:
         sorted once until the graph changes."""
         es = self._out.get(node_id)
         if es is None:
-            es = [d["edge"] for _, _, d in self.g.out_edges(node_id, data=True)]
+            es = [d["edge"] for _, _, d in self._g.out_edges(node_id, data=True)]
             es.sort(key=lambda e: (_KIND_ORDER.get(e.kind, 9), e.handler, e.target))
             self._out[node_id] = es
         return list(es)
@@ -319,7 +345,7 @@ class PlanGraph:
         return out
 
     def __len__(self) -> int:
-        return self.g.number_of_nodes()
+        return self._g.number_of_nodes()
 
     def copy(self) -> PlanGraph:
         other = PlanGraph(self.task, self.root)
@@ -331,19 +357,14 @@ class PlanGraph:
 
     def clone(self) -> PlanGraph:
         """An exact copy, node and edge order included (what :meth:`to_json` writes), that
-        changes independently: its nodes are copies (their ``o_hat`` lists too), its edges
-        the same immutable :class:`Edge` s. Faster than building the graph again."""
+        changes independently, copied on write: it reads this graph until its first change
+        (or the first use of :attr:`g`), then copies it (its nodes, their ``o_hat`` lists
+        too; the same immutable :class:`Edge` s). Keep this graph unchanged meanwhile
+        (a template, as :func:`hecg.envs.virtualhome_family.gold_graph` keeps)."""
         other = PlanGraph(self.task, self.root)
-        g, h = self.g, other.g
-        h.graph.update(g.graph)
-        h._node.update((k, {a: (_copy_node(v) if a == "node" else v) for a, v in d.items()})
-                       for k, d in g._node.items())
-        succ = {u: {v: {k: dict(d) for k, d in kd.items()} for v, kd in nbrs.items()}
-                for u, nbrs in g._succ.items()}
-        h._succ.update(succ)    # the same key dicts under _succ[u][v] and _pred[v][u]
-        h._pred.update((v, {u: succ[u][v] for u in preds}) for v, preds in g._pred.items())
+        other._g, other._shared = self._g, True
         other._plan_size = self._plan_size
-        other._out.update((k, list(v)) for k, v in self._out.items())
+        other._out.update(self._out)    # sorted lists, never changed in place
         return other
 
     # -- io ---------------------------------------------------------------------------------
@@ -442,7 +463,7 @@ def validate(graph: PlanGraph, vocabulary: dict[str, int] | None = None) -> list
     problems: list[str] = []
     if graph.root is None or not graph.has_node(graph.root):
         problems.append(f"root {graph.root!r} is not a node")
-    for u, v, k, d in graph.g.edges(keys=True, data=True):
+    for u, v, k, d in graph._g.edges(keys=True, data=True):
         e = d.get("edge")
         for end in (u, v):
             if not graph.has_node(end):

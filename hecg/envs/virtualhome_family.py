@@ -137,15 +137,15 @@ def gold_graph(task_id: str, task: str, env, program: list[Action]) -> PlanGraph
     if held is not None and held[0] == tuple(program):
         return held[1].clone()
     graph = check(from_actions(program, env, task=task), env.action_vocabulary())
-    if fresh:
-        if len(_GOLD_GRAPHS) >= _GOLD_GRAPHS_MAX:
-            _GOLD_GRAPHS.clear()
-        template = graph.clone()
-        _GOLD_GRAPHS[key] = (tuple(program), template)
-        for node in template.nodes():       # sorted out-edges and the plan's size, once
-            template.out_edges(node.id)
-        template.plan_size()
-    return graph
+    if not fresh:
+        return graph
+    if len(_GOLD_GRAPHS) >= _GOLD_GRAPHS_MAX:
+        _GOLD_GRAPHS.clear()
+    for node in graph.nodes():      # sorted out-edges and the plan's size, once per task
+        graph.out_edges(node.id)
+    graph.plan_size()
+    _GOLD_GRAPHS[key] = (tuple(program), graph)     # the template, never handed out
+    return graph.clone()
 
 
 def unreadable_plan(task: str, env, why: str | None) -> PlanGraph:

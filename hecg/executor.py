@@ -159,7 +159,8 @@ class Executor:
         self.track_goals = track_goals
         self.retrieve_k = retrieve_k or p.retrieve_k
         # a world with a robot-time budget and irreversible consequences (a world profile)
-        self.clock: Clocked | None = env if isinstance(env, Clocked) else None
+        self.clock: Clocked | None = env if hasattr(env, "time_left") and isinstance(
+            env, Clocked) else None     # (a protocol check is slow: most worlds have no clock)
         self._measures = (env, isinstance(env, MeasuresError))   # asked once, not per step
         self.memory = ExecutorState(graph, current=graph.root,
                                     status=RUNNING if graph.root else DONE)

@@ -318,17 +318,20 @@ class TransitionPolicy:
         """
         eps, eps_max = self.thresholds(ctx.node)
         scores: list[EdgeScore] = []
+        e, flat = ctx.e, self.variant == "flat"
+        # fixed priority: a fallback only at L3/L4 (decided once for all the node's edges)
+        late_fb = self.variant == "no_transition" and eps < e <= eps_max and \
+            not force_fallback and ctx.report.level not in (Level.L3, Level.L4)
         for edge in edges:
-            ok, why = guard(edge.kind, ctx.e, eps, eps_max)
-            if self.variant == "flat" and edge.kind != MAIN:
+            kind = edge.kind
+            ok, why = guard(kind, e, eps, eps_max)
+            if flat and kind != MAIN:
                 ok, why = False, "flat execution takes main edges only"
-            if ok and force_fallback and edge.kind != FB:
+            if ok and force_fallback and kind != FB:
                 ok, why = False, "attempt budget at this node is spent"
-            if ok and edge.kind == FB and ctx.e > eps and ctx.e <= eps_max and \
-                    self.variant == "no_transition" and ctx.report.level not in (Level.L3, Level.L4) \
-                    and not force_fallback:
+            if ok and kind == FB and late_fb:
                 ok, why = False, "fixed priority: fallback only at L3/L4"
-            scores.append(EdgeScore(edge.key, edge.kind, edge.target, edge.handler, ok, why))
+            scores.append(EdgeScore(edge.key, kind, edge.target, edge.handler, ok, why))
         admissible = [(s, e) for s, e in zip(scores, edges, strict=True) if s.admissible]
         if not admissible:
             return Decision(scores, None, "no admissible edge")

@@ -115,8 +115,8 @@ class RecordsInitialCalls(Protocol):
 def initial_calls(planner) -> list:
     """The exchanges that made the initial plan (they go into the session header): those of
     a :class:`RecordsInitialCalls` planner, none for any other."""
-    if isinstance(planner, RecordsInitialCalls):
-        return list(planner.initial_calls or [])
+    if hasattr(planner, "initial_calls") and isinstance(planner, RecordsInitialCalls):
+        return list(planner.initial_calls or [])    # (asked first: a protocol check is slow)
     return []
 
 

@@ -138,9 +138,7 @@ def build(nodes: int, real: int = 342, fault_rate: float = 0.2, seed: int = 0,
         advance()
     t_real = time.perf_counter() - t0
     rng = random.Random(seed)
-    classes = sorted({c for _, evs, _ in eps for ev in evs if ev.get("action")
-                      for c in _CLASS.findall(ev["action"])})
-    words = sorted({w for task, _, _ in eps for w in tokens(task) if not w[0].isdigit()})
+    classes, words = _vocabulary(eps)
     if progress is not None:
         progress.update(bar, description="perturbed copies")
     copies = 0
@@ -155,6 +153,15 @@ def build(nodes: int, real: int = 342, fault_rate: float = 0.2, seed: int = 0,
     info = {"real_episodes": len(eps), "perturbed_episodes": copies,
             "episodes_s": round(t_real, 3), "build_s": round(time.perf_counter() - t0, 3)}
     return xg, contexts, info
+
+
+def _vocabulary(eps) -> tuple[list[str], list[str]]:
+    """The object classes and task-name words of the real episodes, that the perturbed
+    copies draw from."""
+    classes = sorted({c for _, evs, _ in eps for ev in evs if ev.get("action")
+                      for c in _CLASS.findall(ev["action"])})
+    words = sorted({w for task, _, _ in eps for w in tokens(task) if not w[0].isdigit()})
+    return classes, words
 
 
 def _one_real(task_id: str, seed: int, fault_rate: float):
@@ -201,9 +208,7 @@ def build_store(path: str | Path, nodes: int, real: int = 342, fault_rate: float
                     progress.update(bar, completed=min(size, nodes))
         t_real = time.perf_counter() - t0
         rng = random.Random(seed)
-        classes = sorted({c for _, evs, _ in eps for ev in evs if ev.get("action")
-                          for c in _CLASS.findall(ev["action"])})
-        words = sorted({w for task, _, _ in eps for w in tokens(task) if not w[0].isdigit()})
+        classes, words = _vocabulary(eps)
         if progress is not None:
             progress.update(bar, description="perturbed copies")
         copies = 0

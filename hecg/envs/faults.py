@@ -302,22 +302,9 @@ class FaultInjector:
             obs = self._not_executed(action, FAULT, _hardware_message(), HARDWARE_FAULT)
             return self._finish(obs, HARDWARE_FAULT)
         kind = self._draw(action)
-        if kind == HARDWARE_FAULT:
-            self.hardware_down = True
-            return self._finish(self._not_executed(action, FAULT, _hardware_message(), kind), kind)
-        if kind == TIMEOUT_FAULT:
-            msg = f"no completion within {TIMEOUT_S} s: {action.script()}"
-            return self._finish(self._not_executed(action, TIMEOUT, msg, kind), kind)
-        if kind == COLLISION:
-            target = action.args[0] if action.args else ("target", -1)
-            msg = f"path blocked: collision on the way to <{target[0]}> ({target[1]})"
-            return self._finish(self._not_executed(action, BLOCKED, msg, kind), kind)
-        if kind == PERCEPTION_MISMATCH:
-            wrong = self._stand_in(action.args[0][1])
-            swapped = Action(action.name, ((wrong.class_name, wrong.id), *action.args[1:]))
-            obs = self.env.execute(swapped)
-            obs = replace(obs, action=action, perceived=(wrong.id, *action.object_ids[1:]))
-            return self._finish(obs, kind)
+        obs = self._instead(action, kind)
+        if obs is not None:
+            return obs
         obs = self.env.execute(action)
         if kind == SENSOR_DROPOUT:
             self.sensors_down = True
@@ -327,6 +314,33 @@ class FaultInjector:
             diff = self.env.perturb(remove=remove, add=add)
             return self._finish(replace(obs, diff=merge_diffs(obs.diff, diff)), kind)
         return self._finish(obs, None)
+
+    #: the deadline a timed-out action reports, as its message writes it
+    timeout_text = str(TIMEOUT_S)
+    #: the kinds whose action is stopped on a blocked path
+    blocking_kinds = frozenset({COLLISION})
+
+    def _instead(self, action: Action, kind: str | None) -> Observation | None:
+        """The observation of a fault that stops the action (a hardware stop, a timeout, a
+        blocked path) or sends it to another instance (a perception mismatch); ``None`` for
+        any other kind, whose action runs as planned."""
+        if kind == HARDWARE_FAULT:
+            self.hardware_down = True
+            return self._finish(self._not_executed(action, FAULT, _hardware_message(), kind), kind)
+        if kind == TIMEOUT_FAULT:
+            msg = f"no completion within {self.timeout_text} s: {action.script()}"
+            return self._finish(self._not_executed(action, TIMEOUT, msg, kind), kind)
+        if kind in self.blocking_kinds:
+            target = action.args[0] if action.args else ("target", -1)
+            msg = f"path blocked: collision on the way to <{target[0]}> ({target[1]})"
+            return self._finish(self._not_executed(action, BLOCKED, msg, kind), kind)
+        if kind == PERCEPTION_MISMATCH:
+            wrong = self._stand_in(action.args[0][1])
+            swapped = Action(action.name, ((wrong.class_name, wrong.id), *action.args[1:]))
+            obs = self.env.execute(swapped)
+            obs = replace(obs, action=action, perceived=(wrong.id, *action.object_ids[1:]))
+            return self._finish(obs, kind)
+        return None
 
     def _aftermath(self, kind: str, action: Action) -> tuple[list[Condition], list[Condition]]:
         ch = self.env.character_id

@@ -57,11 +57,9 @@ from hecg.envs.faults import (
     COLLISION,
     GRASP_SLIP,
     HARDWARE_FAULT,
-    PERCEPTION_MISMATCH,
     POSITIONING_ERROR,
     SENSOR_DROPOUT,
     STATE_REVERTED,
-    TIMEOUT_FAULT,
     FaultInjector,
     FaultSnapshot,
     _hardware_message,
@@ -108,9 +106,12 @@ class RealisticInjector(FaultInjector):
         natural rates (``[faults]``) are added to ``rates`` (a kind in ``rates`` wins).
     """
 
+    blocking_kinds = frozenset({COLLISION, BLOCKED_PATH})
+
     def __init__(self, env, world: WorldProfile, rates: dict[str, float] | None = None,
                  fault_rate: float = 0.0, hardware_rate: float = 0.0, seed: int = 0):
         self.world = world
+        self.timeout_text = f"{world.budget.timeout_s:g}"
         self.lasting = world.lasting
         self.observability = world.observability
         self.consequences = world.consequences
@@ -260,24 +261,9 @@ class RealisticInjector(FaultInjector):
 
     def _act(self, action: Action, kind: str | None, n: int) -> Observation:
         """Execute ``action`` under fault ``kind`` (see :meth:`FaultInjector.execute`)."""
-        if kind == HARDWARE_FAULT:
-            self.hardware_down = True
-            return self._finish(self._not_executed(action, FAULT, _hardware_message(), kind),
-                                kind)
-        if kind == TIMEOUT_FAULT:
-            timeout = self.world.budget.timeout_s
-            msg = f"no completion within {timeout:g} s: {action.script()}"
-            return self._finish(self._not_executed(action, TIMEOUT, msg, kind), kind)
-        if kind in (COLLISION, BLOCKED_PATH):
-            target = action.args[0] if action.args else ("target", -1)
-            msg = f"path blocked: collision on the way to <{target[0]}> ({target[1]})"
-            return self._finish(self._not_executed(action, BLOCKED, msg, kind), kind)
-        if kind == PERCEPTION_MISMATCH:
-            wrong = self._stand_in(action.args[0][1])
-            swapped = Action(action.name, ((wrong.class_name, wrong.id), *action.args[1:]))
-            obs = self.env.execute(swapped)
-            obs = replace(obs, action=action, perceived=(wrong.id, *action.object_ids[1:]))
-            return self._finish(obs, kind)
+        obs = self._instead(action, kind)
+        if obs is not None:
+            return obs
         obs = self.env.execute(action)
         if kind == SENSOR_DROPOUT:
             self.sensors_down = True
@@ -306,8 +292,8 @@ class RealisticInjector(FaultInjector):
             return replace(obs, status=BLOCKED, message=f"path blocked: no progress towards "
                                                         f"<{target[0]}> ({target[1]})")
         if obs.status == BLOCKED and self.draw("looks", n) < o.blocked_looks_timeout:
-            timeout = self.world.budget.timeout_s
-            return replace(obs, status=TIMEOUT, message=f"no completion within {timeout:g} s: "
+            return replace(obs, status=TIMEOUT, message=f"no completion within "
+                                                        f"{self.timeout_text} s: "
                                                         f"{obs.action.script()}")
         return obs
 

@@ -267,6 +267,7 @@ def run_episode(cfg: EpisodeConfig, session_dir: str | Path | None = None,
 def episode_result(cfg: EpisodeConfig, ex: Executor, gold: list[Action], wall_s: float,
                    session: str | None) -> EpisodeResult:
     from hecg.envs.faults import FAULT_TO_ERROR_TYPE
+    from hecg.envs.realistic import FALSE_ALARM
 
     goal = ex.goal_report()
     errors_by_type: dict[str, int] = {}
@@ -281,11 +282,11 @@ def episode_result(cfg: EpisodeConfig, ex: Executor, gold: list[Action], wall_s:
         if ev.chosen and ev.kind in (StepKind.ACTION, StepKind.OVERRIDE):
             kind = ev.chosen.rsplit(":", 1)[-1].split("/", 1)[0]
             transitions[kind] = transitions.get(kind, 0) + 1
-        if ev.kind == StepKind.ACTION and ev.injected and ev.injected != "false_alarm":
+        if ev.kind == StepKind.ACTION and ev.injected and ev.injected != FALSE_ALARM:
             # one pair per injected fault (a misread check is no fault: not paired)
             emc_pairs.append((FAULT_TO_ERROR_TYPE[ev.injected].value, ev.report.type))
-            belief = getattr(ev.report, "belief", None) or {}
-            confidence.append(float(belief.get(ev.report.type, 1.0 if not belief else 0.0)))
+            belief = ev.report.belief     # no belief: the one type, with certainty
+            confidence.append(float(belief.get(ev.report.type, 0.0)) if belief else 1.0)
         if ev.kind == StepKind.ACTION and ev.failed:
             failures += 1
             errors_by_type[ev.report.type] = errors_by_type.get(ev.report.type, 0) + 1

@@ -46,6 +46,7 @@ from typing import Any
 from hecg import safeio
 from hecg.annotations import read_annotations
 from hecg.emc import LIKELIHOOD_COLUMNS, PATTERN_COLUMNS, ErrorMatrix, read_likelihoods
+from hecg.envs.realistic import FALSE_ALARM
 from hecg.events import StepEvent
 from hecg.exceptions import ConfigError, HECGError
 from hecg.learning.annotator import truth
@@ -268,7 +269,7 @@ def truth_steps(paths: list[Path]) -> list[tuple[dict[str, str], int, float, str
     for path in paths:
         for ev in _events(_read(path)):
             right = truth(ev) if ev.failed else None
-            if right is None or ev.injected == "false_alarm" or not ev.report.features:
+            if right is None or ev.injected == FALSE_ALARM or not ev.report.features:
                 continue
             out.append((dict(ev.report.features), ev.report.failures_at_node, ev.e, right))
     return out

@@ -53,6 +53,7 @@ import dataclasses
 import json
 import os
 import sqlite3
+import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -131,6 +132,24 @@ class _Merged:
         return self._store._conn.execute("SELECT COUNT(*) FROM merged").fetchone()[0]
 
 
+def _when_unlocked(step, wait_s: float = 60.0):
+    """Run ``step()``, again while SQLite answers "locked" or "busy" without waiting.
+
+    The busy timeout covers writers, not every moment of a store opened by several processes
+    at once (switching to WAL, reading the WAL index while another rebuilds it): retried here.
+    """
+    deadline, pause = time.monotonic() + wait_s, 0.005
+    while True:
+        try:
+            return step()
+        except sqlite3.OperationalError as exc:
+            text = str(exc).lower()
+            if ("locked" not in text and "busy" not in text) or time.monotonic() > deadline:
+                raise
+        time.sleep(pause)
+        pause = min(pause * 2, 0.25)
+
+
 class ExperienceStore:
     """An experience graph kept in an SQLite file (see the module's text).
 
@@ -165,16 +184,7 @@ class ExperienceStore:
             if readonly and not self.path.is_file():
                 raise ConfigError(f"{what} does not exist")
             self._connect()
-            if not readonly:
-                self._conn.execute("PRAGMA journal_mode = WAL")
-                with self.transaction():
-                    for stmt in _SCHEMA.split(";"):
-                        if stmt.strip():
-                            self._conn.execute(stmt)
-                    self._conn.execute("INSERT OR IGNORE INTO meta VALUES ('format', ?)", (FORMAT,))
-                    self._conn.execute("INSERT OR IGNORE INTO meta VALUES ('version', ?)",
-                                       (str(VERSION),))
-            meta = dict(self._conn.execute("SELECT key, value FROM meta").fetchall())
+            meta = _when_unlocked(self._open_tables)
         except sqlite3.Error as exc:
             raise ConfigError(f"{what} cannot be opened: {exc}") from None
         if meta.get("format") != FORMAT:
@@ -185,6 +195,26 @@ class ExperienceStore:
             raise ConfigError(f"{what} has version {meta.get('version')!r}; "
                               f"this hecg reads version {VERSION}")
         self.merged = _Merged(self)
+
+    def _open_tables(self) -> dict[str, str]:
+        """Switch to WAL and create the tables (unless read-only); the store's meta rows."""
+        if not self.readonly:
+            if self._conn.execute("PRAGMA journal_mode").fetchone()[0].lower() != "wal":
+                self._conn.execute("PRAGMA journal_mode = WAL")
+            conn = self._conn
+            conn.execute("BEGIN IMMEDIATE")
+            try:
+                for stmt in _SCHEMA.split(";"):
+                    if stmt.strip():
+                        conn.execute(stmt)
+                conn.execute("INSERT OR IGNORE INTO meta VALUES ('format', ?)", (FORMAT,))
+                conn.execute("INSERT OR IGNORE INTO meta VALUES ('version', ?)", (str(VERSION),))
+                conn.execute("COMMIT")
+            except BaseException:
+                with contextlib.suppress(sqlite3.Error):
+                    conn.execute("ROLLBACK")
+                raise
+        return dict(self._conn.execute("SELECT key, value FROM meta").fetchall())
 
     def _connect(self) -> None:
         if self.readonly:

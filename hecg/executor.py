@@ -54,8 +54,8 @@ from hecg.envs.base import (
     Action,
     Clocked,
     Environment,
-    MeasuresError,
     Observation,
+    measures_error,
 )
 from hecg.events import (
     AWAITING_HUMAN,
@@ -161,7 +161,7 @@ class Executor:
         # a world with a robot-time budget and irreversible consequences (a world profile)
         self.clock: Clocked | None = env if hasattr(env, "time_left") and isinstance(
             env, Clocked) else None     # (a protocol check is slow: most worlds have no clock)
-        self._measures = (env, isinstance(env, MeasuresError))   # asked once, not per step
+        self._measures = (env, measures_error(env))     # asked once, not per step
         self.memory = ExecutorState(graph, current=graph.root,
                                     status=RUNNING if graph.root else DONE)
 
@@ -301,7 +301,7 @@ class Executor:
             repaired = repair_action(action, self.env)
             if repaired is not None and repaired != action:
                 node = replace(node, action=repaired, o_hat=self.env.expected_outcome(repaired))
-                self.graph.replace_node(node)
+                m.graph.replace_node(node)
                 action = repaired
         unobserved = m.unobserved.pop(node.id, False)
         if node.parse_error is not None:
@@ -312,53 +312,53 @@ class Executor:
             obs = Observation(action, message="expected outcome already holds; not re-executed")
         else:
             obs = self.env.execute(action)
-            self.attempted.append(action)
+            m.attempted.append(action)
             if obs.status == OK:
-                self.executed.append(obs.action)
+                m.executed.append(obs.action)
         if self._measures[0] is not self.env:       # the environment was swapped: ask again
-            self._measures = (self.env, isinstance(self.env, MeasuresError))
+            self._measures = (self.env, measures_error(self.env))
         e, unmet, sensors_ok = measure(obs, node.o_hat, self.env, self._measures[1])
         eps, eps_max = self.policy.thresholds(node)
         failed = e > eps
-        report = self.emc.classify(obs, e, unmet, self.node_failures[node.id], sensors_ok,
+        report = self.emc.classify(obs, e, unmet, m.node_failures[node.id], sensors_ok,
                                    failed=failed)
         if failed and not sensors_ok and obs.status == OK:
             m.unobserved[node.id] = True
         if failed:
             m.last_report = report
-            self.node_failures[node.id] += 1
+            m.node_failures[node.id] += 1
             via = m.via.get(node.id)
             if via:
-                self.edge_failures[node.id][via] += 1
-            self.failure_history.append({
-                "step": len(self.events), "node": node.id, "action": action.script(),
+                m.edge_failures[node.id][via] += 1
+            m.failure_history.append({
+                "step": len(m.events), "node": node.id, "action": action.script(),
                 "type": report.type, "source": report.source, "level": report.level,
                 "message": obs.message})
             if report.type == "ActionExecutionError.unrecoverable":
-                self.rejected.add(action.script())
-        ev = StepEvent(len(self.events), StepKind.ACTION, node.id, action.script(), obs.to_json(), e,
+                m.rejected.add(action.script())
+        ev = StepEvent(len(m.events), StepKind.ACTION, node.id, action.script(), obs.to_json(), e,
                        eps, eps_max, report, injected=obs.injected)
         if failed and report.handler == Handler.REPAIR_PRECONDITION and obs.missing_preconditions:
             added = self._add_repair(node, obs.missing_preconditions)
             ev.new_nodes = added
         if node.terminal and not failed:
-            self.reached_terminal = True
+            m.reached_terminal = True
             self.state = DONE
             self.memory.end_reason = EndReason.PLAN_DONE
             ev.note = "terminal node reached"
-            self.last_decided = node.id
+            m.last_decided = node.id
             return ev
         if failed and self.retriever is not None:
             ev.retrieved = self.retriever.retrieve(self._retrieval_context(node, report),
                                                    self.retrieve_k)
-        ctx = Context(node, e, report, self._progress(node), dict(self.edge_failures[node.id]),
-                      self.node_failures[node.id], self.policy.threshold_scale,
+        ctx = Context(node, e, report, self._progress(node), dict(m.edge_failures[node.id]),
+                      m.node_failures[node.id], self.policy.threshold_scale,
                       extra={"retrieved": ev.retrieved, "llm_calls": ev.llm_calls})
-        edges = self.graph.out_edges(node.id)
-        force_fb = failed and self.node_failures[node.id] >= self.max_node_attempts
+        edges = m.graph.out_edges(node.id)
+        force_fb = failed and m.node_failures[node.id] >= self.max_node_attempts
         decision = self.policy.decide(ctx, edges, force_fallback=force_fb)
         ev.scores = decision.scores
-        self.last_decided = node.id
+        m.last_decided = node.id
         if decision.chosen is None:
             self.state = FAILED
             self.memory.end_reason = EndReason.UNRECOVERABLE

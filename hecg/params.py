@@ -186,7 +186,10 @@ class PolicyParams:
     # -- use --------------------------------------------------------------------------------
     def cost(self, handler: str) -> float:
         """The execution cost ``C`` of an edge with ``handler``."""
-        return dict(self.handler_cost).get(handler, self.default_cost)
+        table = self.__dict__.get("_costs")      # made once: the parameters never change
+        if table is None:
+            table = self.__dict__["_costs"] = dict(self.handler_cost)
+        return table.get(handler, self.default_cost)
 
     def step_budget(self, planned_nodes: int) -> int:
         """The executor's decision budget for a plan of ``planned_nodes`` nodes."""

@@ -47,7 +47,7 @@ RETRY_FAMILY = frozenset({Handler.RETRY, Handler.WAIT_RETRY, Handler.REINIT_SENS
                           Handler.RECALIBRATE, Handler.REPAIR_NAME})
 
 
-@dataclass
+@dataclass(slots=True)
 class EdgeScore:
     """One outgoing edge's terms in the policy."""
 
@@ -252,18 +252,21 @@ def guard(kind: str, e: float, eps: float, eps_max: float) -> tuple[bool, str]:
     return False, f"unknown kind {kind}"
 
 
+_NEG_INF = float("-inf")
+
+
 def softmax(logits: list[float], temperature: float = 1.0) -> list[float]:
     """Numerically stable softmax; ``-inf`` logits get probability 0.
 
     >>> [round(p, 3) for p in softmax([0.0, 1.0, float('-inf')])]
     [0.269, 0.731, 0.0]
     """
-    finite = [x for x in logits if x != float("-inf")]
+    finite = [x for x in logits if x != _NEG_INF]
     if not finite:
         return [0.0] * len(logits)
     m = max(finite)
     t = max(temperature, 1e-9)
-    ex = [0.0 if x == float("-inf") else math.exp((x - m) / t) for x in logits]
+    ex = [0.0 if x == _NEG_INF else math.exp((x - m) / t) for x in logits]
     s = sum(ex)
     return [x / s for x in ex]
 

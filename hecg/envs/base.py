@@ -31,7 +31,7 @@ it wraps does.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any, Protocol, runtime_checkable
 
 
@@ -52,8 +52,11 @@ class Action:
     args: tuple[tuple[str, int], ...] = ()
 
     def script(self) -> str:
-        parts = [f"[{self.name}]"] + [f"<{c}> ({i})" for c, i in self.args]
-        return " ".join(parts)
+        line = self.__dict__.get("_script")     # made once: the action never changes
+        if line is None:
+            line = " ".join([f"[{self.name}]"] + [f"<{c}> ({i})" for c, i in self.args])
+            self.__dict__["_script"] = line
+        return line
 
     @property
     def object_ids(self) -> tuple[int, ...]:
@@ -207,7 +210,10 @@ class GoalReport:
         return self.met == self.total
 
     def to_json(self) -> dict[str, Any]:
-        d = asdict(self)
+        d: dict[str, Any] = {}
+        for f in fields(self):          # what asdict gives (no field nests a dataclass)
+            v = getattr(self, f.name)
+            d[f.name] = list(v) if isinstance(v, list) else v
         d.update(ratio=self.ratio, success=self.success)
         return d
 
@@ -288,6 +294,12 @@ class MeasuresError(Protocol):
     def measure_error(self, obs: Observation, o_hat: list[Condition]
                       ) -> tuple[float, list[Condition] | None, bool]:
         """``(e, unmet conditions, sensors_ok)`` of an executed action."""
+
+
+def measures_error(env: Any) -> bool:
+    """Whether ``env`` is a :class:`MeasuresError` (the attribute asked first: a protocol
+    check is slow, and most environments have none)."""
+    return hasattr(env, "measure_error") and isinstance(env, MeasuresError)
 
 
 @runtime_checkable

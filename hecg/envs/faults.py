@@ -360,7 +360,8 @@ class FaultInjector:
         if self.sensors_down:
             kind = kind or SENSOR_DROPOUT
             obs = replace(obs, diff=None, perceived=None)
-        obs = replace(obs, injected=kind)
+        if obs.injected != kind:
+            obs = replace(obs, injected=kind)
         self.last_injected = kind
         return obs
 

@@ -16,6 +16,7 @@ Examples
 
 from __future__ import annotations
 
+import itertools
 from typing import Any
 
 from virtualhome_eval.simulation.evolving_graph.environment import (
@@ -30,16 +31,11 @@ HOLDS = "HOLDS"
 """Pseudo relation of conditions: the character holds the object in either hand."""
 
 
-def _effective(state: EnvironmentState, graph: EnvironmentGraph, key) -> set[int]:
-    """The to-ids of the edges ``key = (from_id, relation)`` in ``state``."""
-    ids = set(graph.get_node_ids_from(*key))
-    ids.update(state._new_edges_from.get(key, ()))
-    ids.difference_update(state._removed_edges_from.get(key, ()))
-    return ids
-
-
 def _cond(relation: str, from_id: int, to_id: int | None = None) -> dict[str, Any]:
-    return Condition(relation, from_id, to_id).to_json()
+    """``Condition(relation, from_id, to_id).to_json()``, without making the condition."""
+    if to_id is None:
+        return {"relation": relation, "from_id": from_id}
+    return {"relation": relation, "from_id": from_id, "to_id": to_id}
 
 
 def delta_diff(old: EnvironmentState, new: EnvironmentState, graph: EnvironmentGraph,
@@ -47,27 +43,32 @@ def delta_diff(old: EnvironmentState, new: EnvironmentState, graph: EnvironmentG
     """Conditions added and removed between two states, restricted to nodes in ``ids``.
 
     Only the entries of the two deltas are compared (an action touches a handful), never the
-    whole graph.
+    whole graph: an edge ``(from, relation, to)`` can only have changed where ``to`` entered
+    or left the delta entry of ``(from, relation)``, and it is effective in a state when it
+    is in the base graph or the state's added edges, and not in its removed edges.
     """
     added: list[tuple] = []
     removed: list[tuple] = []
     on, rn = old._new_edges_from, new._new_edges_from
     orm, nrm = old._removed_edges_from, new._removed_edges_from
-    changed = _changed_keys(on, rn)
-    changed.update(_changed_keys(orm, nrm))
-    for key in changed:
-        # an edge can only differ where the deltas do: skip a key of another node whose
-        # delta entries name none of ``ids``
-        if key[0] not in ids and ids.isdisjoint(
-                _moved(on.get(key), rn.get(key)) | _moved(orm.get(key), nrm.get(key))):
-            continue
-        before, after = _effective(old, graph, key), _effective(new, graph, key)
+    moved = _moved_ids(on, rn)
+    for key, tos in _moved_ids(orm, nrm).items():
+        moved[key] = moved[key] | tos if key in moved else tos
+    for key, tos in moved.items():
         f, rel = key
-        for t in after - before:
-            if f in ids or t in ids:
+        if f not in ids:
+            tos = tos & ids
+            if not tos:
+                continue
+        base = graph.get_node_ids_from(f, rel)
+        o_add, o_rm = on.get(key, _NONE), orm.get(key, _NONE)
+        n_add, n_rm = rn.get(key, _NONE), nrm.get(key, _NONE)
+        for t in tos:
+            was = (t in base or t in o_add) and t not in o_rm
+            now = (t in base or t in n_add) and t not in n_rm
+            if now and not was:
                 added.append((rel.name, f, t))
-        for t in before - after:
-            if f in ids or t in ids:
+            elif was and not now:
                 removed.append((rel.name, f, t))
     for node_id in (old._new_nodes.keys() | new._new_nodes.keys()) & ids:
         a, b = old.get_node(node_id), new.get_node(node_id)
@@ -79,17 +80,39 @@ def delta_diff(old: EnvironmentState, new: EnvironmentState, graph: EnvironmentG
             "removed": [_cond(*c) for c in sorted(removed, key=_order)]}
 
 
-def _changed_keys(before: dict, after: dict) -> set:
-    """The keys whose entry differs between two deltas (each key looked up once: a key
-    holds a relation, whose hash is slow)."""
-    changed = {key for key, value in after.items() if before.get(key) != value}
-    changed.update(key for key in before if key not in after)
-    return changed
+_NONE: frozenset = frozenset()
 
 
-def _moved(before: set | None, after: set | None) -> set:
-    """The to-ids in one of two delta entries but not in both."""
-    return (before or set()) ^ (after or set())
+def _moved_ids(before: dict, after: dict) -> dict:
+    """``{key: to-ids in one of the two entries but not in both}`` for the keys whose entry
+    differs between two deltas.
+
+    The simulator makes a state's deltas by copying the previous ones (the same key objects,
+    in the same order) and adding to them, so the two are walked side by side while their
+    keys are the same objects, without hashing a key (a key holds a relation, whose hash is
+    slow); from the first key that is not, they are compared by lookup.
+    """
+    out = {}
+    n = 0
+    for (kb, vb), (ka, va) in zip(before.items(), after.items(), strict=False):
+        if kb is not ka:
+            break
+        if vb != va:
+            out[ka] = vb ^ va
+        n += 1
+    else:
+        if len(before) <= len(after):
+            for key, value in itertools.islice(after.items(), n, None):
+                out[key] = set(value)
+            return out
+    for key, value in itertools.islice(after.items(), n, None):
+        held = before.get(key)
+        if held != value:
+            out[key] = (held or _NONE) ^ value
+    for key, value in itertools.islice(before.items(), n, None):
+        if key not in after:
+            out[key] = set(value)
+    return out
 
 
 def _order(c: tuple) -> tuple:

@@ -60,6 +60,8 @@ def select_backend(spec: str | None, model: str | None = None, host: str | None 
     kind, named = parse_spec(spec)
     if timeout is not None and timeout <= 0:
         raise ConfigError("--llm-timeout must be positive")
+    if kind == "none":
+        return None
     return make_backend(kind, named or model, ollama_backend.resolve_host(host),
                    None if timeout is None else float(timeout), check)
 

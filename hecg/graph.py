@@ -361,10 +361,11 @@ class PlanGraph:
         (or the first use of :attr:`g`), then copies it (its nodes, their ``o_hat`` lists
         too; the same immutable :class:`Edge` s). Keep this graph unchanged meanwhile
         (a template, as :func:`hecg.envs.virtualhome_family.gold_graph` keeps)."""
-        other = PlanGraph(self.task, self.root)
+        other = PlanGraph.__new__(PlanGraph)   # no graph of its own until it needs one
         other._g, other._shared = self._g, True
+        other.task, other.root = self.task, self.root
         other._plan_size = self._plan_size
-        other._out.update(self._out)    # sorted lists, never changed in place
+        other._out = dict(self._out)    # sorted lists, never changed in place
         return other
 
     # -- io ---------------------------------------------------------------------------------

@@ -19,7 +19,6 @@ Examples
 
 from __future__ import annotations
 
-import random
 import time
 from dataclasses import asdict, dataclass, field
 from functools import lru_cache
@@ -159,7 +158,7 @@ def make_policy(cfg: EpisodeConfig, phi=None) -> TransitionPolicy:
         value, risk = experience_models(cfg.policy)
     return TransitionPolicy(cfg.variant, cfg.policy, value=value, risk=risk,
                             threshold_scale=cfg.threshold_scale, sample=cfg.sample_policy,
-                            phi=phi, rng=random.Random(f"policy:{cfg.seed}:{cfg.task_id}"))
+                            phi=phi, rng_seed=f"policy:{cfg.seed}:{cfg.task_id}")
 
 
 class SessionRecorder:

@@ -482,7 +482,7 @@ class Executor:
         elif edge.kind == FB:
             m.via[src] = edge.key
             m.fallback_from = src
-        self.current = edge.target
+        m.current = edge.target
 
     def _add_repair(self, node, missing: list[str]) -> list[str]:
         """Insert the steps that establish ``missing`` preconditions in front of ``node``."""
@@ -528,7 +528,7 @@ class Executor:
         return LEVEL_OF_KIND.get(edge.kind, "-") if edge.kind != MAIN else "-"
 
     def _progress(self, node) -> float:
-        return (node.index or 0) / max(1, self.graph.plan_size())
+        return (node.index or 0) / max(1, self.memory.graph.plan_size())
 
     def _retrieval_context(self, node, report: ErrorReport) -> dict[str, Any]:
         prev = next((ev for ev in reversed(self.events) if ev.kind == StepKind.ACTION), None)
@@ -570,19 +570,20 @@ class Executor:
         ev.next_node = None
 
     def _emit(self, ev: StepEvent, t0: float) -> StepEvent:
-        if self.clock is not None and self.state in (RUNNING, AWAITING_HUMAN):
+        m = self.memory
+        if self.clock is not None and m.status in (RUNNING, AWAITING_HUMAN):
             self._world_ends(ev)
-        if ev.next_node is None and self.state == RUNNING:
-            ev.next_node = self.current
-        ev.state = self.state
+        if ev.next_node is None and m.status == RUNNING:
+            ev.next_node = m.current
+        ev.state = m.status
         if ev.kind != StepKind.HUMAN:
-            self.memory.decisions += 1      # a human's answer is not a decision
+            m.decisions += 1      # a human's answer is not a decision
         if self.hash_states:
             ev.state_hash = self.env.state_hash()
         if self.track_goals:
             ev.goal = self.goal_report().to_json()
         ev.wall_s = time.perf_counter() - t0
-        self.events.append(ev)
+        m.events.append(ev)
         for obs in self.observers:
             obs.on_step(ev, self)
         return ev

@@ -290,13 +290,15 @@ class TransitionPolicy:
     threshold_scale : multiplies every node's ``eps`` and ``eps_max`` (sensitivity sweep).
     sample : draw the edge from the softmax (seeded ``rng``) instead of taking its argmax;
         for exploration when experience is being collected.
+    rng, rng_seed : the random numbers of ``sample``, or the seed they are made from.
     phi : an LLM scorer returning ``{edge key: Phi}``; without one Phi = 0.
     """
 
     def __init__(self, variant: str = "full", params: PolicyParams | None = None,
                  value: ValueModel | None = None, risk: RiskModel | None = None,
                  phi: PhiScorer | None = None, threshold_scale: float = 1.0,
-                 sample: bool = False, rng: random.Random | None = None):
+                 sample: bool = False, rng: random.Random | None = None,
+                 rng_seed: int | str = 0):
         if variant not in VARIANTS:
             raise ConfigError(f"unknown variant {variant!r}; choose from {', '.join(VARIANTS)}")
         if threshold_scale <= 0:
@@ -309,7 +311,19 @@ class TransitionPolicy:
         self.phi = None if variant in ("no_llm", "flat", "no_transition") else phi
         self.threshold_scale = threshold_scale
         self.sample = sample
-        self.rng = rng or random.Random(0)
+        self._rng, self._rng_seed = rng, rng_seed
+
+    @property
+    def rng(self) -> random.Random:
+        """The random numbers of a sampled choice: ``rng``, else seeded by ``rng_seed``
+        (made on first use: a policy that does not sample draws none)."""
+        if self._rng is None:
+            self._rng = random.Random(self._rng_seed)
+        return self._rng
+
+    @rng.setter
+    def rng(self, value: random.Random) -> None:
+        self._rng = value
 
     def thresholds(self, node: Node) -> tuple[float, float]:
         return node.eps * self.threshold_scale, node.eps_max * self.threshold_scale

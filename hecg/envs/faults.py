@@ -202,10 +202,22 @@ class FaultInjector:
         self._reseed()
 
     def _reseed(self) -> None:
-        self.rng = random.Random(f"{self.seed}:{self.env.task_id}")
+        self._rng, self._rng_seed = None, f"{self.seed}:{self.env.task_id}"
         self.sensors_down = False
         self.hardware_down = False
         self.last_injected: str | None = None
+
+    @property
+    def rng(self) -> random.Random:
+        """The fault draws' random numbers, seeded by ``seed`` and the task (made on first
+        use: an episode without fault rates draws none)."""
+        if self._rng is None:
+            self._rng = random.Random(self._rng_seed)
+        return self._rng
+
+    @rng.setter
+    def rng(self, value: random.Random) -> None:
+        self._rng = value
 
     @property
     def task_id(self) -> str:

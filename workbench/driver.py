@@ -75,8 +75,20 @@ def timeline_of(events: list[StepEvent], known: tuple[TimelinePoint, ...] = ()
     ``known``, those of the first events, computed before (a step adds one)."""
     if len(known) > len(events):
         known = ()
-    return known + tuple(timeline_point(ev.to_json(), k)
+    return known + tuple(timeline_point(_timeline_fields(ev), k)
                          for k, ev in enumerate(events[len(known):], start=len(known)))
+
+
+def _timeline_fields(ev: StepEvent) -> dict[str, Any]:
+    """What :func:`hecg.timeline.timeline_point` reads of a step: its ``to_json()`` but for
+    the scores, the LLM calls and the rest it does not read (a step's scores are most of
+    the time a frame takes)."""
+    r = ev.report
+    return {"index": ev.index, "kind": ev.kind, "node": ev.node, "action": ev.action,
+            "e": ev.e, "eps": ev.eps, "eps_max": ev.eps_max,
+            "report": {"type": r.type, "level": r.level}, "correction": ev.correction,
+            "handler": ev.handler, "chosen": ev.chosen, "injected": ev.injected,
+            "answer": ev.answer.to_json() if ev.answer else None}
 
 
 def make_frame(events: list[StepEvent], graph: PlanGraph, current: str | None, state: str,

@@ -8,7 +8,7 @@ from textual.widgets import Header
 
 from workbench.tui.text import PlainNotify
 from workbench.tui.widgets.footer import StepFooter
-from workbench.tui.widgets.panel import LinePanel
+from workbench.tui.widgets.panel import KeptLines, LinePanel
 from workbench.tui.widgets.step_view import StepView
 
 #: the keys that step through a recorded session (forward, back, first, last)
@@ -28,7 +28,11 @@ APP_KEYS = [
 ]
 
 
-class StepScreen(PlainNotify, Screen):
+class StepHeader(KeptLines, Header):
+    """Textual's header, its lines given again while it stays as it was."""
+
+
+class StepScreen(PlainNotify, KeptLines, Screen):
     """A status line over the panels of one step (:class:`StepView`); ``painted`` counts the
     repaints (the latency benchmark waits on it)."""
 
@@ -37,7 +41,7 @@ class StepScreen(PlainNotify, Screen):
         self.painted = 0
 
     def compose(self):
-        yield Header(show_clock=False)
+        yield StepHeader(show_clock=False)
         yield LinePanel(id="status")
         yield StepView()
         yield StepFooter()

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from rich.text import Text
+from rich.text import Span, Text
 
 from hecg.termtext import visible
 from workbench.panels import P_DEFAULTS, P_POLICY, EdgeRow
@@ -46,16 +46,22 @@ class EdgeTable(LinePanel):
         self.headers = head = columns(rows)
         table = [list(head)] + self.rows
         widths = [max(len(row[i]) for row in table) for i in range(len(head))]
+        right = [h in RIGHT for h in head]
         lines = []
         for j, row in enumerate(table):
             r = rows[j - 1] if j else None
             style = "bold" if j == 0 or r.chosen else ("" if r.admissible else "dim")
-            t = Text()
+            # one cell after another, each with its style (as Text.append would make it)
+            cells_, spans, at = [], [], 0
             for i, (c, w) in enumerate(zip(row, widths, strict=True)):
-                cell = c.rjust(w) if head[i] in RIGHT else c.ljust(w)
-                colour = f"{r.colour} " if r is not None and i == 2 else ""
-                t.append(cell + " ", style=(colour + style).strip())
-            lines.append(t)
+                cell = (c.rjust(w) if right[i] else c.ljust(w)) + " "
+                cell_style = (f"{r.colour} {style}".strip() if r is not None and i == 2
+                              else style)
+                cells_.append(cell)
+                if cell_style:
+                    spans.append(Span(at, at + len(cell), cell_style))
+                at += len(cell)
+            lines.append(Text("".join(cells_), spans=spans))
         if not rows:
             lines.append(Text("no decision yet: s steps", style="dim"))
         self.set_rows(lines)

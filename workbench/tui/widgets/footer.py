@@ -11,8 +11,10 @@ from __future__ import annotations
 from textual.screen import Screen
 from textual.widgets import Footer
 
+from workbench.tui.widgets.panel import KeptLines
 
-class StepFooter(Footer):
+
+class StepFooter(KeptLines, Footer):
     """A :class:`~textual.widgets.Footer` that recomposes once for bindings changed
     several times between two refreshes, and not at all when the keys it shows are those
     it shows already."""

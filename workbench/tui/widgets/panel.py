@@ -7,12 +7,14 @@ changed panel is enough.
 
 from __future__ import annotations
 
+import unicodedata
 from operator import attrgetter
 
 from rich.cells import cell_len, set_cell_size
 from rich.segment import Segment
 from rich.style import Style
 from rich.text import Text
+from textual.dom import NoScreen
 from textual.geometry import Region
 from textual.strip import Strip
 from textual.widget import Widget
@@ -36,10 +38,34 @@ class Panel(Widget):
 
 
 def _key(t: Text) -> tuple:
-    return (t.plain, str(t.style), tuple((s.start, s.end, str(s.style)) for s in t.spans))
+    """What a row's rendering depends on (equal keys: the same cells)."""
+    return (t.plain, t.style, tuple(t.spans))
 
 
 _start = attrgetter("start")
+_NARROW: set[str] = set()      # characters known to be one cell wide, joining no other
+_WIDE: set[str] = set()        # and those known not to be
+
+
+def _narrow_char(ch: str) -> bool:
+    ok = (ord(ch) < 0x1F000 and cell_len(ch) == 1 and ch.isprintable()
+          and not unicodedata.combining(ch)
+          and unicodedata.category(ch) not in ("Mn", "Me", "Mc", "Cf"))
+    (_NARROW if ok else _WIDE).add(ch)
+    return ok
+
+
+def _narrow(plain: str) -> bool:
+    """Whether every character of ``plain`` is one cell wide on its own and joins no other
+    (its cells are its characters: cut by slicing it, as Rich would cut it by cells)."""
+    if plain.isascii():
+        return plain.isprintable()
+    chars = set(plain)
+    if chars <= _NARROW:
+        return True
+    if not chars.isdisjoint(_WIDE):
+        return False
+    return all([_narrow_char(ch) for ch in chars - _NARROW])
 
 
 def row_segments(t: Text, width: int, style: Style, console) -> list[Segment]:
@@ -47,8 +73,9 @@ def row_segments(t: Text, width: int, style: Style, console) -> list[Segment]:
     ``style``, one segment per run of a style: what ``Text.truncate`` and ``Text.render``
     give, in one pass for rows whose spans do not overlap (every row the panels make)."""
     plain, spans = t.plain, t.spans
-    if cell_len(plain) > width:
-        plain = set_cell_size(plain, width - 1) + "…"
+    narrow = _narrow(plain)
+    if (len(plain) if narrow else cell_len(plain)) > width:
+        plain = (plain[:width - 1] if narrow else set_cell_size(plain, width - 1)) + "…"
         n = len(plain)
         spans = [s if s.end <= n else s._replace(end=n) for s in spans if s.start < n]
     get_style = console.get_style
@@ -86,6 +113,29 @@ def _rendered(plain: str, t: Text, spans: list, style: Style, console) -> list[S
     cut = Text(plain, style=t.style, end="")
     cut.spans = list(spans)
     return list(Segment.simplify(Segment.apply_style(cut.render(console, end=""), style)))
+
+
+class KeptLines:
+    """A widget mixin: :meth:`render_lines` gives the lines of its last render again while
+    nothing asked for a repaint of the widget (Textual renders every widget under a
+    changed screen row on each frame, each line from its styles cache; a widget that
+    stays as it was, the screen's background, header, footer, is asked again each time)."""
+
+    _kept: tuple | None = None
+
+    def _set_dirty(self, *regions: Region) -> None:
+        super()._set_dirty(*regions)
+        self._kept = None
+
+    def render_lines(self, crop: Region) -> list[Strip]:
+        kept = self._kept
+        filters = self.app.get_line_filters()
+        if kept is not None and kept[0] == crop and kept[1] == self._size and \
+                kept[2] == filters:
+            return list(kept[3])
+        strips = super().render_lines(crop)
+        self._kept = (crop, self._size, filters, list(strips))
+        return strips
 
 
 class LinePanel(Widget):
@@ -161,7 +211,24 @@ class LinePanel(Widget):
         dirty = [Region(0, y, width, 1) for y in range(max(len(keys), len(old_keys)))
                  if y >= len(keys) or y >= len(old_keys) or keys[y] != old_keys[y]]
         if dirty:
-            self.refresh(*dirty)    # content coordinates
+            self.repaint_rows(dirty)
+
+    def repaint_rows(self, regions: list[Region]) -> None:
+        """Repaint ``regions`` (content coordinates) on the next frame: what
+        ``refresh(*regions)`` does for a widget whose size and style stay, told to the
+        screen at once (``refresh`` wakes the widget to tell it on its next idle)."""
+        try:
+            screen = self.screen
+        except NoScreen:
+            screen = None
+        dirty = getattr(screen, "_dirty_widgets", None)
+        if not self._is_mounted or self._closing or dirty is None:
+            self.refresh(*regions)
+            return
+        self._set_dirty(*regions)
+        if self.display and screen in screen._compositor:
+            dirty.add(self)
+            screen.check_idle()
 
     def render_line(self, y: int) -> Strip:
         shown = self._shown
@@ -171,70 +238,85 @@ class LinePanel(Widget):
             rows = self.window(height)   # the widget's style is read once per full repaint
             shown = self._shown = (height, rows, [self._row_key(t) for t in rows],
                                    self.rich_style)
-        height, rows, keys, style = shown
+        if y >= len(shown[1]):
+            return Strip.blank(self._row_width, shown[3])
+        return Strip(self._row_segments(y), self._row_width)
+
+    def _row_segments(self, y: int) -> list[Segment]:
+        """The segments of content line ``y`` (a shown row), the width of the content."""
+        _, rows, keys, style = self._shown
         width = self._row_width
-        if y >= len(rows):
-            return Strip.blank(width, style)
         key = (keys[y], width, style)
-        strip = self._strips.get(key)
-        if strip is None:
+        segments = self._strips.get(key)
+        if segments is None:
             if len(self._strips) > 4096:
                 self._strips.clear()
             # logged text: no control character reaches the screen
             segments = row_segments(visible_text(rows[y]), width, style, self.app.console)
-            strip = Strip(segments).extend_cell_length(width, style)
-            self._strips[key] = strip
-        return strip
+            used = sum(len(s.text) for s in segments) if _narrow(rows[y].plain) else \
+                Strip(segments).cell_length
+            if used < width:
+                segments.append(Segment(" " * (width - used), style))
+            self._strips[key] = segments
+        return segments
 
     def render_lines(self, crop: Region) -> list[Strip]:
-        region = self.region
-        size = region.size
-        gutter = self.styles.gutter
-        filters = tuple(self.app.get_line_filters())
-        backgrounds = self.background_colors
-        full = crop.x == 0 and crop.y == 0 and crop.size == size
-        made_for = (size, gutter, filters, backgrounds)
-        lines = self._drawn
-        height = size.height - gutter.height
-        if lines is None or not full or made_for != self._drawn_for or \
-                any(not 0 <= y < height for y in self._changed_rows) or \
-                (self.auto_links and self.hover_style._link_id):
-            self._changed_rows.clear()
-            strips = super().render_lines(crop)
-            if full and self._shown is not None:
-                self._keep(strips, size, gutter, made_for)
-            else:
-                self._drawn = None
-            return strips
-        if self._changed_rows:
-            top = gutter.top
-            content_width = size.width - gutter.width
-            inner = self._styles_cache.get_inner_outer(*backgrounds)[0].rich_style
-            background = backgrounds[1]
-            for y in self._changed_rows:
-                strip = self.render_line(y).adjust_cell_length(content_width, inner)
-                for f in filters:
-                    strip = strip.apply_filter(f, background)
-                left, right = self._sides[y]
-                lines[top + y] = Strip.join((left, strip, right))
-            self._changed_rows.clear()
-        return list(lines)
+        drawn, made = self._drawn, self._drawn_for
+        filters = self.app.get_line_filters()
+        if drawn is None or made[0] != crop or made[1] != self._size or made[2] != filters \
+                or (self.auto_links and self.hover_style._link_id):
+            return self._render_whole(crop, filters)
+        changed = self._changed_rows
+        if changed:
+            sides, width = self._sides, made[1].width
+            top, content_width, inner, background = made[3:]
+            if content_width != self._row_width or \
+                    not all(0 <= y < len(sides) for y in changed):
+                return self._render_whole(crop, filters)   # a border or padding line
+            n_rows, filtered = len(self._shown[1]), self._filtered
+            for y in changed:
+                if y >= n_rows:
+                    line = Strip.blank(content_width, self._shown[3])
+                    for f in filters:
+                        line = line.apply_filter(f, background)
+                    segments = list(line)
+                else:
+                    key = (self._shown[2][y], content_width)
+                    segments = filtered.get(key)
+                    if segments is None:
+                        if len(filtered) > 4096:
+                            filtered.clear()
+                        segments = self._row_segments(y)
+                        for f in filters:
+                            segments = f.apply(segments, background)
+                        filtered[key] = segments
+                left, right = sides[y]
+                drawn[top + y] = Strip([*left, *segments, *right], width)
+            changed.clear()
+        return list(drawn)
 
-    def _keep(self, strips: list[Strip], size, gutter, made_for: tuple) -> None:
-        """Keep the lines of a full render with the border's pieces beside each content
-        line (Textual's own drawing of them; none for the effects Textual draws over the
-        content: every render of those is left to Textual)."""
-        styles = self.styles
-        if styles.has_rule("hatch") or styles.tint.a or styles.text_opacity != 1 or \
-                self.opacity != 1:
-            self._drawn = None
-            return
-        self._drawn = list(strips)
-        self._drawn_for = made_for
-        left, right = gutter.left, size.width - gutter.right
-        self._sides = [(s.crop(0, left), s.crop(right, size.width))
-                       for s in strips[gutter.top:size.height - gutter.bottom]]
+    def _render_whole(self, crop: Region, filters: list) -> list[Strip]:
+        """Textual's render of the lines in ``crop``; of the whole widget, kept with the
+        border's pieces beside each content line (none for the effects Textual draws over
+        the content: every render of those is left to Textual)."""
         self._changed_rows.clear()
+        strips = super().render_lines(crop)
+        size, styles = self._size, self.styles
+        if crop != size.region or self._shown is None or styles.has_rule("hatch") or \
+                styles.tint.a or styles.text_opacity != 1 or self.opacity != 1:
+            self._drawn = None
+            return strips
+        gutter = styles.gutter
+        backgrounds = self.background_colors
+        inner = self._styles_cache.get_inner_outer(*backgrounds)[0].rich_style
+        self._drawn = list(strips)
+        self._drawn_for = (crop, size, filters, gutter.top, size.width - gutter.width, inner,
+                           backgrounds[1])
+        left, right = gutter.left, size.width - gutter.right
+        self._sides = [(list(s.crop(0, left)), list(s.crop(right, size.width)))
+                       for s in strips[gutter.top:size.height - gutter.bottom]]
+        self._filtered: dict[tuple, list[Segment]] = {}   # rows' segments, filtered
+        return strips
 
 
 class WindowPanel(LinePanel):

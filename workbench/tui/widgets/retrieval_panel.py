@@ -6,9 +6,10 @@ from textual.widgets import Tree
 
 from workbench.panels import RetrievalItem
 from workbench.tui.text import line, text
+from workbench.tui.widgets.panel import KeptLines
 
 
-class RetrievalPanel(Tree):
+class RetrievalPanel(KeptLines, Tree):
     BORDER_TITLE = "retrieval (CCGR)"
 
     def __init__(self, **kw):

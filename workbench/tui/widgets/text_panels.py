@@ -37,5 +37,14 @@ class EventLog(WindowPanel):
 
     BORDER_TITLE = "event log"
 
+    def __init__(self, **kw):
+        super().__init__(**kw)
+        self._texts: dict[str, Text] = {}
+
     def lines(self, items: list[str], height: int) -> list[Text]:
-        return [text(ln) for ln in items[-height:]] if height else []
+        if not height:
+            return []
+        texts = self._texts      # a line's Text made once: the log moves up a line a step
+        if len(texts) > 4096:
+            texts.clear()
+        return [texts.get(ln) or texts.setdefault(ln, text(ln)) for ln in items[-height:]]

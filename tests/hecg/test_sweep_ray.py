@@ -4,7 +4,6 @@ pool, episode by episode, the experience snapshot read by Ray's workers, and ``h
 
 from __future__ import annotations
 
-import hashlib
 import tempfile
 from pathlib import Path
 
@@ -74,12 +73,19 @@ def test_ray_workers_read_the_experience_snapshot(ray_head, tmp_path):
     empty = episode_configs(TASKS, ["full"], [0, 1], [0.5], retrieval="ccgr",
                             experience=str(tmp_path / "absent.json"))
     assert by_key(run_sweep(empty, LocalPool(1))) != local      # the experience matters
+    before = set(_snapshot_files())
     assert by_key(run_sweep(cfgs, RayRunner(), results=tmp_path / "r.jsonl")) == local
-    # Ray's workers read the snapshot's bytes from the object store, not the path
+    # Ray's workers read the snapshot's bytes from the object store, not the path: each
+    # writes them to a private folder of its own (alive until the head shuts down)
     content = (tmp_path / "r.jsonl.experience.json").read_bytes()
-    shipped = Path(tempfile.gettempdir()) / \
-        f"hecg-experience-{hashlib.sha256(content).hexdigest()[:16]}.json"
-    assert shipped.read_bytes() == content == xp.read_bytes()
+    assert content == xp.read_bytes()
+    shipped = [f for f in set(_snapshot_files()) - before if f.read_bytes() == content]
+    assert shipped and all((f.parent.stat().st_mode & 0o777) == 0o700 for f in shipped)
+
+
+def _snapshot_files() -> list[Path]:
+    """The experience snapshots the workers of this machine wrote (``hecg.pool``)."""
+    return list(Path(tempfile.gettempdir()).glob("hecg-experience-*/experience*"))
 
 
 def test_bench_connects_to_the_running_head(ray_head, tmp_path):

@@ -100,11 +100,6 @@ def _moved_ids(before: dict, after: dict) -> dict:
         if vb != va:
             out[ka] = vb ^ va
         n += 1
-    else:
-        if len(before) <= len(after):
-            for key, value in itertools.islice(after.items(), n, None):
-                out[key] = set(value)
-            return out
     for key, value in itertools.islice(after.items(), n, None):
         held = before.get(key)
         if held != value:

@@ -162,6 +162,7 @@ class LinePanel(Widget):
         self._drawn: list[Strip] | None = None
         self._drawn_for: tuple | None = None
         self._sides: list[tuple[Strip, Strip]] = []
+        self._filtered: dict[tuple, list[Segment]] = {}   # rows' segments, filtered
         self._changed_rows: set[int] = set()
 
     def set_rows(self, rows: list[Text]) -> None:
@@ -315,7 +316,7 @@ class LinePanel(Widget):
         left, right = gutter.left, size.width - gutter.right
         self._sides = [(list(s.crop(0, left)), list(s.crop(right, size.width)))
                        for s in strips[gutter.top:size.height - gutter.bottom]]
-        self._filtered: dict[tuple, list[Segment]] = {}   # rows' segments, filtered
+        self._filtered = {}
         return strips
 
 

@@ -77,14 +77,32 @@ def send_key(app, key: str) -> None:
 CPU: dict[str, list[float]] = {"bare": [], "tui": []}
 
 
-async def key_to_repaint(pilot, counter, side: str = "tui") -> float:
+def paint_signal(obj, method: str) -> asyncio.Event:
+    """An event set each time ``obj.method`` has run (the app's repaint of a step).
+
+    The wait for the repaint sleeps on it: a loop polling a counter would burn a core in the
+    benchmark itself while the step runs in its worker thread, and hold the interpreter's
+    lock against that thread, which the CPU figure would then count as the app's.
+    """
+    painted = asyncio.Event()
+    inner = getattr(obj, method)
+
+    def signalled(*args, **kwargs):
+        out = inner(*args, **kwargs)
+        painted.set()
+        return out
+
+    setattr(obj, method, signalled)
+    return painted
+
+
+async def key_to_repaint(pilot, painted: asyncio.Event, side: str = "tui") -> float:
     """Wall time from the key to the repainted screen; the process's CPU time for it is
     kept in :data:`CPU` (on a loaded machine the wall time also holds waiting for a core)."""
-    n = counter()
+    painted.clear()
     c0, t0 = time.process_time(), time.perf_counter()
     send_key(pilot.app, "s")
-    while counter() == n:
-        await asyncio.sleep(0)
+    await painted.wait()
     await _refreshed(pilot.app.screen)
     t1 = time.perf_counter()
     CPU[side].append(time.process_time() - c0)
@@ -98,8 +116,9 @@ async def bare_run(steps: int) -> tuple[float, list[float]]:
     async with app.run_test(size=SIZE) as pilot:
         await _refreshed(app.screen)
         startup = time.perf_counter() - t0
+        painted = paint_signal(app, "action_bump")
         for _ in range(steps):
-            lat.append(await key_to_repaint(pilot, lambda: app.painted, "bare"))
+            lat.append(await key_to_repaint(pilot, painted, "bare"))
     return startup, lat
 
 
@@ -119,8 +138,9 @@ async def tui_run(task: str, seed: int, fault_rate: float, drawn: bool = False):
         if drawn:           # the plan graph drawn as a graph (key d) for every step
             await pilot.press("d")
             await _refreshed(screen)
+        painted = paint_signal(screen, "paint")
         while not driver.done and driver.state != "AWAITING_HUMAN":
-            lat.append(await key_to_repaint(pilot, lambda: screen.painted))
+            lat.append(await key_to_repaint(pilot, painted))
             exec_s.append(driver.ex.events[-1].wall_s)
     return setup, startup, lat, exec_s
 

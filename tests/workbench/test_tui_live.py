@@ -29,6 +29,7 @@ from workbench.tui.screens.choice import ChoiceScreen, PromptScreen
 from workbench.tui.screens.escalation import EscalationScreen
 from workbench.tui.screens.live import LiveScreen
 from workbench.tui.widgets.edge_table import cells
+from workbench.tui.widgets.footer import StepFooter
 
 
 def _text(app, selector: str) -> str:
@@ -330,7 +331,7 @@ def test_environment_actions_get_a_key_in_the_footer(tmp_path):
     async def go():
         async with app.run_test(size=SIZE) as pilot:
             await pilot.pause()
-            keys = {k.description for k in app.screen.query("FooterKey")}
+            keys = {k.description for k in app.screen.query_one(StepFooter).keys}
             assert "3D view" in keys
             await press(pilot, "v")
             assert env.opened == [d.task]

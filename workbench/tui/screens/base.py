@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from textual.binding import Binding
 from textual.screen import Screen
-from textual.widgets import Header
 
 from workbench.tui.text import PlainNotify
 from workbench.tui.widgets.footer import StepFooter
+from workbench.tui.widgets.header import StepHeader
 from workbench.tui.widgets.panel import KeptLines, LinePanel
 from workbench.tui.widgets.step_view import StepView
 
@@ -28,10 +28,6 @@ APP_KEYS = [
 ]
 
 
-class StepHeader(KeptLines, Header):
-    """Textual's header, its lines given again while it stays as it was."""
-
-
 class StepScreen(PlainNotify, KeptLines, Screen):
     """A status line over the panels of one step (:class:`StepView`); ``painted`` counts the
     repaints (the latency benchmark waits on it)."""
@@ -41,7 +37,7 @@ class StepScreen(PlainNotify, KeptLines, Screen):
         self.painted = 0
 
     def compose(self):
-        yield StepHeader(show_clock=False)
+        yield StepHeader()
         yield LinePanel(id="status")
         yield StepView()
         yield StepFooter()

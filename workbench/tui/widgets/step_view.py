@@ -36,7 +36,6 @@ class StepView(Widget):
                 yield EventLog(id="log")
 
     def on_mount(self) -> None:
-        self.query_one(GraphView).display = False
         self._shown: dict[str, object] = {}
         self._panels = {"nodes": self.query_one(PlanGraphPanel), "edges": self.query_one(EdgeTable),
                         "emc": self.query_one(EmcPanel), "retrieved": self.query_one(RetrievalPanel),

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from textual.containers import Horizontal, Vertical
+from textual.containers import Grid, Horizontal
 from textual.widget import Widget
 
 from workbench.driver import Frame
@@ -22,18 +22,15 @@ class StepView(Widget):
         with Horizontal(id="top"):
             yield PlanGraphPanel(id="graph")
             yield GraphView(id="graph-drawing")
-            with Vertical(id="right"):
+            with Grid(id="right"):          # the edges over the EMC and the retrieval
                 yield EdgeTable(id="edges")
-                with Horizontal(id="mid"):
-                    yield EmcPanel(id="emc")
-                    yield RetrievalPanel(id="retrieval")
-        with Horizontal(id="bottom"):
-            with Vertical(id="bottom-left"):
-                yield GoalPanel(id="goal")
-                yield DiffPanel(id="diff")
-            with Vertical(id="bottom-right"):
-                yield TimelinePanel(id="timeline")
-                yield EventLog(id="log")
+                yield EmcPanel(id="emc")
+                yield RetrievalPanel(id="retrieval")
+        with Grid(id="bottom"):             # goal over diff, timeline over log
+            yield GoalPanel(id="goal")
+            yield TimelinePanel(id="timeline")
+            yield DiffPanel(id="diff")
+            yield EventLog(id="log")
 
     def on_mount(self) -> None:
         self._shown: dict[str, object] = {}

@@ -14,14 +14,20 @@ class RetrievalPanel(KeptLines, Tree):
 
     def __init__(self, **kw):
         super().__init__("retrieved subgraphs", **kw)
-        self.show_root = False
+        # set before mounting, without the watcher: a tree's every change asks for a new
+        # layout of the screen, and the first frame would wait for each of them
+        self.set_reactive(Tree.show_root, False)
         self._shown: list[RetrievalItem] | None = None
+        self._fill([])
 
     def show(self, items: list[RetrievalItem]) -> None:
         if items == self._shown:
             return
-        self._shown = items
         self.clear()
+        self._fill(items)
+
+    def _fill(self, items: list[RetrievalItem]) -> None:
+        self._shown = items
         if not items:
             self.root.add_leaf("nothing retrieved (no failure yet, or --retrieval none)")
             return

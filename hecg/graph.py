@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Any
@@ -242,6 +243,7 @@ class PlanGraph:
         self.task = task
         self.root = root
         self._out: dict[str, list[Edge]] = {}    # node id -> its sorted out-edges
+        self._derived: dict[str, Any] = {}       # name -> what a view made of the graph
         self._plan_size: int | None = None       # nodes of origin ``plan``
 
     @property
@@ -259,6 +261,7 @@ class PlanGraph:
     def _changed(self) -> None:
         """Forget what was derived from the nodes and edges (after any change)."""
         self._out.clear()
+        self._derived.clear()
         self._plan_size = None
 
     # -- building ---------------------------------------------------------------------------
@@ -319,6 +322,26 @@ class PlanGraph:
             self._out[node_id] = es
         return list(es)
 
+    def derived(self, name: Hashable, make: Callable[[], Any]) -> Any:
+        """``make()``, made once and kept until the nodes or edges change: what a view
+        derives from the graph alone (``make`` must read nothing else, and its result is
+        shared: never changed in place).
+
+        Examples
+        --------
+        >>> g = PlanGraph()
+        >>> _ = g.add_node(Node("n0"))
+        >>> g.derived("ids", lambda: tuple(n.id for n in g.nodes()))
+        ('n0',)
+        >>> _ = g.add_node(Node("n1"))
+        >>> g.derived("ids", lambda: tuple(n.id for n in g.nodes()))
+        ('n0', 'n1')
+        """
+        d = self._derived
+        if name not in d:
+            d[name] = make()
+        return d[name]
+
     def main_successor(self, node_id: str) -> str | None:
         es = self._out.get(node_id)
         for e in es if es is not None else self.out_edges(node_id):
@@ -366,6 +389,7 @@ class PlanGraph:
         other.task, other.root = self.task, self.root
         other._plan_size = self._plan_size
         other._out = dict(self._out)    # sorted lists, never changed in place
+        other._derived = dict(self._derived)
         return other
 
     # -- io ---------------------------------------------------------------------------------

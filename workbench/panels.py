@@ -380,20 +380,30 @@ def node_rows(graph: PlanGraph, events: list[StepEvent], current: str | None,
     Edge kinds of each node's outgoing edges are shown by glyph (:data:`EDGE_GLYPH`).
     """
     status = node_statuses(events)
-    order = [n.id for n in graph.main_path()]
-    seen = set(order)
-    order += [n.id for n in graph.nodes() if n.id not in seen]
     rows = []
-    for nid in order:
-        n = graph.node(nid)
+    for nid, label, origin, outs in graph.derived(("node_rows", graph.root),
+                                                  lambda: _node_lines(graph)):
         st = status.get(nid, "pending")
         if nid == current:
             st = "awaiting" if awaiting else "current"
-        label = n.action.script() if n.action is not None else n.subtask
-        outs = [f"{EDGE_GLYPH.get(e.kind, '?')}{e.target}" for e in graph.out_edges(nid)]
-        rows.append(NodeRow(nid, label, st, STATUS_GLYPH.get(st, "?"), n.origin, nid == current,
-                            n.origin == "replan", outs))
+        rows.append(NodeRow(nid, label, st, STATUS_GLYPH.get(st, "?"), origin, nid == current,
+                            origin == "replan", list(outs)))
     return rows
+
+
+def _node_lines(graph: PlanGraph) -> tuple[tuple[str, str, str, tuple[str, ...]], ...]:
+    """What :func:`node_rows` shows of each node that the graph alone decides, in order:
+    its id, label, origin and out-edges (made once until the graph changes)."""
+    order = [n.id for n in graph.main_path()]
+    seen = set(order)
+    order += [n.id for n in graph.nodes() if n.id not in seen]
+    lines = []
+    for nid in order:
+        n = graph.node(nid)
+        label = n.action.script() if n.action is not None else n.subtask
+        outs = tuple(f"{EDGE_GLYPH.get(e.kind, '?')}{e.target}" for e in graph.out_edges(nid))
+        lines.append((nid, label, n.origin, outs))
+    return tuple(lines)
 
 
 # -- escalation -----------------------------------------------------------------------------

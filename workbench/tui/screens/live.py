@@ -59,6 +59,9 @@ class LiveScreen(StepScreen):
         self._env_actions = env_actions(driver)
 
     def on_mount(self) -> None:
+        # "call in flight" from 0.1 s on (a quick step repaints once): one timer for every
+        # step, paused between them
+        self._ticker = self.set_interval(0.1, lambda: self._status("working"), pause=True)
         self.sub_title = self._where()
         for i, (key, desc, _) in enumerate(self._env_actions):
             self._bindings.bind(key, f"env_action({i})", visible(desc))   # footer, palette
@@ -114,13 +117,12 @@ class LiveScreen(StepScreen):
         return False
 
     def _start(self) -> None:
-        # the status says "call in flight" from 0.1 s on: a quick step repaints once
         self.busy_since = time.perf_counter()
-        self._ticker = self.set_interval(0.1, lambda: self._status("working"))
+        self._ticker.reset()            # its first tick 0.1 s from now
 
     def _finish(self, frame: Frame | None, error: str | None = None) -> None:
         self.busy_since = None
-        self._ticker.stop()
+        self._ticker.pause()
         if error:
             self.notify(error, severity="error", timeout=8)
             frame = self.driver.frame(error)

@@ -20,8 +20,7 @@ class StepView(Widget):
 
     def compose(self):
         with Horizontal(id="top"):
-            yield PlanGraphPanel(id="graph")
-            yield GraphView(id="graph-drawing")
+            yield PlanGraphPanel(id="graph")    # the drawn graph is mounted on first use
             with Grid(id="right"):          # the edges over the EMC and the retrieval
                 yield EdgeTable(id="edges")
                 yield EmcPanel(id="emc")
@@ -38,19 +37,23 @@ class StepView(Widget):
                         "emc": self.query_one(EmcPanel), "retrieved": self.query_one(RetrievalPanel),
                         "diff": self.query_one(DiffPanel), "goal": self.query_one(GoalPanel),
                         "log": self.query_one(EventLog),
-                        "timeline": self.query_one(TimelinePanel),
-                        "drawing": self.query_one(GraphView)}
+                        "timeline": self.query_one(TimelinePanel)}
 
     @property
     def drawn(self) -> bool:
         """Whether the plan graph is drawn as a graph (else listed)."""
-        return self.query_one(GraphView).display
+        view = self._panels.get("drawing")
+        return view is not None and view.display
 
     def toggle_drawing(self) -> bool:
         """Switch the top row between the list with the edge table, EMC and retrieval, and
         the plan graph drawn across it; whether it is drawn now."""
         drawn = not self.drawn
-        self.query_one(GraphView).display = drawn
+        view = self._panels.get("drawing")
+        if view is None:            # the first drawing: its panel made now
+            view = self._panels["drawing"] = GraphView(id="graph-drawing")
+            self.query_one("#top").mount(view, after=self.query_one(PlanGraphPanel))
+        view.display = drawn
         self.query_one(PlanGraphPanel).display = not drawn
         self.query_one("#right").display = not drawn
         return drawn

@@ -11,8 +11,11 @@ Both apps run headless at 120x40 in the same process, interleaved:
 
 Figures are medians (and 90th percentiles) over every step of ``--episodes`` episodes; the
 process's CPU time per key to repaint is printed beside the wall time, with the load average,
-because on a shared machine the wall time also holds the wait for a free core.
-Acceptance: a step's repaint under 50 ms median.
+because on a shared machine the wall time also holds the wait for a free core. The wait
+for a repaint sleeps on an event the repaint sets (:func:`paint_signal`), so that the
+benchmark's own waiting costs no CPU on either side.
+Acceptance: a step's repaint under 50 ms median; startup and CPU per key to repaint at most
+2.5 times the bare app's (the last line).
 
 The live screen carries every panel, the error timeline included; ``--drawn`` steps with
 the plan graph drawn as a graph (key ``d``) instead of listed.
@@ -180,6 +183,10 @@ async def main(args) -> None:
     print(f"  ratio hecg-tui / bare (median key to repaint): {r:.2f}")
     verdict = "PASS" if statistics.median(t_lat) < 0.050 else "FAIL"
     print(f"  acceptance (< 50 ms median key to repaint): {verdict}")
+    rs = statistics.median(t_start) / statistics.median(b_start)
+    rc = statistics.median(CPU["tui"]) / statistics.median(CPU["bare"])
+    print(f"  ratio hecg-tui / bare, medians: startup {rs:.2f}, CPU per key to repaint {rc:.2f} "
+          f"(goal: at most 2.5 each): {'PASS' if max(rs, rc) <= 2.5 else 'FAIL'}")
 
 
 if __name__ == "__main__":

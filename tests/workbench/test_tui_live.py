@@ -30,6 +30,7 @@ from workbench.tui.screens.escalation import EscalationScreen
 from workbench.tui.screens.live import LiveScreen
 from workbench.tui.widgets.edge_table import cells
 from workbench.tui.widgets.footer import StepFooter
+from workbench.tui.widgets.retrieval_panel import NOTHING, NoRetrievalPanel, RetrievalPanel
 
 
 def _text(app, selector: str) -> str:
@@ -71,6 +72,27 @@ def test_step_shows_the_executor_decision_in_every_panel(tmp_path):
     s = read_session(next(tmp_path.glob("*.jsonl")))
     assert len(s.steps) == 4 and s.footer["status"] == "interrupted"
     assert check_session(s.path) == 4
+
+
+def test_retrieval_panel_is_one_line_until_the_first_retrieval(tmp_path):
+    app = live_app(tmp_path, retrieval="ccgr", experience=str(EXPERIENCE), **FAILING)
+
+    async def go():
+        async with app.run_test(size=SIZE) as pilot:
+            await settle(pilot)
+            scr = app.screen
+            assert not scr.query("#retrieval") and scr.focused is None
+            assert NOTHING[:30] in widget_text(scr.query_one("#retrieval-none", NoRetrievalPanel))
+            ex = app.driver.ex
+            while not (ex.events and ex.events[-1].retrieved):
+                await press(pilot, "s")
+            await settle(pilot)
+            tree = scr.query_one("#retrieval", RetrievalPanel)
+            assert not scr.query("#retrieval-none")
+            assert len(tree.root.children) == len(ex.events[-1].retrieved)
+            assert scr.focused is tree           # as the first focusable widget would be
+
+    run(go())
 
 
 def test_run_to_the_end_writes_the_footer(tmp_path):

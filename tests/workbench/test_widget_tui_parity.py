@@ -89,8 +89,9 @@ def _tui_text(app, selector: str) -> str:
 
 def _tui_retrieval(app) -> list[str]:
     """The titles of the TUI's retrieved subgraphs ("#1 score 0.733  corr/retry ...")."""
-    tree = _panels_screen(app).query_one("#retrieval")
-    return [str(c.label) for c in tree.root.children if str(c.label).startswith("#")]
+    trees = _panels_screen(app).query("#retrieval")   # none before the first retrieval
+    return [str(c.label) for tree in trees for c in tree.root.children
+            if str(c.label).startswith("#")]
 
 
 def assert_same(view, app, where: str, compared: dict[str, int]) -> None:

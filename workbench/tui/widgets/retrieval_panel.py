@@ -1,12 +1,20 @@
-"""The retrieval panel: the top-k experience subgraphs, each expandable into nodes and edges."""
+"""The retrieval panel: the top-k experience subgraphs, each expandable into nodes and edges.
+
+Until the first retrieval the panel is one line (:class:`NoRetrievalPanel`); the tree takes
+its place then (:meth:`workbench.tui.widgets.step_view.StepView.show`): a tree costs about a
+fifth of the live screen's first frame, and no episode retrieves before its first failure.
+"""
 
 from __future__ import annotations
 
+from rich.text import Text
 from textual.widgets import Tree
 
 from workbench.panels import RetrievalItem
 from workbench.tui.text import line, text
-from workbench.tui.widgets.panel import KeptLines
+from workbench.tui.widgets.panel import KeptLines, LinePanel
+
+NOTHING = "nothing retrieved (no failure yet, or --retrieval none)"
 
 
 class RetrievalPanel(KeptLines, Tree):
@@ -29,7 +37,7 @@ class RetrievalPanel(KeptLines, Tree):
     def _fill(self, items: list[RetrievalItem]) -> None:
         self._shown = items
         if not items:
-            self.root.add_leaf("nothing retrieved (no failure yet, or --retrieval none)")
+            self.root.add_leaf(NOTHING)
             return
         for it in items:
             # every label a Text: a string would be read as Rich markup
@@ -42,3 +50,18 @@ class RetrievalPanel(KeptLines, Tree):
             es = node.add(line(f"edges ({len(it.edges)})"))
             for e in it.edges:
                 es.add_leaf(text(e))
+
+
+class NoRetrievalPanel(LinePanel):
+    """The retrieval panel before anything was retrieved: the line the tree shows then."""
+
+    BORDER_TITLE = RetrievalPanel.BORDER_TITLE
+
+    def __init__(self, **kw):
+        super().__init__(**kw)
+        self.set_rows([Text(NOTHING)])
+
+    def show(self, items: list[RetrievalItem]) -> None:
+        """Nothing to show (the step view puts the tree in this panel's place for items)."""
+        if items:
+            raise ValueError("retrieved subgraphs are shown by a RetrievalPanel")

@@ -10,7 +10,7 @@ from workbench.tui.widgets.edge_table import EdgeTable
 from workbench.tui.widgets.emc_panel import EmcPanel
 from workbench.tui.widgets.graph_view import GraphView
 from workbench.tui.widgets.plan_graph import PlanGraphPanel
-from workbench.tui.widgets.retrieval_panel import RetrievalPanel
+from workbench.tui.widgets.retrieval_panel import NoRetrievalPanel, RetrievalPanel
 from workbench.tui.widgets.text_panels import DiffPanel, EventLog, GoalPanel
 from workbench.tui.widgets.timeline_panel import TimelinePanel
 
@@ -24,7 +24,7 @@ class StepView(Widget):
             with Grid(id="right"):          # the edges over the EMC and the retrieval
                 yield EdgeTable(id="edges")
                 yield EmcPanel(id="emc")
-                yield RetrievalPanel(id="retrieval")
+                yield NoRetrievalPanel(id="retrieval-none")   # the tree from the first retrieval
         with Grid(id="bottom"):             # goal over diff, timeline over log
             yield GoalPanel(id="goal")
             yield TimelinePanel(id="timeline")
@@ -34,7 +34,7 @@ class StepView(Widget):
     def on_mount(self) -> None:
         self._shown: dict[str, object] = {}
         self._panels = {"nodes": self.query_one(PlanGraphPanel), "edges": self.query_one(EdgeTable),
-                        "emc": self.query_one(EmcPanel), "retrieved": self.query_one(RetrievalPanel),
+                        "emc": self.query_one(EmcPanel), "retrieved": self.query_one(NoRetrievalPanel),
                         "diff": self.query_one(DiffPanel), "goal": self.query_one(GoalPanel),
                         "log": self.query_one(EventLog),
                         "timeline": self.query_one(TimelinePanel)}
@@ -63,5 +63,17 @@ class StepView(Widget):
         for name, panel in self._panels.items():
             value = getattr(f, name)
             if self._shown.get(name, ()) != value:
+                if value and isinstance(panel, NoRetrievalPanel):
+                    panel = self._retrieval_tree(panel)
                 panel.show(value)
                 self._shown[name] = value
+
+    def _retrieval_tree(self, placeholder: NoRetrievalPanel) -> RetrievalPanel:
+        """The retrieval tree, in the place of the one-line panel from now on; focused as
+        the screen's first focusable widget is when nothing else has the focus."""
+        tree = self._panels["retrieved"] = RetrievalPanel(id="retrieval")
+        placeholder.parent.mount(tree, after=placeholder)
+        placeholder.remove()
+        if self.screen.focused is None:
+            self.call_after_refresh(tree.focus)
+        return tree

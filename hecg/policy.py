@@ -40,6 +40,7 @@ from hecg.emc import ErrorReport
 from hecg.exceptions import ConfigError
 from hecg.graph import CORR, FB, MAIN, OPT, Edge, Node
 from hecg.params import PolicyParams
+from hecg.seeding import LazyRandom
 from hecg.vocab import Handler, Level
 
 # Handlers that a retry edge carries out (local rules applied before re-executing).
@@ -313,17 +314,9 @@ class TransitionPolicy:
         self.sample = sample
         self._rng, self._rng_seed = rng, rng_seed
 
-    @property
-    def rng(self) -> random.Random:
-        """The random numbers of a sampled choice: ``rng``, else seeded by ``rng_seed``
-        (made on first use: a policy that does not sample draws none)."""
-        if self._rng is None:
-            self._rng = random.Random(self._rng_seed)
-        return self._rng
-
-    @rng.setter
-    def rng(self, value: random.Random) -> None:
-        self._rng = value
+    #: the random numbers of a sampled choice: ``rng``, else seeded by ``rng_seed`` (made on
+    #: first use: a policy that does not sample draws none)
+    rng = LazyRandom()
 
     def thresholds(self, node: Node) -> tuple[float, float]:
         return node.eps * self.threshold_scale, node.eps_max * self.threshold_scale

@@ -45,7 +45,6 @@ Examples
 from __future__ import annotations
 
 import difflib
-import random
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -65,6 +64,7 @@ from hecg.envs.base import (
 )
 from hecg.error_types import ErrorType
 from hecg.exceptions import ConfigError
+from hecg.seeding import LazyRandom
 
 GRASP_SLIP = "grasp_slip"
 PERCEPTION_MISMATCH = "perception_mismatch"
@@ -207,17 +207,9 @@ class FaultInjector:
         self.hardware_down = False
         self.last_injected: str | None = None
 
-    @property
-    def rng(self) -> random.Random:
-        """The fault draws' random numbers, seeded by ``seed`` and the task (made on first
-        use: an episode without fault rates draws none)."""
-        if self._rng is None:
-            self._rng = random.Random(self._rng_seed)
-        return self._rng
-
-    @rng.setter
-    def rng(self, value: random.Random) -> None:
-        self._rng = value
+    #: the fault draws' random numbers, seeded by ``seed`` and the task (made on first use:
+    #: an episode without fault rates draws none)
+    rng = LazyRandom()
 
     @property
     def task_id(self) -> str:

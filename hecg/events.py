@@ -84,6 +84,18 @@ class StepEvent:
     ``kind`` is ``action`` (a node's action was executed and an edge chosen), ``replan``
     (L3: a new plan was spliced in), ``escalate`` (L4: waiting for a human), ``human``
     (the answer to an escalation) or ``override`` (a human chose another edge).
+
+    ``observation`` is the step's observation as JSON. The executor hands over the
+    :class:`~hecg.envs.base.Observation` itself (anything with a ``to_json``); it is
+    written out when first read, so a step nobody looks at (a batch run without sessions)
+    never makes it. Copied or pickled, an event carries the JSON.
+
+    Examples
+    --------
+    >>> from hecg.envs.base import Action, Observation
+    >>> ev = StepEvent(0, "action", "n0", observation=Observation(Action("STANDUP", ())))
+    >>> ev.observation["status"], ev.observation["diff"]
+    ('ok', {'added': [], 'removed': []})
     """
 
     index: int
@@ -118,6 +130,10 @@ class StepEvent:
     def failed(self) -> bool:
         return self.kind == StepKind.ACTION and self.e > self.eps
 
+    def __getstate__(self) -> dict[str, Any]:
+        self.observation        # noqa: B018 (written out before the event is copied)
+        return self.__dict__
+
     def to_json(self) -> dict[str, Any]:
         d = {k: getattr(self, k) for k in self.__dataclass_fields__}
         d["report"] = self.report.to_json()
@@ -142,6 +158,22 @@ class StepEvent:
         for k in ("e", "eps", "eps_max"):
             d[k] = _float(d.get(k, 0.0))
         return cls(**d)
+
+
+def _observation(self: StepEvent) -> dict[str, Any] | None:
+    value = self.__dict__["_observation"]
+    if value is not None and not isinstance(value, dict):
+        value = self.__dict__["_observation"] = value.to_json()
+    return value
+
+
+def _set_observation(self: StepEvent, value: Any) -> None:
+    self.__dict__["_observation"] = value
+
+
+# a field of the dataclass (its default and place in ``__init__``) read through a property
+StepEvent.observation = property(_observation, _set_observation,  # type: ignore[assignment]
+                                 doc="The step's observation as JSON (``None``: none).")
 
 
 @runtime_checkable

@@ -336,7 +336,7 @@ class Executor:
                 "message": obs.message})
             if report.type == "ActionExecutionError.unrecoverable":
                 m.rejected.add(action.script())
-        ev = StepEvent(len(m.events), StepKind.ACTION, node.id, action.script(), obs.to_json(), e,
+        ev = StepEvent(len(m.events), StepKind.ACTION, node.id, action.script(), obs, e,
                        eps, eps_max, report, injected=obs.injected)
         if failed and report.handler == Handler.REPAIR_PRECONDITION and obs.missing_preconditions:
             added = self._add_repair(node, obs.missing_preconditions)

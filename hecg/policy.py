@@ -328,6 +328,7 @@ class TransitionPolicy:
         """
         eps, eps_max = self.thresholds(ctx.node)
         scores: list[EdgeScore] = []
+        admissible: list[tuple[EdgeScore, Edge]] = []
         e, flat = ctx.e, self.variant == "flat"
         # fixed priority: a fallback only at L3/L4 (decided once for all the node's edges)
         late_fb = self.variant == "no_transition" and eps < e <= eps_max and \
@@ -341,8 +342,10 @@ class TransitionPolicy:
                 ok, why = False, "attempt budget at this node is spent"
             if ok and kind == FB and late_fb:
                 ok, why = False, "fixed priority: fallback only at L3/L4"
-            scores.append(EdgeScore(edge.key, kind, edge.target, edge.handler, ok, why))
-        admissible = [(s, e) for s, e in zip(scores, edges, strict=True) if s.admissible]
+            score = EdgeScore(edge.key, kind, edge.target, edge.handler, ok, why)
+            scores.append(score)
+            if ok:
+                admissible.append((score, edge))
         if not admissible:
             return Decision(scores, None, "no admissible edge")
         phi = self.phi(ctx, [e for _, e in admissible]) if self.phi else {}
@@ -356,6 +359,10 @@ class TransitionPolicy:
             s.logit = w.alpha * s.Q - w.beta * s.C - w.gamma * s.R + w.lam * s.Phi
         if self.variant == "no_transition":
             return self._fixed_priority(ctx, scores, admissible)
+        if len(admissible) == 1 and not self.sample and math.isfinite(admissible[0][0].logit):
+            only = admissible[0][0]     # what the softmax gives one finite logit
+            only.p = 1.0
+            return Decision(scores, only.key, "argmax of the softmax policy")
         probs = softmax([s.logit for s in scores], w.temperature)
         for s, p in zip(scores, probs, strict=True):
             s.p = p

@@ -77,6 +77,7 @@ from hecg.envs.virtualhome_data import (
 from hecg.envs.virtualhome_state import (
     HOLDS,
     SimStateView,
+    StepDiff,
     canonical_delta,
     delta_diff,
     has_edge,
@@ -219,7 +220,7 @@ class VirtualHomeEnv:
                 elapsed_s=time.perf_counter() - start)
         self._state = new
         self.executed.append(action)
-        diff = delta_diff(old, new, self._graph, {CHARACTER_ID, *ids})
+        diff = StepDiff(old, new, self._graph, {CHARACTER_ID, *ids})
         return Observation(action, OK, diff=diff, perceived=ids,
                            elapsed_s=time.perf_counter() - start)
 

@@ -16,7 +16,9 @@ Examples
 
 from __future__ import annotations
 
+import copy
 import itertools
+from collections.abc import Mapping
 from typing import Any
 
 from virtualhome_eval.simulation.evolving_graph.environment import (
@@ -78,6 +80,55 @@ def delta_diff(old: EnvironmentState, new: EnvironmentState, graph: EnvironmentG
         removed += [(s.name, node_id, None) for s in a.states - b.states]
     return {"added": [_cond(*c) for c in sorted(added, key=_order)],
             "removed": [_cond(*c) for c in sorted(removed, key=_order)]}
+
+
+class StepDiff(Mapping):
+    """The :func:`delta_diff` of one step, made when it is first read.
+
+    A step's diff is only read where something shows or records it (a session, a front
+    end); the two states it compares never change once the simulator has made them, so
+    making it later gives the same diff. Copied, pickled or compared, it is the plain dict.
+
+    Examples
+    --------
+    >>> from hecg.envs.virtualhome_data import load_task, name_equivalence
+    >>> graph = load_task("11_1").graph
+    >>> state = EnvironmentState(graph, name_equivalence(), instance_selection=True)
+    >>> diff = StepDiff(state, state, graph, {65})
+    >>> diff == {"added": [], "removed": []}, diff
+    (True, {'added': [], 'removed': []})
+    """
+
+    __slots__ = ("_args", "_value")
+
+    def __init__(self, old: EnvironmentState, new: EnvironmentState, graph: EnvironmentGraph,
+                 ids: set[int]):
+        self._args: tuple | None = (old, new, graph, ids)
+        self._value: dict[str, list] | None = None
+
+    def _diff(self) -> dict[str, list]:
+        if self._value is None:
+            self._value = delta_diff(*self._args)
+            self._args = None       # the states are not kept once the diff is made
+        return self._value
+
+    def __getitem__(self, key: str) -> list:
+        return self._diff()[key]
+
+    def __iter__(self):
+        return iter(self._diff())
+
+    def __len__(self) -> int:
+        return len(self._diff())
+
+    def __repr__(self) -> str:
+        return repr(self._diff())
+
+    def __reduce__(self):
+        return dict, (self._diff(),)
+
+    def __deepcopy__(self, memo: dict) -> dict[str, list]:
+        return copy.deepcopy(self._diff(), memo)
 
 
 _NONE: frozenset = frozenset()

@@ -60,7 +60,10 @@ class Action:
 
     @property
     def object_ids(self) -> tuple[int, ...]:
-        return tuple(i for _, i in self.args)
+        ids = self.__dict__.get("_ids")         # made once, as the script line
+        if ids is None:
+            ids = self.__dict__["_ids"] = tuple(i for _, i in self.args)
+        return ids
 
     @classmethod
     def from_script(cls, line: str) -> Action:

@@ -282,7 +282,7 @@ class FaultInjector:
         chosen = None
         if self.hardware_rate > 0 and self.rng.random() < self.hardware_rate:
             chosen = HARDWARE_FAULT
-        for kind in FAULT_KINDS:
+        for kind in FAULT_KINDS if self.rates else ():
             rate = self.rates.get(kind, 0.0)
             if rate > 0:
                 if kinds is None:

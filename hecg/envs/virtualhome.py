@@ -137,7 +137,7 @@ class VirtualHomeEnv:
         self.task_name = self.task.task_name
         self._graph = self.task.graph
         self._nodes = self.task.nodes_by_id     # shared by the task's episodes, read only
-        self._vocabulary = dict(action_vocabulary())
+        self._vocabulary = action_vocabulary()     # a copy of its own
         self.reset()
 
     @property

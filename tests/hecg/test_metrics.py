@@ -326,3 +326,12 @@ def test_summarize_no_failures():
     assert s["tsr_r"] == 0.0 and s["tsr_c"] == 0.0 and s["er"] == 0.0
     assert s["emc_macro_accuracy"] is None
     assert s["emc_confusion"] == {"labels": [], "matrix": []}
+
+
+def test_goal_report_json_is_asdict_with_ratio_and_success():
+    from dataclasses import asdict
+
+    report = GoalReport(2, 1, 3, 3, 1, 0, unmet=["ON(1, 2)"])
+    assert report.to_json() == {**asdict(report), "ratio": 4 / 6, "success": False}
+    assert list(report.to_json()) == [*asdict(report), "ratio", "success"]
+    assert report.to_json()["unmet"] is not report.unmet

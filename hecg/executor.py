@@ -168,20 +168,21 @@ class Executor:
     # -- public API -------------------------------------------------------------------------
     @property
     def done(self) -> bool:
-        return self.state in (DONE, FAILED)
+        return self.memory.status in (DONE, FAILED)
 
     def step(self) -> StepEvent:
         """Take one decision and return its event."""
-        if self.state == AWAITING_HUMAN:
+        m = self.memory
+        if m.status == AWAITING_HUMAN:
             raise ExecutorStateError("waiting for a human answer: call resume(answer)")
-        if self.done:
-            raise ExecutorStateError(f"the episode is over ({self.state})")
+        if m.status in (DONE, FAILED):
+            raise ExecutorStateError(f"the episode is over ({m.status})")
         t0 = time.perf_counter()
-        node = self.graph.node(self.current)
-        if self.memory.decisions >= self.max_steps:
-            ev = StepEvent(len(self.events), "budget", node.id, note="step budget spent")
-            self.state = FAILED
-            self.memory.end_reason = EndReason.MAX_STEPS
+        node = m.graph.node(m.current)
+        if m.decisions >= self.max_steps:
+            ev = StepEvent(len(m.events), "budget", node.id, note="step budget spent")
+            m.status = FAILED
+            m.end_reason = EndReason.MAX_STEPS
         elif node.kind == REPLAN:
             ev = self._replan_step()
         elif node.kind == HUMAN:
@@ -275,7 +276,8 @@ class Executor:
 
     def pending_escalation(self) -> Escalation | None:
         """The escalation waiting for :meth:`resume`, if one is."""
-        return self.memory.escalation if self.state == AWAITING_HUMAN else None
+        m = self.memory
+        return m.escalation if m.status == AWAITING_HUMAN else None
 
     def goal_report(self):
         return self.env.goal_report(self.executed)

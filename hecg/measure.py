@@ -13,12 +13,9 @@ from __future__ import annotations
 import math
 
 from hecg.envs.base import (
-    BLOCKED,
     FAULT,
     OK,
     REFUSED,
-    TIMEOUT,
-    UNKNOWN_ACTION,
     Condition,
     Environment,
     MeasuresError,
@@ -40,14 +37,12 @@ def measure(obs: Observation, o_hat: list[Condition], env: Environment,
     :class:`~hecg.envs.base.MeasuresError` measures ``e`` itself for executed actions
     (``measures_error``: whether it is, when the caller knows already; ``None``: ask).
     """
-    if obs.status == FAULT:
-        return math.inf, None, True
-    if obs.status == PARSE_ERROR_STATUS:
-        return math.inf, None, True
-    if obs.status in (TIMEOUT, BLOCKED, UNKNOWN_ACTION) or obs.status not in (OK, REFUSED):
-        return 1.0, None, True
-    if obs.status == REFUSED and obs.sim_error != "additional_step":
-        return 1.0, None, True
+    status = obs.status
+    if status != OK:
+        if status in (FAULT, PARSE_ERROR_STATUS):
+            return math.inf, None, True
+        if status != REFUSED or obs.sim_error != "additional_step":
+            return 1.0, None, True      # it did not run (timed out, blocked, unknown, refused)
     if obs.diff is None:
         return 1.0, None, False
     if measures_error is None:
@@ -55,7 +50,7 @@ def measure(obs: Observation, o_hat: list[Condition], env: Environment,
     if measures_error and obs.status == OK:
         return env.measure_error(obs, o_hat)  # continuous deviations (robots/)
     held = [env.holds(c) for c in o_hat]
-    if any(h is None for h in held):
+    if None in held:
         return 1.0, None, False
     unmet = [c for c, h in zip(o_hat, held, strict=True) if not h]
     e = len(unmet) / len(o_hat) if o_hat else 0.0

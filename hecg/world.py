@@ -142,9 +142,14 @@ class WorldProfile:
 
     @property
     def ideal(self) -> bool:
-        """Whether every mechanism is off (the world of the first round)."""
-        mine = {k: v for k, v in self.values.items() if k != "world"}
-        return mine == {k: v for k, v in _IDEAL_VALUES.items() if k != "world"}
+        """Whether every mechanism is off (the world of the first round); found once (only
+        the ``world`` section, which it leaves out, changes after a profile is read)."""
+        known = self.__dict__.get("_ideal")
+        if known is None:
+            mine = {k: v for k, v in self.values.items() if k != "world"}
+            known = mine == {k: v for k, v in _IDEAL_VALUES.items() if k != "world"}
+            self.__dict__["_ideal"] = known
+        return known
 
     # -- use --------------------------------------------------------------------------------
     def duration(self, action_name: str) -> float:

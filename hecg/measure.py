@@ -47,7 +47,7 @@ def measure(obs: Observation, o_hat: list[Condition], env: Environment,
         return 1.0, None, False
     if measures_error is None:
         measures_error = isinstance(env, MeasuresError)
-    if measures_error and obs.status == OK:
+    if measures_error and status == OK:
         return env.measure_error(obs, o_hat)  # continuous deviations (robots/)
     held = [env.holds(c) for c in o_hat]
     if None in held:

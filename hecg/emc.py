@@ -291,7 +291,8 @@ class ErrorMatrix:
     def features(obs: Observation, unmet: list | None = None, sensors_ok: bool = True) -> dict:
         """The observable features the signature table matches on."""
         perceived = "match"
-        if obs.perceived is not None and tuple(obs.perceived) != obs.action.object_ids:
+        seen, ids = obs.perceived, obs.action.object_ids
+        if seen is not None and seen is not ids and tuple(seen) != ids:
             perceived = "mismatch"
         if unmet is None:
             unmet_kind = "none"
@@ -310,7 +311,9 @@ class ErrorMatrix:
         """Answers already found in one of the tables (``signatures``, ``matrix``), kept
         while that table is the same list of the same length."""
         rows = getattr(self, table)
-        memos = self.__dict__.setdefault("_memos", {})
+        memos = self.__dict__.get("_memos")
+        if memos is None:
+            memos = self.__dict__["_memos"] = {}
         held = memos.get(table)
         if held is None or held[0] is not rows or held[1] != len(rows):
             held = memos[table] = (rows, len(rows), {})

@@ -27,6 +27,8 @@ from typing import Any
 
 from hecg.emc import ErrorMatrix
 from hecg.envs.base import Action
+from hecg.envs.faults import FAULT_TO_ERROR_TYPE
+from hecg.envs.realistic import FALSE_ALARM, LASTING_KINDS
 from hecg.envs.registry import BUILTIN, get_env
 from hecg.events import StepEvent
 from hecg.exceptions import ConfigError
@@ -265,19 +267,19 @@ def run_episode(cfg: EpisodeConfig, session_dir: str | Path | None = None,
 
 def episode_result(cfg: EpisodeConfig, ex: Executor, gold: list[Action], wall_s: float,
                    session: str | None) -> EpisodeResult:
-    from hecg.envs.faults import FAULT_TO_ERROR_TYPE
-    from hecg.envs.realistic import FALSE_ALARM
-
     goal = ex.goal_report()
     errors_by_type: dict[str, int] = {}
     errors_by_cat: dict[str, int] = {}
     corrections = {lvl: 0 for lvl in LEVELS}
     emc_pairs = []
     confidence: list[float] = []
-    failures = recovery = 0
+    failures = recovery = steps = 0
     in_recovery = False
     transitions: dict[str, int] = {}
+    calls = initial_calls(ex.planner)
     for ev in ex.events:
+        if ev.llm_calls:
+            calls += ev.llm_calls
         if ev.chosen and ev.kind in (StepKind.ACTION, StepKind.OVERRIDE):
             kind = ev.chosen.rsplit(":", 1)[-1].split("/", 1)[0]
             transitions[kind] = transitions.get(kind, 0) + 1
@@ -297,16 +299,16 @@ def episode_result(cfg: EpisodeConfig, ex: Executor, gold: list[Action], wall_s:
         elif ev.kind == StepKind.ACTION and in_recovery and \
                 ex.graph.has_node(ev.node) and ex.graph.node(ev.node).origin != "correction":
             in_recovery = False   # back on a nominal node, which succeeded
-        if in_recovery and ev.kind != StepKind.HUMAN:    # a human's answer is not a step
-            recovery += 1
+        if ev.kind != StepKind.HUMAN:       # a human's answer is not a step
+            steps += 1
+            recovery += in_recovery
     exec_success = ex.state == Status.DONE and ex.reached_terminal
     end = end_reason(ex, goal.success)
     clock = ex.clock
-    calls = initial_calls(ex.planner) + [c for ev in ex.events for c in ev.llm_calls]
     return EpisodeResult(
         task_id=cfg.task_id, variant=cfg.variant, seed=cfg.seed, fault_rate=cfg.fault_rate,
         goal=goal.to_json(), state=ex.state,
-        steps=sum(ev.kind != StepKind.HUMAN for ev in ex.events),
+        steps=steps,
         executed=[a.script() for a in ex.attempted], succeeded=[a.script() for a in ex.executed],
         gold=[a.script() for a in gold], failures=failures, errors_by_type=errors_by_type,
         errors_by_category=errors_by_cat, corrections=corrections, replans=ex.replans,
@@ -329,8 +331,6 @@ def retry_outcomes(events: list[StepEvent]) -> dict[str, list[int]]:
     >>> retry_outcomes([])
     {'lasting': [0, 0], 'transient': [0, 0]}
     """
-    from hecg.envs.realistic import FALSE_ALARM, LASTING_KINDS
-
     out = {"lasting": [0, 0], "transient": [0, 0]}
     actions = [e for e in events if e.kind == StepKind.ACTION]
     for ev, nxt in zip(actions, actions[1:], strict=False):

@@ -333,15 +333,20 @@ class TransitionPolicy:
         # fixed priority: a fallback only at L3/L4 (decided once for all the node's edges)
         late_fb = self.variant == "no_transition" and eps < e <= eps_max and \
             not force_fallback and ctx.report.level not in (Level.L3, Level.L4)
+        verdicts: dict[str, tuple[bool, str]] = {}     # the guards depend on the kind alone
         for edge in edges:
             kind = edge.kind
-            ok, why = guard(kind, e, eps, eps_max)
-            if flat and kind != MAIN:
-                ok, why = False, "flat execution takes main edges only"
-            if ok and force_fallback and kind != FB:
-                ok, why = False, "attempt budget at this node is spent"
-            if ok and kind == FB and late_fb:
-                ok, why = False, "fixed priority: fallback only at L3/L4"
+            verdict = verdicts.get(kind)
+            if verdict is None:
+                ok, why = guard(kind, e, eps, eps_max)
+                if flat and kind != MAIN:
+                    ok, why = False, "flat execution takes main edges only"
+                if ok and force_fallback and kind != FB:
+                    ok, why = False, "attempt budget at this node is spent"
+                if ok and kind == FB and late_fb:
+                    ok, why = False, "fixed priority: fallback only at L3/L4"
+                verdict = verdicts[kind] = (ok, why)
+            ok, why = verdict
             score = EdgeScore(edge.key, kind, edge.target, edge.handler, ok, why)
             scores.append(score)
             if ok:

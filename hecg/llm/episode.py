@@ -44,8 +44,14 @@ def llm_spec_of(planner: str, llm: str | None) -> str | None:
     return llm
 
 
+_CHECKED: set[tuple] = set()     # option sets found sound (a batch checks the same one often)
+
+
 def check_config(cfg) -> None:
     """Option errors, found before anything runs (no server is asked here)."""
+    key = (cfg.plans, cfg.planner, cfg.llm, cfg.llm_timeout)
+    if key in _CHECKED:
+        return
     from hecg.llm.select import parse_spec
 
     planner = planner_of(cfg.plans, cfg.planner)
@@ -61,6 +67,7 @@ def check_config(cfg) -> None:
                           "--planner gold for the w/o-LLM runs)")
     if cfg.llm_timeout is not None and not cfg.llm_timeout > 0:
         raise ConfigError("--llm-timeout must be positive")
+    _CHECKED.add(key)
 
 
 def backend_of(cfg):

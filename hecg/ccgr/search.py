@@ -60,28 +60,37 @@ def _results(xg: ExperienceGraph, q: Query, ranked: dict[tuple[str, str], list[t
         if not top:
             continue
         best = top[0][0]
-        n_in = sum(1 for s, _ in top if s * 1000 >= best * permille)
+        cut, n_in = best * permille, 0      # best first: the band is a prefix of ``top``
+        for s, _ in top:
+            if s * 1000 < cut:
+                break
+            n_in += 1
         groups.append((-best, -n_in, group, top[0][1], top))
     groups.sort(key=lambda t: t[:3])
     out = []
     cases = xg.cases
-    for neg_best, _, (kind, handler), best_cid, top in groups[:k]:
-        members = [cases[cid] for s, cid in top if s * 1000 >= -neg_best * permille]
+    for neg_best, neg_n, (kind, handler), best_cid, top in groups[:k]:
+        members = [cases[cid] for _, cid in top[:-neg_n]]
         best = cases[best_cid]
         sem, st, matched = score_parts(q, best)
         n = len(members)
-        worked = sum(c.worked for c in members)
-        modes: Counter = Counter((c.error, c.action, "before") for c in members)
-        modes.update((c.after_error, c.next_action or "", "after") for c in members
-                     if c.after_error)
+        worked = steps = 0
+        before, after = [], []
         cand: dict[tuple[str, tuple[str, ...]], list[int]] = {}
         for c in members:
+            worked += c.worked
+            steps += c.steps
+            before.append((c.error, c.action, "before"))
+            if c.after_error:
+                after.append((c.after_error, c.next_action or "", "after"))
             if c.next_action is not None:
                 cand.setdefault((c.next_action, c.next_objects), []).append(int(c.after_error
                                                                                 is None))
+        modes: Counter = Counter(before)
+        modes.update(after)
         nodes, edges = xg.case_subgraph(best)
         rate = worked / n
-        steps = sum(c.steps for c in members) / n
+        steps = steps / n
         reason = _reason(matched) + [f"{kind}/{handler} worked in {worked} of {n} similar "
                                      f"case{'s' if n != 1 else ''}, {steps:.1f} steps on average"]
         out.append({
@@ -161,7 +170,8 @@ class CCGR(PrevTracker):
             if len(keys) > self.pool:
                 keys = np.partition(keys, len(keys) - self.pool)[-self.pool:]
             keys = np.sort(keys)[::-1]
-            out[group] = [divmod(x, _TIE) for x in keys.tolist()]
+            score_of, cid = np.divmod(keys, _TIE)
+            out[group] = list(zip(score_of.tolist(), cid.tolist(), strict=True))
         return out
 
     def _ids(self, n: int) -> np.ndarray:

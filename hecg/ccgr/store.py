@@ -389,13 +389,14 @@ class ExperienceStore:
         ep, step = case.episode, json.loads(attrs[case.outcome])["step"]
         ids = [f"ep{ep}", f"ep{ep}/s{step}", f"ep{ep}/a{step}", case.outcome]
         rec = f"ep{ep}/r{step}"
+        succ, pred = _adjacency(rows)
         if rec in attrs:
             ids.append(rec)
-            for v in _ends(rows, {rec}, FLR, 0).get(rec, ()):
-                ids.extend(_ends(rows, {v}, CAUSES, 1).get(v, ()))
-                ids.append(v)
+            for v, kinds in succ.get(rec, {}).items():
+                if FLR in kinds:
+                    ids.extend(u for u, ks in pred.get(v, {}).items() if CAUSES in ks)
+                    ids.append(v)
         keep = set(ids)
-        succ = _succ(rows, keep)
         nodes = [{"id": n, **json.loads(attrs[n])} for n in ids]
         edges = [{"source": u, "target": v, "type": k}
                  for u in ids for v, keys in succ.get(u, {}).items() if v in keep for k in keys]
@@ -474,29 +475,27 @@ class ExperienceStore:
         return len(xg.episodes)
 
 
-def _succ(rows: list[tuple[str, str, str]], of: set[str]) -> dict[str, dict[str, list[str]]]:
-    """For the sources ``of``: each target with its edge keys, in the order networkx keeps
-    them when the edges ``rows`` are added in turn (one edge per key)."""
+def _adjacency(rows: list[tuple[str, str, str]]
+               ) -> tuple[dict[str, dict[str, list[str]]], dict[str, dict[str, list[str]]]]:
+    """Successors and predecessors of every node of the edges ``rows``, each neighbour with
+    its edge keys, in the order networkx keeps them when the edges are added in turn (the
+    first edge between two nodes places the neighbour; one edge per key).
+
+    Examples
+    --------
+    >>> succ, pred = _adjacency([("a", "b", "x"), ("a", "c", "y"), ("a", "b", "y"),
+    ...                          ("a", "b", "x")])
+    >>> succ["a"], pred["b"]
+    ({'b': ['x', 'y'], 'c': ['y']}, {'a': ['x', 'y']})
+    """
     succ: dict[str, dict[str, list[str]]] = {}
+    pred: dict[str, dict[str, list[str]]] = {}
     for u, v, k in rows:
-        if u in of:
-            keys = succ.setdefault(u, {}).setdefault(v, [])
-            if k not in keys:
-                keys.append(k)
-    return succ
-
-
-def _ends(rows: list[tuple[str, str, str]], of: set[str], kind: str, side: int
-          ) -> dict[str, list[str]]:
-    """For the nodes ``of``: their successors (``side`` 0) or predecessors (1) joined by an
-    edge of ``kind``, in networkx's order (the first edge between the two places them)."""
-    out: dict[str, dict[str, bool]] = {}
-    for u, v, k in rows:
-        me, other = (u, v) if side == 0 else (v, u)
-        if me in of:
-            seen = out.setdefault(me, {})
-            seen[other] = seen.get(other, False) or k == kind
-    return {n: [m for m, has in d.items() if has] for n, d in out.items()}
+        keys = succ.setdefault(u, {}).setdefault(v, [])
+        if k not in keys:
+            keys.append(k)
+            pred.setdefault(v, {})[u] = keys
+    return succ, pred
 
 
 def _one_episode(xg: ExperienceGraph, ep: int, nodes: list[tuple[str, dict]],

@@ -290,10 +290,7 @@ class ErrorMatrix:
     @staticmethod
     def features(obs: Observation, unmet: list | None = None, sensors_ok: bool = True) -> dict:
         """The observable features the signature table matches on."""
-        perceived = "match"
-        seen, ids = obs.perceived, obs.action.object_ids
-        if seen is not None and seen is not ids and tuple(seen) != ids:
-            perceived = "mismatch"
+        perceived = "mismatch" if obs.misperceived else "match"
         if unmet is None:
             unmet_kind = "none"
         elif not unmet:

@@ -54,8 +54,7 @@ def measure(obs: Observation, o_hat: list[Condition], env: Environment,
         return 1.0, None, False
     unmet = [c for c, h in zip(o_hat, held, strict=True) if not h]
     e = len(unmet) / len(o_hat) if o_hat else 0.0
-    seen, ids = obs.perceived, obs.action.object_ids
-    if seen is not None and seen is not ids and tuple(seen) != ids:
+    if obs.misperceived:
         e = min(1.0, e + 0.5)
     return e, unmet, True
 

@@ -70,7 +70,7 @@ def _results(xg: ExperienceGraph, q: Query, ranked: dict[tuple[str, str], list[t
     out = []
     cases = xg.cases
     for neg_best, neg_n, (kind, handler), best_cid, top in groups[:k]:
-        members = [cases[cid] for _, cid in top[:-neg_n]]
+        members = [cases[cid] for _, cid in top[:-neg_n]]     # the band: its first n_in
         best = cases[best_cid]
         sem, st, matched = score_parts(q, best)
         n = len(members)

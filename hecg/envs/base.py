@@ -166,6 +166,17 @@ class Observation:
     def executed(self) -> bool:
         return self.status == OK
 
+    @property
+    def misperceived(self) -> bool:
+        """Whether the sensors attribute the action to other objects than it names.
+
+        >>> a = Action("GRAB", (("cup", 7),))
+        >>> Observation(a, perceived=(7,)).misperceived, Observation(a, perceived=(8,)).misperceived
+        (False, True)
+        """
+        seen, ids = self.perceived, self.action.object_ids
+        return seen is not None and seen is not ids and tuple(seen) != ids
+
     def to_json(self) -> dict[str, Any]:
         return {
             "action": self.action.to_json(), "status": self.status, "message": self.message,

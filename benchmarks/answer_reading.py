@@ -40,8 +40,8 @@ from pathlib import Path
 from common import markdown_table, run  # beside this script
 
 from hecg.exceptions import ConfigError
+from hecg.io.safeio import atomic_write
 from hecg.planners.eai_format import MAX_ANSWER_BYTES, MAX_STEPS
-from hecg.safeio import atomic_write
 
 DATA = Path(os.environ.get("HECG_EAI_DATA", "/work/shared/data/eai-action-sequencing"))
 MB = MAX_ANSWER_BYTES            # the largest answer read (1 MiB)

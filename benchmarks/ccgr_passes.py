@@ -18,11 +18,11 @@ from pathlib import Path
 
 from common import markdown_table, run  # beside this script
 
-from hecg.bench import bench, read_task_file
 from hecg.ccgr import ExperienceGraph
-from hecg.cli import seed_list
+from hecg.cli.main import seed_list
 from hecg.envs.virtualhome import task_ids, task_name
-from hecg.episodes import EpisodeConfig, start_episode
+from hecg.episodes.episode import EpisodeConfig, start_episode
+from hecg.research.bench import bench, read_task_file
 
 
 def dev_tasks() -> list[str]:

@@ -21,7 +21,7 @@ import time
 from common import run  # beside this script
 from virtualhome_eval.simulation.evolving_graph import eval_utils
 
-from hecg.envs.base import OK
+from hecg.core.environment import OK
 from hecg.envs.virtualhome import CHARACTER_ID, VirtualHomeEnv, gold_program, task_ids
 
 

@@ -21,7 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from hecg.episodes import EpisodeConfig, run_episode
+from hecg.episodes.episode import EpisodeConfig, run_episode
 from hecg.learning.annotator import annotate_truth
 from hecg.learning.emc_learn import learn_emc, summary
 

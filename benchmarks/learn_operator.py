@@ -22,7 +22,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from hecg.episodes import EpisodeConfig, run_episode
+from hecg.episodes.episode import EpisodeConfig, run_episode
 from hecg.learning.decisions import heldout_task
 
 HERE = Path(__file__).resolve().parent
@@ -57,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     run_s = time.perf_counter() - t0
     report = root / "report.json"
     t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-c", "import sys; from hecg.cli import main; "
+    proc = subprocess.run([sys.executable, "-c", "import sys; from hecg.cli.main import main; "
                            "sys.exit(main())", "learn", str(train), "--heldout", str(held),
                            "--out", str(root / "careful-learned.json"), "--json", str(report)],
                           capture_output=True, text=True)

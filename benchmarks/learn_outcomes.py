@@ -7,7 +7,7 @@ Records sessions of ``full`` on every other task of ``benchmarks/dev_tasks.txt``
 3rd, ...) x seeds 1-5 into a temporary folder, learns the value table and the weights from
 their outcomes (:func:`hecg.learning.outcomes.learn_outcomes`), then runs the defaults and the
 learned policy on the other tasks x seeds 6-10 (not recorded) and prints both figures and
-the paired test (:func:`hecg.stats.paired`: sign test for TSR and goal success, Wilcoxon
+the paired test (:func:`hecg.research.stats.paired`: sign test for TSR and goal success, Wilcoxon
 signed-rank for recovery steps), whatever they are.
 """
 
@@ -20,7 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from hecg.episodes import EpisodeConfig, run_episode
+from hecg.episodes.episode import EpisodeConfig, run_episode
 from hecg.learning.outcomes import compare, learn_outcomes, session_configs
 
 TASKS = Path(__file__).with_name("dev_tasks.txt")

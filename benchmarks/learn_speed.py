@@ -77,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
     error = {k: abs(ratio[k] - known[k]) / known[k] for k in ratio}
     recovered = all(e <= TOLERANCE for e in error.values())
     median = statistics.median(times)
-    from hecg.params import PolicyParams
+    from hecg.core.params import PolicyParams
 
     report = {"decisions": args.decisions, "candidates": int(len(data.terms)),
               "times_s": [round(t, 3) for t in times], "median_s": round(median, 3),

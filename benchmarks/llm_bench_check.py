@@ -20,9 +20,9 @@ from pathlib import Path
 
 from common import markdown_table, run  # beside this script
 
-from hecg.bench import aggregate
 from hecg.planners.llm import repeats
-from hecg.session import read_session
+from hecg.records.session import read_session
+from hecg.research.bench import aggregate
 
 
 def session_repeats(path: str) -> tuple[int, list[str]]:

@@ -18,13 +18,13 @@ from pathlib import Path
 
 from common import markdown_table, run  # beside this script
 
-from hecg.bench import read_task_file
+from hecg.core.executor import Executor
+from hecg.core.policy import TransitionPolicy
 from hecg.envs.virtualhome import VirtualHomeEnv
 from hecg.exceptions import LLMError
-from hecg.executor import Executor
 from hecg.llm import embedded
 from hecg.planners.llm import LLMPlanner, task_prompt
-from hecg.policy import TransitionPolicy
+from hecg.research.bench import read_task_file
 
 DEV = Path(__file__).with_name("dev_tasks.txt")
 

@@ -24,9 +24,9 @@ from pathlib import Path
 
 from common import run  # beside this script
 
-from hecg.cli import seed_list
-from hecg.episodes import EpisodeConfig, start_episode
-from hecg.events import HumanAnswer
+from hecg.cli.main import seed_list
+from hecg.core.events import HumanAnswer
+from hecg.episodes.episode import EpisodeConfig, start_episode
 from workbench.notebook import Stepper
 from workbench.notebook.retrieval_plot import retrieval_png
 

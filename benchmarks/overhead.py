@@ -30,7 +30,7 @@ from bare_sim import bare_episode  # noqa: E402
 from common import run  # noqa: E402
 
 from hecg.envs.virtualhome import task_ids  # noqa: E402
-from hecg.episodes import EpisodeConfig, start_episode  # noqa: E402
+from hecg.episodes.episode import EpisodeConfig, start_episode  # noqa: E402
 
 COLD = False
 

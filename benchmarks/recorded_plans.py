@@ -38,7 +38,7 @@ from pathlib import Path
 from common import run  # beside this script
 
 from hecg.envs.virtualhome import CHARACTER_ID, load_task, task_ids
-from hecg.episodes import EpisodeConfig, run_episode
+from hecg.episodes.episode import EpisodeConfig, run_episode
 from hecg.planners.eai_format import load_outputs, model_name, parse_answer
 
 DATA = Path(os.environ.get("HECG_EAI_DATA", "/work/shared/data/eai-action-sequencing"))

@@ -22,9 +22,9 @@ from collections import defaultdict
 
 from common import run  # beside this script
 
-from hecg.executor import Executor
-from hecg.human import AutoHuman, run_answered
-from hecg.policy import TransitionPolicy
+from hecg.core.executor import Executor
+from hecg.core.human import AutoHuman, run_answered
+from hecg.core.policy import TransitionPolicy
 from robots.env import TabletopEnv
 from robots.plan import tabletop_plan
 

@@ -21,9 +21,9 @@ import numpy as np
 import pinocchio as pin
 from common import run  # beside this script
 
-from hecg.executor import Executor
-from hecg.human import AutoHuman, run_answered
-from hecg.policy import TransitionPolicy
+from hecg.core.executor import Executor
+from hecg.core.human import AutoHuman, run_answered
+from hecg.core.policy import TransitionPolicy
 from robots.env import TabletopEnv
 from robots.kinematics import PandaKinematics, top_down
 from robots.plan import tabletop_plan

@@ -36,12 +36,12 @@ from pathlib import Path
 
 from common import run  # beside this script
 
-from hecg.bench import check_tasks, episode_configs, parse_variants, read_task_file
-from hecg.cli import seed_list
+from hecg.cli.main import seed_list
 from hecg.envs import virtualhome, virtualhome_data
-from hecg.pool import LocalPool, RayRunner
-from hecg.results import comparable
-from hecg.sweep import run_sweep
+from hecg.records.results import comparable
+from hecg.research.bench import check_tasks, episode_configs, parse_variants, read_task_file
+from hecg.research.pool import LocalPool, RayRunner
+from hecg.research.sweep import run_sweep
 
 HERE = Path(__file__).resolve().parent
 

@@ -38,7 +38,7 @@ from textual.app import App
 from textual.binding import Binding
 from textual.widgets import Footer, Static
 
-from hecg.episodes import EpisodeConfig
+from hecg.episodes.episode import EpisodeConfig
 from workbench.driver import LiveDriver
 from workbench.tui.app import HecgApp
 from workbench.tui.screens.live import LiveScreen

@@ -27,10 +27,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from common import markdown_table, run  # noqa: E402
 
-from hecg.bench import check_tasks, read_task_file  # noqa: E402
-from hecg.cli import seed_list  # noqa: E402
-from hecg.episodes import EpisodeConfig, start_episode  # noqa: E402
-from hecg.world import WorldProfile, resolve_world  # noqa: E402
+from hecg.cli.main import seed_list  # noqa: E402
+from hecg.envs.world import WorldProfile, resolve_world  # noqa: E402
+from hecg.episodes.episode import EpisodeConfig, start_episode  # noqa: E402
+from hecg.research.bench import check_tasks, read_task_file  # noqa: E402
 
 DEV_TASKS = Path(__file__).resolve().parent / "dev_tasks.txt"
 BOUND = 1.3

@@ -1,6 +1,6 @@
 """The error types of the paper's Algorithm 1, and the vocabularies beside them.
 
-Kept apart from :mod:`hecg.emc` so that fault injection and metrics can name a type without
+Kept apart from :mod:`hecg.core.emc` so that fault injection and metrics can name a type without
 pulling in the classifier.
 """
 

@@ -1,4 +1,4 @@
-"""The tabletop as an hecg :class:`~hecg.envs.base.Environment`.
+"""The tabletop as an hecg :class:`~hecg.core.environment.Environment`.
 
 Actions move the real (simulated) Panda; expected outcomes are conditions whose deviation
 is measured in the physics after the action (mm of positioning, cm of lift, fraction of a
@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from hecg.envs.base import (
+from hecg.core.environment import (
     OK,
     REFUSED,
     UNKNOWN_ACTION,

@@ -2,7 +2,7 @@
 
 Examples
 --------
->>> from hecg.episodes import EpisodeConfig
+>>> from hecg.episodes.episode import EpisodeConfig
 >>> cfg = EpisodeConfig("occluded_mug", seed=2, env="tabletop")
 >>> env = FAMILY.make(cfg)
 >>> graph, planner = FAMILY.build_plan(cfg, env)
@@ -33,7 +33,7 @@ from robots.tasks import TASKS, get_task
 
 
 class TabletopFamily:
-    """The tabletop tasks (:mod:`robots.tasks`) as an :class:`hecg.envs.registry.EnvFamily`."""
+    """The tabletop tasks (:mod:`robots.tasks`) as an :class:`hecg.episodes.registry.EnvFamily`."""
 
     name = "tabletop"
 

@@ -282,7 +282,7 @@ class MeshcatView:
         :class:`~hecg.exceptions.ConfigError`).
         """
         from hecg.exceptions import ConfigError
-        from hecg.safeio import atomic_write
+        from hecg.io.safeio import atomic_write
 
         atomic_write(path, self.animation_html(), error=ConfigError)
         return max(1, len(self.frames))

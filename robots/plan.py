@@ -33,9 +33,9 @@ Examples
 
 from __future__ import annotations
 
-from hecg.build import add_control_nodes, add_fallbacks
-from hecg.envs.base import Action
-from hecg.graph import (
+from hecg.core.build import add_control_nodes, add_fallbacks
+from hecg.core.environment import Action
+from hecg.core.graph import (
     CORR,
     DEFAULT_EPS_MAX,
     FB,

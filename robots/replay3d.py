@@ -1,6 +1,6 @@
 """A recorded tabletop session as a self-contained meshcat animation (HTML).
 
-The session is replayed from its log (:class:`hecg.replay.SessionReplayer`: the same environment,
+The session is replayed from its log (:class:`hecg.research.replay.SessionReplayer`: the same environment,
 seed and plan graph, every world-state hash checked) with a :class:`MeshcatView` recording
 the scene, then written out: one HTML file that plays the episode in any browser.
 
@@ -9,7 +9,7 @@ the scene, then written out: one HTML file that plays the episode in any browser
 Examples
 --------
 >>> import tempfile, pathlib
->>> from hecg.episodes import EpisodeConfig, run_episode
+>>> from hecg.episodes.episode import EpisodeConfig, run_episode
 >>> tmp = pathlib.Path(tempfile.mkdtemp())
 >>> res = run_episode(EpisodeConfig("pick_place", seed=1, env="tabletop"), session_dir=tmp)
 >>> export_session(res.session, tmp / "run.html", meshes="collision") > 50
@@ -27,7 +27,7 @@ from hecg.exceptions import ConfigError, HECGError
 
 def export_session(session: str | Path, out: str | Path, meshes: str = "visual") -> int:
     """Replay ``session`` (checking every state hash) and export it; returns the frames."""
-    from hecg.replay import SessionReplayer
+    from hecg.research.replay import SessionReplayer
     from robots.env import TabletopEnv
     from robots.meshcat_view import MeshcatView
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hecg.envs.base import BLOCKED, OK, REFUSED
+from hecg.core.environment import BLOCKED, OK, REFUSED
 from robots.kinematics import capture_mask, grasp_offsets
 from robots.scene import CUBE_SIZE, MUG_HEIGHT, MUG_RADIUS, TABLE_TOP, TabletopScene
 

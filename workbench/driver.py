@@ -9,7 +9,7 @@ same drivers serve tests and benchmarks.
 
 Examples
 --------
->>> from hecg.episodes import EpisodeConfig
+>>> from hecg.episodes.episode import EpisodeConfig
 >>> d = LiveDriver.start(EpisodeConfig("27_2"), record=False)
 >>> f = d.step()
 >>> f.event.node, f.state, f.goal.total > 0
@@ -30,19 +30,19 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from hecg.annotations import Annotation, append_annotation, read_annotations
-from hecg.breakpoints import Breakpoints
-from hecg.episodes import Episode, EpisodeConfig, start_episode
-from hecg.events import AWAITING_HUMAN, RUNNING, HumanAnswer, StepEvent
+from hecg.core.breakpoints import Breakpoints
+from hecg.core.events import AWAITING_HUMAN, RUNNING, HumanAnswer, StepEvent
+from hecg.core.executor import Executor
+from hecg.core.graph import PlanGraph
+from hecg.core.params import PolicyParams
+from hecg.envs.world import WorldProfile
+from hecg.episodes.episode import Episode, EpisodeConfig, start_episode
 from hecg.exceptions import ConfigError, HECGError
-from hecg.executor import Executor
-from hecg.graph import PlanGraph
-from hecg.graph_draw import GraphDrawing, graph_drawing, layered_layout, statuses_of
-from hecg.params import PolicyParams
-from hecg.replay import SessionReplayer, fork, session_graph, step_events
-from hecg.session import Session, read_session
-from hecg.timeline import TimelinePoint, timeline_point
-from hecg.world import WorldProfile
+from hecg.records.annotations import Annotation, append_annotation, read_annotations
+from hecg.records.session import Session, read_session
+from hecg.research.graph_draw import GraphDrawing, graph_drawing, layered_layout, statuses_of
+from hecg.research.replay import SessionReplayer, fork, session_graph, step_events
+from hecg.research.timeline import TimelinePoint, timeline_point
 from workbench import panels
 
 
@@ -71,7 +71,7 @@ class Frame:
 
 def timeline_of(events: list[StepEvent], known: tuple[TimelinePoint, ...] = ()
                 ) -> tuple[TimelinePoint, ...]:
-    """The timeline points of ``events`` (:func:`hecg.timeline.timeline_points`), reusing
+    """The timeline points of ``events`` (:func:`hecg.research.timeline.timeline_points`), reusing
     ``known``, those of the first events, computed before (a step adds one)."""
     if len(known) > len(events):
         known = ()
@@ -80,7 +80,7 @@ def timeline_of(events: list[StepEvent], known: tuple[TimelinePoint, ...] = ()
 
 
 def _timeline_fields(ev: StepEvent) -> dict[str, Any]:
-    """What :func:`hecg.timeline.timeline_point` reads of a step: its ``to_json()`` but for
+    """What :func:`hecg.research.timeline.timeline_point` reads of a step: its ``to_json()`` but for
     the scores, the LLM calls and the rest it does not read (a step's scores are most of
     the time a frame takes)."""
     r = ev.report
@@ -121,7 +121,7 @@ def make_frame(events: list[StepEvent], graph: PlanGraph, current: str | None, s
 def drawing_of(graph: PlanGraph, events: list[StepEvent], nodes: list[panels.NodeRow]
                ) -> GraphDrawing:
     """The plan graph's layered drawing with the statuses of the list view (the framework's
-    replan and human nodes: :func:`hecg.graph_draw.statuses_of`), the edge taken marked."""
+    replan and human nodes: :func:`hecg.research.graph_draw.statuses_of`), the edge taken marked."""
     statuses = statuses_of(events)
     statuses.update({r.id: r.status for r in nodes})
     chosen = events[-1].chosen if events else None
@@ -132,11 +132,11 @@ def world_label(world: Any) -> str | None:
     """The world profile's name as the front ends show it beside the task: ``None`` for the
     ideal world (shown as nothing, so that screens of ideal episodes stay as they were).
 
-    ``world`` is a :class:`~hecg.world.WorldProfile` or a session header's ``world`` (the
+    ``world`` is a :class:`~hecg.envs.world.WorldProfile` or a session header's ``world`` (the
     profile's JSON, absent for ``ideal``); a profile without a name of its own is
     ``custom``.
 
-    >>> from hecg.world import resolve_world
+    >>> from hecg.envs.world import resolve_world
     >>> world_label(resolve_world("ideal")), world_label(resolve_world("realistic"))
     (None, 'realistic')
     >>> world_label(None), world_label({"world": {"name": "windy"}}), world_label({"faults": {}})
@@ -173,7 +173,7 @@ class LiveDriver:
 
     Parameters
     ----------
-    episode : the :class:`~hecg.episodes.Episode` to drive (closed, its footer written, as
+    episode : the :class:`~hecg.episodes.episode.Episode` to drive (closed, its footer written, as
         soon as it ends: :attr:`result`).
     executor : an executor without an episode (nothing is recorded or closed then).
 
@@ -260,7 +260,7 @@ class LiveDriver:
     def run(self, on_frame: Callable[[Frame], None] | None = None,
             max_steps: int = 10_000) -> Frame:
         """Step until a breakpoint, an escalation, the end, or :attr:`pause` is set: one
-        :meth:`hecg.executor.Executor.run`. ``on_frame`` gets the frame of each step the
+        :meth:`hecg.core.executor.Executor.run`. ``on_frame`` gets the frame of each step the
         run goes on after, outside the lock (it may wait for the UI thread)."""
         self.pause.clear()
         on_step = None if on_frame is None else (lambda _ev: on_frame(self.frame()))
@@ -334,7 +334,7 @@ class ReplayDriver:
 
     Parameters
     ----------
-    session : the session file, or a :class:`~hecg.session.Session` read from one.
+    session : the session file, or a :class:`~hecg.records.session.Session` read from one.
     check : re-execute the log; without it the frames show the logged events over the
         header's plan graph (no goal progress, no object names).
     """
@@ -445,7 +445,7 @@ class ReplayDriver:
 
     def export(self, fmt: str, out: str | Path | None = None) -> Path:
         """Export the annotations (``jsonl|csv|parquet``) or the session (``mcap``)."""
-        from hecg.export import export_annotations, export_mcap
+        from hecg.records.export import export_annotations, export_mcap
 
         stem = self.path.name.removesuffix(".jsonl")
         if fmt == "mcap":

@@ -21,7 +21,7 @@ Positions are indices into the steps as listed (a :class:`~workbench.driver.Repl
 
 Examples
 --------
->>> from hecg.session import read_session
+>>> from hecg.records.session import read_session
 >>> s = read_session("sessions/examples/27_2-full-s3-faults0.3.jsonl")
 >>> jump_targets(s, "failure")
 [4, 12, 15, 16]
@@ -34,13 +34,13 @@ from __future__ import annotations
 from collections.abc import Iterable
 from typing import Any
 
-from hecg.annotations import Annotation, read_annotations
+from hecg.core.events import StepEvent
 from hecg.envs.faults import FAULT_TO_ERROR_TYPE
-from hecg.events import StepEvent
 from hecg.exceptions import ConfigError, HECGError
-from hecg.replay import step_events
-from hecg.session import Session
-from hecg.timeline import timeline_point
+from hecg.records.annotations import Annotation, read_annotations
+from hecg.records.session import Session
+from hecg.research.replay import step_events
+from hecg.research.timeline import timeline_point
 from hecg.vocab import StepKind
 
 JUMP_KINDS = ("failure", "escalation", "override", "emc_mismatch", "annotated")
@@ -97,7 +97,7 @@ def jump_targets(source: Any, kind: str,
                  annotations: Iterable[Annotation] | None = None) -> list[int]:
     """The positions of the steps of ``kind``, in order.
 
-    ``source``: a :class:`~hecg.session.Session`, a :class:`~workbench.driver.ReplayDriver`,
+    ``source``: a :class:`~hecg.records.session.Session`, a :class:`~workbench.driver.ReplayDriver`,
     its frames, or a list of step events (StepEvents or logged dicts). ``annotations``: those
     of the session (for ``annotated``; read beside a session or from a driver when left out).
 

@@ -4,15 +4,15 @@ The Textual app and the notebook widgets both render a step from these functions
 the frames of :mod:`workbench.driver`), so the numbers they show are the same by
 construction. Nothing here imports a UI toolkit.
 
-Every number goes through :func:`hecg.formatting.num` (three decimals, ``inf`` / ``-inf`` /
+Every number goes through :func:`hecg.cli.formatting.num` (three decimals, ``inf`` / ``-inf`` /
 ``nan`` spelled out, ``-`` for nothing), the format ``hecg run`` prints too; the event log's
-line is :func:`hecg.formatting.step_line` and the EMC panel's guard
-:func:`hecg.formatting.verdict` (the policy's own guard).
+line is :func:`hecg.cli.formatting.step_line` and the EMC panel's guard
+:func:`hecg.cli.formatting.verdict` (the policy's own guard).
 
 Examples
 --------
->>> from hecg.events import StepEvent
->>> from hecg.policy import EdgeScore
+>>> from hecg.core.events import StepEvent
+>>> from hecg.core.policy import EdgeScore
 >>> ev = StepEvent(0, "action", "n0", "[WALK] <kitchen> (1)", e=1.0, eps=0.1, eps_max=1.0,
 ...                scores=[EdgeScore("n0>n0:corr/retry", "corr", "n0", "retry", True,
 ...                                  "eps < e <= eps_max", Q=1.0, C=0.2, logit=1.8, p=1.0)],
@@ -29,14 +29,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from hecg.events import StepEvent
+from hecg.cli.formatting import as_event, num, step_line, verdict
+from hecg.core.events import StepEvent
+from hecg.core.graph import HUMAN_NODE, REPLAN_NODE, PlanGraph
+from hecg.core.params import PolicyParams
+from hecg.core.policy import probabilities
 from hecg.exceptions import HECGError
-from hecg.formatting import as_event, num, step_line, verdict
-from hecg.graph import HUMAN_NODE, REPLAN_NODE, PlanGraph
-from hecg.graph_draw import statuses_of
-from hecg.jsonvalues import float_or_none
-from hecg.params import PolicyParams
-from hecg.policy import probabilities
+from hecg.io.jsonvalues import float_or_none
+from hecg.research.graph_draw import statuses_of
 from hecg.vocab import EdgeKind, StepKind
 
 #: glyph of each edge kind (told apart without colour too)
@@ -139,7 +139,7 @@ def edge_rows(ev: StepEvent | dict[str, Any],
     """The edge table of a decision: every scored edge, admissible ones first by p.
 
     ``defaults``: parameters to compare with (:func:`default_comparison`); each row's
-    ``p_default`` is then its probability under them (:func:`hecg.policy.probabilities`).
+    ``p_default`` is then its probability under them (:func:`hecg.core.policy.probabilities`).
     """
     ev = as_event(ev)
     other = probabilities(ev.scores, defaults) if defaults is not None else {}
@@ -354,7 +354,7 @@ class NodeRow:
 
 
 def node_statuses(events: list[StepEvent]) -> dict[str, str]:
-    """The status of each plan node after ``events``: :func:`hecg.graph_draw.statuses_of`
+    """The status of each plan node after ``events``: :func:`hecg.research.graph_draw.statuses_of`
     (the drawing's statuses), without its mark of the current or awaited node (the driver
     says where the executor is: :func:`node_rows`) and of the replan and human nodes.
 
@@ -366,7 +366,7 @@ def node_statuses(events: list[StepEvent]) -> dict[str, str]:
 
 
 def _status_fields(ev: StepEvent) -> dict[str, Any]:
-    """What :func:`~hecg.graph_draw.statuses_of` reads of a step, but where it went next."""
+    """What :func:`~hecg.research.graph_draw.statuses_of` reads of a step, but where it went next."""
     return {"kind": ev.kind, "node": ev.node, "e": ev.e, "eps": ev.eps,
             "new_nodes": ev.new_nodes,
             "escalation": {"node": ev.escalation.node} if ev.escalation else None,

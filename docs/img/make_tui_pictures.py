@@ -15,7 +15,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
-from hecg.episodes import EpisodeConfig, run_episode  # noqa: E402
+from hecg.episodes.episode import EpisodeConfig, run_episode  # noqa: E402
 from workbench.driver import LiveDriver, ReplayDriver  # noqa: E402
 from workbench.tui.app import HecgApp, diff_app  # noqa: E402
 

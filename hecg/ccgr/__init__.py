@@ -36,7 +36,7 @@ policy's ``Q`` and ``R``.
 
 Examples
 --------
->>> from hecg.episodes import EpisodeConfig, start_episode
+>>> from hecg.episodes.episode import EpisodeConfig, start_episode
 >>> ep = start_episode(EpisodeConfig("27_2", "full", 1, faults={"timeout": 0.4}), record=False)
 >>> _ = ep.run()
 >>> xg = ExperienceGraph()

@@ -6,8 +6,8 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 from hecg.ccgr.scoring import EVIDENCE_PRIOR, STEP_DISCOUNT
-from hecg.graph import Edge
-from hecg.policy import Context, FailureRisk, ProgressValue
+from hecg.core.graph import Edge
+from hecg.core.policy import Context, FailureRisk, ProgressValue
 
 
 def _of_handler(edge: Edge, ctx: Context) -> Iterator[tuple[dict, dict, float]]:
@@ -30,8 +30,8 @@ def handler_evidence(edge: Edge, ctx: Context,
     weighted by their case counts ``n``); the weight is ``relevance * n / (n + prior)`` with
     the relevance the best of their scores (0..1).
 
-    >>> from hecg.emc import ErrorReport
-    >>> from hecg.graph import CORR, Node
+    >>> from hecg.core.emc import ErrorReport
+    >>> from hecg.core.graph import CORR, Node
     >>> ctx = Context(Node("n0"), 1.0, ErrorReport("Timeout"), 0.0, {}, 1, extra={"retrieved": [
     ...     {"score": 1.0, "recovery": {"kind": "corr", "handler": "retry", "success_rate": 0.8,
     ...                                 "n": 5}}]})
@@ -67,8 +67,8 @@ class ExperienceValue:
     but takes more steps is worth less, as in a discounted action value. With nothing
     retrieved for the edge, ``Q = Q_base`` exactly.
 
-    >>> from hecg.emc import ErrorReport
-    >>> from hecg.graph import CORR, Node
+    >>> from hecg.core.emc import ErrorReport
+    >>> from hecg.core.graph import CORR, Node
     >>> ctx = Context(Node("n0"), 1.0, ErrorReport("Timeout", handler="reposition"), 0.0, {}, 1)
     >>> e = Edge("n0", "n0", CORR, "retry")
     >>> ExperienceValue().q(e, ctx) == ProgressValue().q(e, ctx)
@@ -96,8 +96,8 @@ class ExperienceRisk:
 
     ``R = R_base + scale * w * (1 - success_rate)``; with nothing retrieved, ``R = R_base``.
 
-    >>> from hecg.emc import ErrorReport
-    >>> from hecg.graph import CORR, Node
+    >>> from hecg.core.emc import ErrorReport
+    >>> from hecg.core.graph import CORR, Node
     >>> ctx = Context(Node("n0"), 1.0, ErrorReport("Timeout"), 0.0, {}, 2)
     >>> e = Edge("n0", "n0", CORR, "retry")
     >>> ExperienceRisk().r(e, ctx) == FailureRisk().r(e, ctx)

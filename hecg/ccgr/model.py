@@ -36,11 +36,11 @@ from hecg.ccgr.schema import (
     shape_problem,
     show,
 )
-from hecg.envs.base import Action
+from hecg.core.environment import Action
 from hecg.exceptions import ConfigError, HECGError
-from hecg.jsonvalues import decode_float
-from hecg.safeio import atomic_write, locked
-from hecg.safeio import load as load_json
+from hecg.io.jsonvalues import decode_float
+from hecg.io.safeio import atomic_write, locked
+from hecg.io.safeio import load as load_json
 from hecg.vocab import StepKind
 
 _STOP = frozenset({"a", "an", "the", "to", "of", "in", "on", "and", "with", "for", "at",
@@ -179,7 +179,7 @@ class ExperienceGraph:
     episodes : one dict per episode (``id, task, success, steps``), in the order added.
     cases : every failure outcome as a :class:`Case`, in the order added.
     merged : ids of what was merged in already (``<sweep id>/<episode key>``, see
-        :func:`hecg.sweep.merge_experience`), so that a merge happens once.
+        :func:`hecg.research.sweep.merge_experience`), so that a merge happens once.
 
     Examples
     --------
@@ -333,7 +333,7 @@ class ExperienceGraph:
 
     def add_session(self, path: str | os.PathLike[str]) -> int:
         """Add the episode recorded in a session file."""
-        from hecg.session import read_session
+        from hecg.records.session import read_session
 
         s = read_session(path)
         task = f"{s.header.get('task_id', '')} {s.header.get('task_name', '')}".strip()
@@ -382,7 +382,7 @@ class ExperienceGraph:
     def updating(cls, path: str | os.PathLike[str]) -> Iterator[ExperienceGraph]:
         """Load ``path`` (an absent file is an empty graph), let the block add to it, save.
 
-        The whole load -> add -> save holds the file's lock (:func:`hecg.safeio.locked`), so
+        The whole load -> add -> save holds the file's lock (:func:`hecg.io.safeio.locked`), so
         processes learning into one file at once lose none of each other's episodes. A block
         that added nothing leaves the file untouched; an exception in the block saves
         nothing.

@@ -25,7 +25,7 @@ STEP_DISCOUNT = 0.8           # a recovery's value shrinks by this per extra ste
 @dataclass(frozen=True)
 class MatchWeights:
     """The match weights a query scores with (default: the constants above; an episode's
-    are its :class:`~hecg.params.PolicyParams` ``ccgr_w_*``)."""
+    are its :class:`~hecg.core.params.PolicyParams` ``ccgr_w_*``)."""
 
     task: float = W_TASK
     obj: float = W_OBJ

@@ -1,4 +1,4 @@
-"""Seeded fault injection around any :class:`~hecg.envs.base.Environment`.
+"""Seeded fault injection around any :class:`~hecg.core.environment.Environment`.
 
 :class:`FaultInjector` wraps an environment and, step by step, draws whether a fault hits
 the action about to run. Each fault kind leaves a signature in the observation that an error
@@ -26,13 +26,13 @@ hardware_fault          any                         not executed; status ``fault
 ======================  ==========================  ===========================================
 
 Faults that change the world after the action (slip, stopping short, reverting) need the
-wrapped environment to be :class:`~hecg.envs.base.Perturbable` (as :class:`VirtualHomeEnv`
+wrapped environment to be :class:`~hecg.core.environment.Perturbable` (as :class:`VirtualHomeEnv`
 is); a kind that needs it, or that has nothing to act on (the action was refused), does not
 fire.
 
 Examples
 --------
->>> from hecg.envs.base import Action
+>>> from hecg.core.environment import Action
 >>> from hecg.envs.virtualhome import VirtualHomeEnv
 >>> env = FaultInjector(VirtualHomeEnv("11_1"), rates={"timeout": 1.0}, seed=3)
 >>> obs = env.execute(Action("WALK", (("bedroom", 67),)))
@@ -48,7 +48,7 @@ import difflib
 from dataclasses import dataclass, replace
 from typing import Any
 
-from hecg.envs.base import (
+from hecg.core.environment import (
     BLOCKED,
     FAULT,
     OK,
@@ -410,7 +410,7 @@ class FaultInjector:
 
     def __getattr__(self, name: str):
         # anything else (e.g. ``executed``, ``task``) comes from the wrapped environment, the
-        # optional hooks of hecg.envs.base too: the wrapper offers those the environment does
+        # optional hooks of hecg.core.environment too: the wrapper offers those the environment does
         if name == "env" or name.startswith("__"):
             raise AttributeError(name)
         return getattr(self.env, name)

@@ -25,7 +25,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 from typing import Any, Protocol
 
-from hecg.envs.base import Action, GoalReport
+from hecg.core.environment import Action, GoalReport
 
 
 class StateView(Protocol):

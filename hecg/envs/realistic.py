@@ -1,7 +1,7 @@
 """The realistic world's VirtualHome faults: partial observability and lasting causes.
 
 :class:`RealisticInjector` is a :class:`~hecg.envs.faults.FaultInjector` whose faults follow
-a world profile (:mod:`hecg.world`, ``[faults]``, ``[observability]``, ``[lasting]`` and the
+a world profile (:mod:`hecg.envs.world`, ``[faults]``, ``[observability]``, ``[lasting]`` and the
 forcing consequence of ``[consequences]``):
 
 - **natural faults** at the profile's rates per kind, on top of ``--fault-rate``;
@@ -26,9 +26,9 @@ draws and a session replays exactly. The ideal world never builds one of these.
 
 Examples
 --------
->>> from hecg.envs.base import Action
+>>> from hecg.core.environment import Action
 >>> from hecg.envs.virtualhome import VirtualHomeEnv
->>> from hecg.world import WorldProfile
+>>> from hecg.envs.world import WorldProfile
 >>> world = WorldProfile.from_json({"lasting": {"stuck": 1.0, "stuck_retry_frees": 0.0,
 ...                                             "stuck_approach_frees": 0.0}})
 >>> env = RealisticInjector(VirtualHomeEnv("11_1"), world, seed=1)
@@ -43,7 +43,7 @@ import hashlib
 from dataclasses import dataclass, replace
 from typing import Any
 
-from hecg.envs.base import (
+from hecg.core.environment import (
     BLOCKED,
     FAULT,
     OK,
@@ -65,7 +65,7 @@ from hecg.envs.faults import (
     _hardware_message,
     merge_diffs,
 )
-from hecg.world import WorldProfile
+from hecg.envs.world import WorldProfile
 
 STUCK = "stuck"
 MISPLACED = "misplaced"

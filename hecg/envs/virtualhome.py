@@ -48,7 +48,7 @@ from virtualhome_eval.simulation.evolving_graph.execution import (
 from virtualhome_eval.simulation.evolving_graph.scripts import Action as SimAction
 from virtualhome_eval.simulation.evolving_graph.scripts import Script, ScriptLine, ScriptObject
 
-from hecg.envs.base import (
+from hecg.core.environment import (
     OK,
     REFUSED,
     UNKNOWN_ACTION,
@@ -142,7 +142,7 @@ class VirtualHomeEnv:
 
     @property
     def task_description(self) -> str:
-        """The dataset's description of the task (:class:`~hecg.envs.base.DescribesTask`)."""
+        """The dataset's description of the task (:class:`~hecg.core.environment.DescribesTask`)."""
         return self.task.description
 
     # episode ---------------------------------------------------------------

@@ -25,7 +25,7 @@ from virtualhome_eval.simulation.evolving_graph import utils as vh_utils
 from virtualhome_eval.simulation.evolving_graph.environment import EnvironmentGraph
 from virtualhome_eval.simulation.evolving_graph.scripts import Action as SimAction
 
-from hecg.envs.base import Action
+from hecg.core.environment import Action
 from hecg.envs.goals import split_goals
 from hecg.exceptions import EnvSetupError, UnknownTaskError
 

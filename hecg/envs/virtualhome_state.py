@@ -27,7 +27,7 @@ from virtualhome_eval.simulation.evolving_graph.environment import (
     Relation,
 )
 
-from hecg.envs.base import Condition
+from hecg.core.environment import Condition
 
 HOLDS = "HOLDS"
 """Pseudo relation of conditions: the character holds the object in either hand."""

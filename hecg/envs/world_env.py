@@ -1,7 +1,7 @@
 """A world profile's robot time and irreversible consequences around any environment.
 
 :class:`WorldEnv` wraps an environment (a VirtualHome :class:`~hecg.envs.faults.FaultInjector`,
-the tabletop's ``TabletopEnv``) and makes it :class:`~hecg.envs.base.Clocked`: it keeps the
+the tabletop's ``TabletopEnv``) and makes it :class:`~hecg.core.environment.Clocked`: it keeps the
 episode's robot time against the budget of the profile's ``[budget]`` section and applies
 the consequences of its ``[consequences]`` section.
 
@@ -12,22 +12,22 @@ the consequences of its ``[consequences]`` section.
   (``consequences.fragile``, its class compared lower-case) that grasps it again (an earlier
   grasp of the same object id was tried in this episode) breaks it with probability
   ``consequences.regrasp_break``: the observation's status becomes
-  :data:`~hecg.envs.base.BROKEN` and :attr:`WorldEnv.irreversible` says what broke, which
+  :data:`~hecg.core.environment.BROKEN` and :attr:`WorldEnv.irreversible` says what broke, which
   ends the episode (``end_reason`` ``irreversible``). The goals cannot be reached any more:
   :meth:`WorldEnv.goal_report` says so (a :class:`WorldGoalReport`).
 
 Every draw comes from its own ``random.Random(f"{seed}:{task_id}:{what}:{object_id}:{n}")``
 (``n``: the grasp's number for that object), so that a query more or less never shifts a
 later draw and a replay reproduces a session exactly. Everything else passes through to the
-wrapped environment, its optional hooks of :mod:`hecg.envs.base` too. Under the ideal world
+wrapped environment, its optional hooks of :mod:`hecg.core.environment` too. Under the ideal world
 nobody wraps (the families wrap only when ``not world.ideal``).
 
 Examples
 --------
->>> from hecg.envs.base import Clocked
+>>> from hecg.core.environment import Clocked
 >>> from hecg.envs.faults import FaultInjector
 >>> from hecg.envs.virtualhome import VirtualHomeEnv, gold_program
->>> from hecg.world import WorldProfile
+>>> from hecg.envs.world import WorldProfile
 >>> world = WorldProfile.from_json({"budget": {"slack": 1.0, "replan_s": 10.0},
 ...                                 "durations": {"WALK": 15.0}})
 >>> env = WorldEnv(FaultInjector(VirtualHomeEnv("27_2")), world, budget_s=40.0)
@@ -46,9 +46,9 @@ import random
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from hecg.envs.base import BROKEN, OK, TIMEOUT, Action, Environment, GoalReport, Observation
+from hecg.core.environment import BROKEN, OK, TIMEOUT, Action, Environment, GoalReport, Observation
+from hecg.envs.world import WorldProfile
 from hecg.exceptions import ConfigError
-from hecg.world import WorldProfile
 
 #: what :meth:`WorldEnv.charge` knows, and the ``[budget]`` key of its robot seconds
 CHARGES = {"replan": "replan_s", "human": "human_s"}
@@ -184,7 +184,7 @@ class WorldEnv:
         same for the same seed, task and arguments, whatever was drawn before.
 
         >>> from hecg.envs.virtualhome import VirtualHomeEnv
-        >>> from hecg.world import IDEAL
+        >>> from hecg.envs.world import IDEAL
         >>> env = WorldEnv(VirtualHomeEnv("27_2"), IDEAL, None, seed=4)
         >>> env.draw("regrasp_break", 1002, 1) == env.draw("regrasp_break", 1002, 1)
         True
@@ -224,7 +224,7 @@ class WorldEnv:
 
     def __getattr__(self, name: str):
         # anything else (holds, objects, close, plan_actions, ...) comes from the wrapped
-        # environment, the optional hooks of hecg.envs.base too: the wrapper offers those
+        # environment, the optional hooks of hecg.core.environment too: the wrapper offers those
         # the environment does
         if name == "env" or name.startswith("__"):
             raise AttributeError(name)

@@ -11,7 +11,7 @@ mistake) are left alone: their truth is not known.
 Examples
 --------
 >>> import tempfile
->>> from hecg.episodes import EpisodeConfig, run_episode
+>>> from hecg.episodes.episode import EpisodeConfig, run_episode
 >>> folder = tempfile.mkdtemp()
 >>> r = run_episode(EpisodeConfig("3_1", "full", 1, world="realistic"), session_dir=folder)
 >>> written = annotate_truth(r.session)
@@ -27,11 +27,11 @@ import os
 import random
 from pathlib import Path
 
-from hecg.annotations import Annotation, append_annotation
+from hecg.core.events import StepEvent
 from hecg.envs.faults import FAULT_TO_ERROR_TYPE
-from hecg.events import StepEvent
 from hecg.exceptions import ConfigError, HECGError
-from hecg.session import read_session
+from hecg.records.annotations import Annotation, append_annotation
+from hecg.records.session import read_session
 
 AUTHOR = "annotator:truth"
 

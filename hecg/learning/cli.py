@@ -11,7 +11,7 @@ from its result. ``--emc`` learns the error matrix's likelihood table instead
 the tasks a stable hash of the task id puts in the held-out 30 %.
 
 The parameter file is ``PolicyParams.dump(provenance)`` (``--policy`` reads it), written
-through :func:`hecg.safeio.atomic_write`; its provenance names every session read with its
+through :func:`hecg.io.safeio.atomic_write`; its provenance names every session read with its
 sha256, the options and the counts. The inputs are only read. Every error (no input, a
 folder with no session, a damaged session, no decision) is one line and exit status 2.
 """
@@ -25,11 +25,11 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from hecg.core.params import PolicyParams
 from hecg.exceptions import ConfigError
+from hecg.io.termtext import visible
 from hecg.learning import decisions as dec
 from hecg.learning import fit as fitting
-from hecg.params import PolicyParams
-from hecg.termtext import visible
 
 FROM = ("human", "outcomes", "both")
 
@@ -75,7 +75,7 @@ def _module(name: str):
 
 
 def _out_path(option: str, path: Path, inputs: list[Path]) -> Path:
-    from hecg.safeio import is_recorded_file
+    from hecg.io.safeio import is_recorded_file
 
     if path.is_dir():
         raise ConfigError(f"{option} {path} is a folder; give a file name")
@@ -89,7 +89,7 @@ def _out_path(option: str, path: Path, inputs: list[Path]) -> Path:
 
 def _split_paths(paths: list[Path]) -> tuple[list[Path], list[Path]]:
     """Session paths split by the stable hash of their task id."""
-    from hecg.sessions_index import read_info
+    from hecg.records.sessions_index import read_info
 
     train, held = [], []
     for p in paths:
@@ -141,7 +141,7 @@ def learn_command(args) -> int:
             params = params.replace(value_table=learned.value_table)
             report = {**report, "outcomes": more}
         provenance = _provenance(options, args, train_paths, held_paths, sources, report)
-    from hecg.safeio import atomic_write
+    from hecg.io.safeio import atomic_write
 
     atomic_write(args.out, _json_text(params.dump(provenance)), error=ConfigError)
     report = {**report, "out": str(args.out)}
@@ -232,7 +232,7 @@ def _provenance(options, args, train_paths, held_paths, sources, report) -> dict
 def _sha256(path: Path) -> str:
     import hashlib
 
-    from hecg import safeio
+    from hecg.io import safeio
 
     return hashlib.sha256(safeio.read_bytes(path, kind="session")).hexdigest()
 
@@ -268,7 +268,7 @@ def _print(report: dict[str, Any], out: Path) -> None:
 def _write_report(args, report: dict[str, Any]) -> None:
     if args.json is None:
         return
-    from hecg.safeio import atomic_write
+    from hecg.io.safeio import atomic_write
 
     atomic_write(args.json, _json_text(report), error=ConfigError)
     sys.stdout.write(visible(f"report: {args.json}") + "\n")
@@ -277,7 +277,7 @@ def _write_report(args, report: dict[str, Any]) -> None:
 def _json_text(data: Any) -> str:
     import json
 
-    from hecg.jsonvalues import to_jsonable
+    from hecg.io.jsonvalues import to_jsonable
 
     return json.dumps(to_jsonable(data), indent=2, sort_keys=True) + "\n"
 

@@ -1,7 +1,7 @@
 """Labelled decisions: the points of recorded sessions where a person chose the edge.
 
 Every action step logs the policy's terms of each outgoing edge (``Q``, ``C``, ``R``,
-``Phi``, :class:`~hecg.policy.EdgeScore`), so a decision a person made is a labelled choice
+``Phi``, :class:`~hecg.core.policy.EdgeScore`), so a decision a person made is a labelled choice
 among the logged admissible edges, and fitting the policy needs no re-execution. Three
 kinds of step give a label:
 
@@ -42,12 +42,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from hecg import safeio
-from hecg.events import StepEvent
+from hecg.core.events import StepEvent
+from hecg.core.graph import FB
 from hecg.exceptions import ConfigError, SessionCorruptError, SessionError
-from hecg.graph import FB
-from hecg.session import FORMAT as SESSION_FORMAT
-from hecg.session import read_session
+from hecg.io import safeio
+from hecg.records.session import FORMAT as SESSION_FORMAT
+from hecg.records.session import read_session
 from hecg.vocab import AnswerKind, Handler, StepKind
 
 #: the share of task ids the split by task holds out
@@ -142,7 +142,7 @@ def session_paths(inputs: list[str | os.PathLike[str]]) -> list[Path]:
         No input, a missing path, a folder with no session, a file that is neither a
         session nor a results file naming sessions.
     """
-    from hecg.sessions_index import session_files
+    from hecg.records.sessions_index import session_files
 
     if not inputs:
         raise ConfigError("no input: give session files or folders of them")
@@ -180,7 +180,7 @@ def _is_session(path: Path) -> bool:
 
 
 def _results_sessions(path: Path) -> list[Path]:
-    from hecg.results import episode_rows
+    from hecg.records.results import episode_rows
 
     rows, _ = episode_rows(path)
     named = [r.get("session") for r in rows if isinstance(r.get("session"), str)]
@@ -256,7 +256,7 @@ def session_decisions(events: list[StepEvent], operator: bool = False,
     """The labelled action steps of one session's events: ``(step, source, edge key)`` in
     step order (see the module notes for the three sources).
 
-    >>> from hecg.policy import EdgeScore
+    >>> from hecg.core.policy import EdgeScore
     >>> s = [EdgeScore("a", "corr", "n1", "retry", True, ""),
     ...      EdgeScore("b", "fb", "fb.replan", "replan", True, "")]
     >>> evs = [StepEvent(0, "action", "n1", e=1.0, eps=0.1, scores=s, chosen="a"),

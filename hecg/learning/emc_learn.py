@@ -20,9 +20,9 @@ each annotated type's ``again`` is the beta posterior mean ``(k a0 + f) / (k + m
 ``m`` annotated failures (at any attempt) whose node was tried again, ``f`` of which failed
 again, ``a0`` the base table's value. A type new to a pattern
 takes its source and severity from the signature table (checked with
-:meth:`~hecg.emc.ErrorMatrix.lookup`) and ``again`` from the base table's rows of that type.
+:meth:`~hecg.core.emc.ErrorMatrix.lookup`) and ``again`` from the base table's rows of that type.
 
-The corrected table is written with :func:`hecg.safeio.atomic_write` as a ``.tsv`` that
+The corrected table is written with :func:`hecg.io.safeio.atomic_write` as a ``.tsv`` that
 ``PolicyParams(likelihoods=PATH)`` (``--policy``) loads. Held-out accuracy re-classifies the
 held-out sessions' failed steps with an injected fault (mapped with
 :data:`~hecg.envs.faults.FAULT_TO_ERROR_TYPE`; misread checks, ``false_alarm``, left out)
@@ -43,15 +43,15 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
-from hecg import safeio
-from hecg.annotations import read_annotations
-from hecg.emc import LIKELIHOOD_COLUMNS, PATTERN_COLUMNS, ErrorMatrix, read_likelihoods
+from hecg.core.emc import LIKELIHOOD_COLUMNS, PATTERN_COLUMNS, ErrorMatrix, read_likelihoods
+from hecg.core.events import StepEvent
+from hecg.core.params import PolicyParams
 from hecg.envs.realistic import FALSE_ALARM
-from hecg.events import StepEvent
 from hecg.exceptions import ConfigError, HECGError
+from hecg.io import safeio
 from hecg.learning.annotator import truth
-from hecg.params import PolicyParams
-from hecg.session import Session, read_session
+from hecg.records.annotations import read_annotations
+from hecg.records.session import Session, read_session
 
 #: the base table's weight, in annotated cases, in each pattern's posterior
 PRIOR_STRENGTH = 10.0

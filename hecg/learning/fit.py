@@ -6,7 +6,7 @@ with logged terms ``(Q, C, R, Phi)``. Under parameters
 ``softmax((alpha Q - beta C - gamma R + lambda Phi) / T)_j``; with per-handler costs (the
 ``costs`` option) an offset ``d_h`` is added to the logged ``C`` of every edge of handler
 ``h``. :func:`fit` minimises the negative log likelihood of the labels plus a Gaussian prior
-toward the base parameters (default :class:`~hecg.params.PolicyParams`: 2, 1, 1, 1, T 1;
+toward the base parameters (default :class:`~hecg.core.params.PolicyParams`: 2, 1, 1, 1, T 1;
 scale ``prior`` on each weight and cost offset, ``prior / 2`` on ``log T``) with
 ``scipy.optimize.minimize`` (L-BFGS-B, analytic gradient, vectorised over all decisions).
 
@@ -19,8 +19,8 @@ among a decision's edges (``Phi`` without a language model) is not identified at
 stays at its prior.
 
 Agreement is whether the argmax of the softmax is the label, ties broken as
-:meth:`~hecg.policy.TransitionPolicy.decide` breaks them (the higher probability, then the
-lower :data:`~hecg.policy.FIXED_PRIORITY` of the edge kind, then the first logged).
+:meth:`~hecg.core.policy.TransitionPolicy.decide` breaks them (the higher probability, then the
+lower :data:`~hecg.core.policy.FIXED_PRIORITY` of the edge kind, then the first logged).
 
 Examples
 --------
@@ -43,10 +43,10 @@ from typing import Any
 
 import numpy as np
 
+from hecg.core.params import PolicyParams
+from hecg.core.policy import FIXED_PRIORITY
 from hecg.exceptions import ConfigError
 from hecg.learning.decisions import Decision
-from hecg.params import PolicyParams
-from hecg.policy import FIXED_PRIORITY
 
 #: names of the fitted numbers, in the order of theta
 WEIGHTS = ("alpha", "beta", "gamma", "lambda")

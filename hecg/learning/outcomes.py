@@ -19,7 +19,7 @@ Estimator
 Per ``(error type, handler, failures bucket)`` the value is the posterior mean of a
 beta-binomial model, ``q = (k q0 + s) / (k + n)``, with ``s`` successes out of ``n`` cases
 and a ``Beta(k q0, k (1 - q0))`` prior: ``q0`` is today's value of those edges (the mean
-logged ``Q`` of the chosen edges, from :class:`~hecg.policy.ProgressValue`, clipped to
+logged ``Q`` of the chosen edges, from :class:`~hecg.core.policy.ProgressValue`, clipped to
 0..1), ``k`` (:data:`PRIOR_STRENGTH`) its weight in cases. It was chosen over the raw
 success rate because most keys have a handful of cases: the posterior shrinks a key seen
 twice toward today's value and lets one seen fifty times speak for itself, it is never 0 or
@@ -29,7 +29,7 @@ and that ``Q`` stays on today's scale (a probability of recovering). The risk si
 and the mean robot time of each key are in the report's table; the time enters the policy
 through the refit of ``beta`` (the cost weight).
 
-The table becomes ``PolicyParams.value_table`` (:class:`~hecg.policy.TableValue`). Then
+The table becomes ``PolicyParams.value_table`` (:class:`~hecg.core.policy.TableValue`). Then
 ``alpha``, ``beta`` and ``gamma`` are refit by re-running the training sessions' episodes
 (same task, seed, world and faults, not recorded) with each setting of a small grid and the
 table: the setting with the fewest recovery steps whose goal ratio (TSR) is at least that of
@@ -56,16 +56,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from hecg.episode_result import EpisodeResult
-from hecg.episodes import EpisodeConfig, run_episode
-from hecg.events import StepEvent
+from hecg.core.events import StepEvent
+from hecg.core.graph import MAIN
+from hecg.core.params import PolicyParams
+from hecg.envs.world import resolve_world
+from hecg.episodes.episode import EpisodeConfig, run_episode
 from hecg.exceptions import ConfigError, HECGError
-from hecg.graph import MAIN
 from hecg.learning.emc_learn import _events, _read, session_params
-from hecg.params import PolicyParams
-from hecg.stats import paired
+from hecg.records.episode_result import EpisodeResult
+from hecg.research.stats import paired
 from hecg.vocab import Handler, StepKind
-from hecg.world import resolve_world
 
 #: cases at which a key's outcomes weigh as much as today's value
 PRIOR_STRENGTH = 5.0
@@ -333,7 +333,7 @@ def learn_outcomes(train_paths: list[Path], heldout_paths: list[Path],
 def compare(configs: list[tuple[dict[str, Any], PolicyParams]], learned: PolicyParams,
             workers: int = 1) -> dict[str, Any]:
     """The recorded policy against ``learned`` on these episodes: both one's figures and the
-    paired test (:func:`hecg.stats.paired`, learned minus recorded)."""
+    paired test (:func:`hecg.research.stats.paired`, learned minus recorded)."""
     before = evaluate(configs, None, workers)
     change = {f: getattr(learned, f) for f in ("value_table", "alpha", "beta", "gamma",
                                                "temperature")}

@@ -3,11 +3,11 @@
 A backend answers a chat (a list of ``{"role", "content"}`` messages) with text that follows
 a JSON schema, under a timeout, and says what the call cost: latency and tokens in and out.
 The timeout is one deadline for the whole call (every attempt, read and wait between
-attempts within it), and an answer is at most ``hecg.safeio.LIMITS["answer"]`` characters;
+attempts within it), and an answer is at most ``hecg.io.safeio.LIMITS["answer"]`` characters;
 past either, and for anything the backend cannot read, the call raises an
 :class:`~hecg.exceptions.LLMError`, never another exception.
 Embeddings are optional. Planners and the Phi scorer only ever talk to this protocol, and
-record each call as an :class:`~hecg.events.LLMExchange`, so replay needs no backend.
+record each call as an :class:`~hecg.core.events.LLMExchange`, so replay needs no backend.
 
 Examples
 --------
@@ -21,7 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-from hecg.events import LLMExchange
+from hecg.core.events import LLMExchange
 
 Message = dict[str, str]
 

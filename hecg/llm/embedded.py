@@ -43,8 +43,8 @@ from pathlib import Path
 from typing import Any
 
 from hecg.exceptions import ConfigError, LLMError, LLMTimeoutError, LLMUnavailableError
+from hecg.io.safeio import LIMITS
 from hecg.llm.base import ChatResult, Message
-from hecg.safeio import LIMITS
 
 
 @dataclass(frozen=True)

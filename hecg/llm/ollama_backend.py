@@ -39,8 +39,8 @@ from collections.abc import Callable, Iterator, Mapping
 from typing import Any, TypeVar
 
 from hecg.exceptions import LLMError, LLMModelMissingError, LLMTimeoutError, LLMUnavailableError
+from hecg.io.safeio import LIMITS
 from hecg.llm.base import ChatResult, Message
-from hecg.safeio import LIMITS
 
 DEFAULT_HOST = "127.0.0.1:11434"
 DEFAULT_TIMEOUT_S = 60.0

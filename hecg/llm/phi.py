@@ -10,7 +10,7 @@ back with :class:`RecordedPhi` and needs no model.
 
 Examples
 --------
->>> from hecg.graph import Edge
+>>> from hecg.core.graph import Edge
 >>> describe_edge(Edge("n1", "fb.replan", "fb", "replan"), None)
 'make a new plan for the rest of the task'
 """
@@ -20,11 +20,11 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from hecg import safeio
+from hecg.core.graph import FB, Edge, PlanGraph
+from hecg.core.policy import Context
 from hecg.exceptions import HECGError
-from hecg.graph import FB, Edge, PlanGraph
+from hecg.io import safeio
 from hecg.llm.base import LLMBackend
-from hecg.policy import Context
 from hecg.vocab import Handler, StepKind
 
 RATINGS = list(range(11))
@@ -123,7 +123,7 @@ def parse_ratings(text: str, names: list[str]) -> dict[str, float]:
     """``{option: Phi}`` from an answer; a missing or unreadable rating counts 0.
 
     Any text is read in bounded time (at most one answer's worth of bytes, see
-    :data:`hecg.safeio.LIMITS`); ratings out of 0..10 (infinities, integers of hundreds of
+    :data:`hecg.io.safeio.LIMITS`); ratings out of 0..10 (infinities, integers of hundreds of
     digits) are clamped to it, and ``NaN`` counts 0.
 
     >>> parse_ratings('{"option1": 7, "option2": "x"}', ["option1", "option2"])

@@ -2,7 +2,7 @@
 kept as ordered pairs) and a lenient one that repairs broken JSON where the intent is
 unambiguous and records every repair.
 
-Both read in linear time and refuse nesting deeper than :data:`~hecg.safeio.MAX_DEPTH`; the
+Both read in linear time and refuse nesting deeper than :data:`~hecg.io.safeio.MAX_DEPTH`; the
 lenient reader also refuses more than :data:`MAX_VALUES` values. What cannot be read raises
 :class:`Unreadable`, whose message says why.
 
@@ -24,7 +24,7 @@ import re
 from collections.abc import Callable
 from typing import Any
 
-from hecg import safeio
+from hecg.io import safeio
 
 #: The most JSON values the lenient reader reads in one answer: an answer within the caps
 #: holds at most MAX_STEPS keys and MAX_NAMES names; the rest is room for what is set aside
@@ -133,7 +133,7 @@ class _Lenient:
     """A forgiving reader of JSON-like text that records every liberty it takes.
 
     It reads in one pass (linear time) and refuses nesting deeper than
-    :data:`~hecg.safeio.MAX_DEPTH` and more than :data:`MAX_VALUES` values.
+    :data:`~hecg.io.safeio.MAX_DEPTH` and more than :data:`MAX_VALUES` values.
     """
 
     def __init__(self, text: str, notes: list[str]):

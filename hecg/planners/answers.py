@@ -37,10 +37,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from hecg import safeio
-from hecg.envs.base import Action, Environment
+from hecg.core.environment import Action, Environment
 from hecg.error_types import ErrorType
 from hecg.exceptions import HECGError
+from hecg.io import safeio
 from hecg.planners.eai_format import (
     MAX_ANSWER_BYTES,
     MAX_ARGS,

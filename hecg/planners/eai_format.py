@@ -17,7 +17,7 @@ never as a dict. :func:`parse_answer` reads one answer in one of two modes:
 
 An answer that cannot be read gives a :class:`ParsedAnswer` with ``error`` set; reading
 never raises. Reading is linear in the answer's length and bounded: an answer larger than
-:data:`MAX_ANSWER_BYTES`, nested deeper than :data:`~hecg.safeio.MAX_DEPTH`, or standing for
+:data:`MAX_ANSWER_BYTES`, nested deeper than :data:`~hecg.io.safeio.MAX_DEPTH`, or standing for
 more steps, object names, combinations of alternatives or longer names than the caps below
 allow is unreadable (a ScriptParsingError when executed), never a crash or a huge allocation.
 
@@ -43,8 +43,8 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from hecg import safeio
 from hecg.exceptions import ConfigError, PlanError
+from hecg.io import safeio
 from hecg.planners.answer_json import (
     TOO_DEEP,
     Pairs,

@@ -18,10 +18,10 @@ import difflib
 import re
 from functools import lru_cache
 
-from hecg.build import MOTION, PERCEPTION
-from hecg.envs.base import Action, Environment, SceneObject
+from hecg.core.build import MOTION, PERCEPTION
+from hecg.core.environment import Action, Environment, SceneObject
+from hecg.core.grounding import correct_action_name
 from hecg.envs.virtualhome_data import CHARACTER_ID
-from hecg.grounding import correct_action_name
 from hecg.planners.eai_format import MAX_NAME_CHARS, PromptInfo
 
 UNKNOWN_ID = -1

@@ -4,7 +4,7 @@
 The model gets the task, the task's relevant scene objects (the environment's dataset lists
 them per task, with their properties), the goals, and what experience retrieval knows, and
 answers a plan in a JSON schema: per step the action, its objects, the expected outcome and
-alternative objects. The plan becomes a :class:`~hecg.graph.PlanGraph` (main edges along the
+alternative objects. The plan becomes a :class:`~hecg.core.graph.PlanGraph` (main edges along the
 plan, opt edges to the model's alternatives; corr and fb edges from the framework).
 
 An answer that cannot be used is an error-matrix event, not a crash
@@ -15,7 +15,7 @@ unusable after that reaches the executor, which classifies it when it runs.
 
 At L3 the prompt marks the failed actions and the rejected ones; the new plan is checked not
 to repeat them (:func:`repeats`), asked once more when it does, and cleaned of them if still.
-Every prompt and raw answer is returned as an :class:`~hecg.events.LLMExchange`.
+Every prompt and raw answer is returned as an :class:`~hecg.core.events.LLMExchange`.
 """
 
 from __future__ import annotations
@@ -25,10 +25,10 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-from hecg.build import add_fallbacks, from_actions, make_node
-from hecg.envs.base import Action, DescribesTask, Environment
-from hecg.events import LLMExchange
-from hecg.graph import CORR, MAIN, OPT, PlanGraph
+from hecg.core.build import add_fallbacks, from_actions, make_node
+from hecg.core.environment import Action, DescribesTask, Environment
+from hecg.core.events import LLMExchange
+from hecg.core.graph import CORR, MAIN, OPT, PlanGraph
 from hecg.llm.base import LLMBackend, Message
 from hecg.planners.answers import AnswerReading, read_answer
 from hecg.planners.eai_format import PromptInfo, load_prompts

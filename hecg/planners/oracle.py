@@ -7,9 +7,9 @@ rejected. It is the L3 of the gold-program benchmarks and of the w/o-LLM ablatio
 
 from __future__ import annotations
 
-from hecg.build import MOTION, near_object
-from hecg.envs.base import Action
-from hecg.events import LLMExchange
+from hecg.core.build import MOTION, near_object
+from hecg.core.environment import Action
+from hecg.core.events import LLMExchange
 
 
 class OraclePlanner:

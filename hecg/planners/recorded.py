@@ -43,10 +43,10 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
-from hecg.build import MOTION, near_object
-from hecg.envs.base import Action, Condition, Environment, is_room
+from hecg.core.build import MOTION, near_object
+from hecg.core.environment import Action, Condition, Environment, is_room
+from hecg.core.events import LLMExchange
 from hecg.envs.virtualhome_data import CHARACTER_ID
-from hecg.events import LLMExchange
 from hecg.planners.eai_format import (
     PromptInfo,
     load_outputs,
@@ -257,7 +257,7 @@ class RecordedAnswerPlanner:
 
         Parameters
         ----------
-        request : a :class:`hecg.executor.ReplanRequest` (the failed node, the failure
+        request : a :class:`hecg.core.executor.ReplanRequest` (the failed node, the failure
             history, the rejected actions, the environment).
 
         Returns

@@ -19,7 +19,7 @@ def hecg_command() -> list[str]:
     found = shutil.which("hecg")
     if found:
         return [found]
-    return [sys.executable, "-c", "import sys; from hecg.cli import main; sys.exit(main())"]
+    return [sys.executable, "-c", "import sys; from hecg.cli.main import main; sys.exit(main())"]
 
 
 def hecg_env() -> dict[str, str]:

@@ -11,8 +11,8 @@ import re
 from pathlib import Path
 from typing import Any
 
-from hecg.session import SessionWriter, read_session
-from hecg.termtext import visible
+from hecg.io.termtext import visible
+from hecg.records.session import SessionWriter, read_session
 
 TASK = "27_2"
 #: names a plan graph or a session may hold: markup, a closing tag that crashes a markup
@@ -29,7 +29,7 @@ CONTROL = re.compile("[\x00-\x09\x0b-\x1f\x7f-\x9f\ud800-\udfff]")
 
 def base_graph() -> dict[str, Any]:
     """The plan graph ``hecg graph --task 27_2`` prints, as JSON."""
-    from hecg.episodes import EpisodeConfig, build_plan, make_env
+    from hecg.episodes.episode import EpisodeConfig, build_plan, make_env
 
     cfg = EpisodeConfig(TASK)
     graph, _ = build_plan(cfg, make_env(cfg))

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import pytest
 
-from hecg.annotations import (
+from hecg.exceptions import AnnotationCorruptError, AnnotationError
+from hecg.records.annotations import (
     Annotation,
     annotations_path,
     append_annotation,
     latest_by_step,
     read_annotations,
 )
-from hecg.exceptions import AnnotationCorruptError, AnnotationError
 
 
 def test_append_and_read_never_touch_the_session(tmp_path):

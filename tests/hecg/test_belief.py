@@ -7,16 +7,16 @@ from dataclasses import replace
 
 import pytest
 
-from hecg.emc import ErrorMatrix, ErrorReport, read_likelihoods
-from hecg.envs.base import BLOCKED, FAULT, REFUSED, TIMEOUT, Action, Condition, Observation
-from hecg.episodes import EpisodeConfig, run_episode, start_episode
+from hecg.core.emc import ErrorMatrix, ErrorReport, read_likelihoods
+from hecg.core.environment import BLOCKED, FAULT, REFUSED, TIMEOUT, Action, Condition, Observation
+from hecg.core.graph import CORR, FB, MAIN, Edge, Node
+from hecg.core.params import PolicyParams
+from hecg.core.policy import Context, TransitionPolicy, expected
+from hecg.episodes.episode import EpisodeConfig, run_episode, start_episode
 from hecg.error_types import ErrorType
 from hecg.exceptions import ConfigError
-from hecg.graph import CORR, FB, MAIN, Edge, Node
-from hecg.params import PolicyParams
-from hecg.policy import Context, TransitionPolicy, expected
-from hecg.replay import SessionReplayer
-from hecg.session import read_session
+from hecg.records.session import read_session
+from hecg.research.replay import SessionReplayer
 from hecg.vocab import LEVELS
 
 GRAB = Action("GRAB", (("cup", 7),))

@@ -16,15 +16,15 @@ from hecg.ccgr import (
     brute_force_retrieve,
     make_retriever,
 )
-from hecg.ccgr_bench import ContextRecorder
-from hecg.ccgr_bench import main as bench_main
-from hecg.ccgr_bench import run as bench_run
-from hecg.emc import ErrorReport
-from hecg.episodes import EpisodeConfig, build_plan, make_env, run_episode, start_episode
+from hecg.core.emc import ErrorReport
+from hecg.core.executor import Executor
+from hecg.core.graph import CORR, FB, OPT, Edge
+from hecg.core.policy import Context, FailureRisk, ProgressValue, TransitionPolicy
+from hecg.episodes.episode import EpisodeConfig, build_plan, make_env, run_episode, start_episode
 from hecg.exceptions import ConfigError
-from hecg.executor import Executor
-from hecg.graph import CORR, FB, OPT, Edge
-from hecg.policy import Context, FailureRisk, ProgressValue, TransitionPolicy
+from hecg.research.ccgr_bench import ContextRecorder
+from hecg.research.ccgr_bench import main as bench_main
+from hecg.research.ccgr_bench import run as bench_run
 
 TIMEOUTS = EpisodeConfig("27_2", "full", 1, faults={"timeout": 0.4})
 COLLISIONS = EpisodeConfig("6_1", "full", 1, faults={"collision": 0.5})
@@ -243,7 +243,7 @@ def test_load_errors_are_one_line(tmp_path, content, words):
 
 
 def _ctx(retrieved, handler="reposition", failures=1):
-    from hecg.graph import Node
+    from hecg.core.graph import Node
 
     return Context(Node("n3"), 1.0, ErrorReport("Timeout", level="L1", handler=handler), 0.3,
                    {}, failures, extra={"retrieved": retrieved})

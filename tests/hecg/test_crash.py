@@ -16,8 +16,8 @@ from pathlib import Path
 
 import pytest
 
-from hecg.events import StepEvent
-from hecg.session import read_session
+from hecg.core.events import StepEvent
+from hecg.records.session import read_session
 from tests.hecg.cli_helpers import hecg, hecg_command
 from tests.hecg.cli_helpers import hecg_env as _env
 

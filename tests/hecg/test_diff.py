@@ -6,11 +6,11 @@ import json
 
 import pytest
 
-from hecg.diff import ALIGN_FIELDS, diff_sessions, first_divergence
-from hecg.episodes import EpisodeConfig, run_episode
+from hecg.episodes.episode import EpisodeConfig, run_episode
 from hecg.exceptions import ConfigError
-from hecg.jsonvalues import decode_float
-from hecg.session import read_session
+from hecg.io.jsonvalues import decode_float
+from hecg.records.session import read_session
+from hecg.research.diff import ALIGN_FIELDS, diff_sessions, first_divergence
 from tests.hecg.cli_helpers import hecg, one_error_line
 
 TASK, RATE = "27_2", 0.3
@@ -125,8 +125,8 @@ def test_sessions_of_different_tasks_cannot_be_aligned(pair, other_task, tmp_pat
 
 
 def test_a_fork_and_its_parent(pair, tmp_path):
-    from hecg.human import AutoHuman, run_answered
-    from hecg.replay import fork
+    from hecg.core.human import AutoHuman, run_answered
+    from hecg.research.replay import fork
 
     a, _, _ = pair
     ex, writer = fork(a, 4, tmp_path)

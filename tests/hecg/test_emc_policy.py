@@ -2,11 +2,11 @@ import math
 
 import pytest
 
-from hecg.emc import ErrorMatrix
-from hecg.envs.base import BLOCKED, FAULT, REFUSED, TIMEOUT, Action, Condition, Observation
+from hecg.core.emc import ErrorMatrix
+from hecg.core.environment import BLOCKED, FAULT, REFUSED, TIMEOUT, Action, Condition, Observation
+from hecg.core.graph import CORR, FB, MAIN, OPT, Edge, Node
+from hecg.core.policy import Context, TransitionPolicy, guard, softmax
 from hecg.exceptions import ConfigError
-from hecg.graph import CORR, FB, MAIN, OPT, Edge, Node
-from hecg.policy import Context, TransitionPolicy, guard, softmax
 
 GRAB = Action("GRAB", (("cup", 7),))
 WALK = Action("WALK", (("cup", 7),))

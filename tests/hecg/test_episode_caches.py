@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from hecg.build import from_actions
-from hecg.envs.base import Action
+from hecg.core.build import from_actions
+from hecg.core.environment import Action
+from hecg.core.graph import CORR, MAIN, Node
 from hecg.envs.faults import FAULT_KINDS, HARDWARE_FAULT, RECOVERABLE_KINDS, FaultInjector
 from hecg.envs.virtualhome import VirtualHomeEnv, gold_program
-from hecg.envs.virtualhome_family import gold_graph
-from hecg.graph import CORR, MAIN, Node
+from hecg.episodes.virtualhome_family import gold_graph
 
 
 def test_clone_is_the_same_graph_and_changes_alone():

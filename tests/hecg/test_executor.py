@@ -3,8 +3,12 @@ import threading
 
 import pytest
 
-from hecg.breakpoints import Breakpoints
-from hecg.episodes import (
+from hecg.core.breakpoints import Breakpoints
+from hecg.core.events import AWAITING_HUMAN, DONE, FAILED, RUNNING, HumanAnswer
+from hecg.core.executor import Executor
+from hecg.core.executor_state import ExecutorState, Snapshot
+from hecg.core.human import AutoHuman, run_answered
+from hecg.episodes.episode import (
     EpisodeConfig,
     build_plan,
     make_env,
@@ -12,11 +16,7 @@ from hecg.episodes import (
     run_episode,
     start_episode,
 )
-from hecg.events import AWAITING_HUMAN, DONE, FAILED, RUNNING, HumanAnswer
 from hecg.exceptions import ExecutorStateError
-from hecg.executor import Executor
-from hecg.executor_state import ExecutorState, Snapshot
-from hecg.human import AutoHuman, run_answered
 
 TASK = "27_2"
 
@@ -177,7 +177,7 @@ def test_the_executor_asks_no_one():
 
 
 def test_a_batch_run_answers_through_resume_and_logs_escalate_then_human(tmp_path):
-    from hecg.session import read_session
+    from hecg.records.session import read_session
 
     res = run_episode(EpisodeConfig(TASK, seed=1, hardware_rate=0.15), session_dir=tmp_path)
     assert res.escalations >= 1 and res.goal["success"]
@@ -263,7 +263,7 @@ def test_run_holds_the_lock_for_each_step_and_releases_it_between():
 
 
 def test_session_records_every_step(tmp_path):
-    from hecg.session import read_session
+    from hecg.records.session import read_session
 
     ep = start_episode(EpisodeConfig(TASK, "full", 2, 0.3), session_dir=tmp_path)
     ep.run()
@@ -275,8 +275,8 @@ def test_session_records_every_step(tmp_path):
 
 
 def test_action_name_mismatch_is_repaired_at_l1():
-    from hecg.build import from_actions
-    from hecg.envs.base import Action
+    from hecg.core.build import from_actions
+    from hecg.core.environment import Action
 
     cfg = EpisodeConfig(TASK, "full", 0)
     env = make_env(cfg)
@@ -295,7 +295,7 @@ def test_action_name_mismatch_is_repaired_at_l1():
 
 
 def test_missing_step_is_repaired_from_the_refused_preconditions():
-    from hecg.build import from_actions
+    from hecg.core.build import from_actions
 
     cfg = EpisodeConfig(TASK, "full", 0)
     env = make_env(cfg)
@@ -314,7 +314,7 @@ def test_missing_step_is_repaired_from_the_refused_preconditions():
 
 
 def test_repair_actions_from_condition_text():
-    from hecg.repair import repair_actions
+    from hecg.core.repair import repair_actions
 
     names = {1001: "washing_machine", 1002: "soap"}.get
     acts = repair_actions(["OPEN(1001)", "CLOSE(65, 1001)", "HOLDS_RH(65, 1002)"], names)

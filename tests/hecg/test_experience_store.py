@@ -17,15 +17,15 @@ from pathlib import Path
 
 import pytest
 
-from hecg.bench import episode_configs
 from hecg.ccgr import CCGR, ExperienceGraph, FlatRetriever, brute_force_retrieve
 from hecg.ccgr.share import export_json, import_json, main
 from hecg.ccgr.store import ExperienceStore, is_store, open_experience, updating
-from hecg.ccgr_bench import _one_real, build, perturb
-from hecg.ccgr_bench import run as bench_run
 from hecg.exceptions import ConfigError
-from hecg.pool import LocalPool, local_snapshot
-from hecg.sweep import run_sweep
+from hecg.research.bench import episode_configs
+from hecg.research.ccgr_bench import _one_real, build, perturb
+from hecg.research.ccgr_bench import run as bench_run
+from hecg.research.pool import LocalPool, local_snapshot
+from hecg.research.sweep import run_sweep
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "sessions" / "examples" / "experience.json"

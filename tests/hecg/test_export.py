@@ -7,10 +7,10 @@ import json
 
 import pytest
 
-from hecg.annotations import Annotation, append_annotation
-from hecg.episodes import EpisodeConfig, run_episode
-from hecg.export import ANNOTATION_COLUMNS, export_annotations, export_mcap
-from hecg.session import read_session
+from hecg.episodes.episode import EpisodeConfig, run_episode
+from hecg.records.annotations import Annotation, append_annotation
+from hecg.records.export import ANNOTATION_COLUMNS, export_annotations, export_mcap
+from hecg.records.session import read_session
 from tests.hecg.cli_helpers import hecg, one_error_line
 
 
@@ -83,7 +83,7 @@ def test_cli_export_and_its_errors(session, tmp_path):
 
 
 def test_export_never_replaces_the_session_or_its_annotations(session, tmp_path):
-    from hecg.annotations import annotations_path
+    from hecg.records.annotations import annotations_path
 
     path, _ = session
     ann = annotations_path(path)

@@ -7,7 +7,7 @@ from dataclasses import replace
 
 import pytest
 
-from hecg.envs.base import BLOCKED, FAULT, OK, TIMEOUT, Action, Condition, Environment
+from hecg.core.environment import BLOCKED, FAULT, OK, TIMEOUT, Action, Condition, Environment
 from hecg.envs.faults import (
     COLLISION,
     FAULT_KINDS,

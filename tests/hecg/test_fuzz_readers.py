@@ -20,11 +20,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from hecg.annotations import Annotation, annotations_path, read_annotation_file
+from hecg.core.graph import PlanGraph, validate
 from hecg.exceptions import HECGError
-from hecg.graph import PlanGraph, validate
-from hecg.results import ResultsWriter, read_results
-from hecg.session import encode_line, read_session
+from hecg.records.annotations import Annotation, annotations_path, read_annotation_file
+from hecg.records.results import ResultsWriter, read_results
+from hecg.records.session import encode_line, read_session
 
 REPO = Path(__file__).resolve().parents[2]
 EXAMPLE = REPO / "sessions" / "examples" / "27_2-full-s3-faults0.3.jsonl"
@@ -122,9 +122,9 @@ def consume_session(path: Path) -> None:
     """Everything that reads a session: replay's checks, the steps printed, the exports."""
     from rich.console import Console
 
-    from hecg.commands import print_step
-    from hecg.export import annotation_rows
-    from hecg.replay import session_config, session_graph, step_events
+    from hecg.cli.commands import print_step
+    from hecg.records.export import annotation_rows
+    from hecg.research.replay import session_config, session_graph, step_events
 
     s = read_session(path)
     console = Console(file=io.StringIO(), width=120)
@@ -159,7 +159,7 @@ def test_mutated_session_lines(data):
 def test_mutated_session_steps_replay_or_fail_in_one_error(data):
     """``--check`` re-executes the mutated log and a fork continues it: a mismatch or a
     damaged record is an error of the project, never another exception."""
-    from hecg.replay import check_session, fork
+    from hecg.research.replay import check_session, fork
 
     lines = EXAMPLE.read_bytes().split(b"\n")[:-1]
     k = data.draw(st.integers(1, len(lines) - 2))
@@ -190,8 +190,8 @@ def example_graph() -> dict:
 @FUZZ
 @given(st.data())
 def test_mutated_plan_graph_files(data):
+    from hecg.core.graph import to_dot, to_mermaid
     from hecg.envs.virtualhome import action_vocabulary
-    from hecg.graph import to_dot, to_mermaid
 
     text = damage_bytes(dumps(mutate(example_graph(), data)), data)
     tmp = folder()
@@ -219,8 +219,8 @@ def test_plan_graph_from_any_json_value(value):
 # -- results --------------------------------------------------------------------------------------
 @cache
 def example_row() -> dict:
-    from hecg.episodes import EpisodeConfig, run_episode
-    from hecg.results import episode_key
+    from hecg.episodes.episode import EpisodeConfig, run_episode
+    from hecg.records.results import episode_key
 
     cfg = EpisodeConfig("27_2", seed=1, fault_rate=0.3)
     row = run_episode(cfg, record=False).to_json()
@@ -234,8 +234,8 @@ def test_mutated_results_files(data):
     build the summaries and the paper's tables from them."""
     from rich.console import Console
 
-    from hecg.bench import aggregate
-    from hecg.report import paper_tables, print_reports
+    from hecg.research.bench import aggregate
+    from hecg.research.report import paper_tables, print_reports
 
     tmp = folder()
     try:
@@ -262,7 +262,7 @@ def test_mutated_results_files(data):
 @FUZZ
 @given(st.data())
 def test_mutated_annotation_files(data):
-    from hecg.export import annotation_rows, export_annotations
+    from hecg.records.export import annotation_rows, export_annotations
 
     good = [Annotation("sid", 1, "n1", "emc_wrong", right_class="Timeout", comment="c"),
             Annotation("sid", 2, "n2", "comment", comment="late")]

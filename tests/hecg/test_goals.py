@@ -13,7 +13,7 @@ from virtualhome_eval.evaluation.action_sequencing.scripts.evaluate_results impo
 )
 from virtualhome_eval.simulation.evolving_graph import eval_utils
 
-from hecg.envs.base import OK, Action
+from hecg.core.environment import OK, Action
 from hecg.envs.goals import (
     GraphDictView,
     check_goals,

@@ -2,10 +2,9 @@ import json
 
 import pytest
 
-from hecg.build import from_actions
-from hecg.envs.base import Action, Condition
-from hecg.exceptions import PlanError, PlanValidationError
-from hecg.graph import (
+from hecg.core.build import from_actions
+from hecg.core.environment import Action, Condition
+from hecg.core.graph import (
     CORR,
     FB,
     MAIN,
@@ -17,6 +16,7 @@ from hecg.graph import (
     to_mermaid,
     validate,
 )
+from hecg.exceptions import PlanError, PlanValidationError
 
 WALK = Action("WALK", (("kitchen", 205),))
 GRAB = Action("GRAB", (("cup", 7),))

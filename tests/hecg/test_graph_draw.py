@@ -8,10 +8,12 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from hecg.build import from_actions
-from hecg.envs.base import Action
-from hecg.episodes import EpisodeConfig, run_episode
-from hecg.graph_draw import (
+from hecg.core.build import from_actions
+from hecg.core.environment import Action
+from hecg.episodes.episode import EpisodeConfig, run_episode
+from hecg.io.jsonvalues import decode_float
+from hecg.records.session import read_session
+from hecg.research.graph_draw import (
     STATUS_COLOUR,
     draw_graph,
     graph_at,
@@ -20,8 +22,6 @@ from hecg.graph_draw import (
     node_status,
     session_drawing,
 )
-from hecg.jsonvalues import decode_float
-from hecg.session import read_session
 from tests.hecg.cli_helpers import hecg, one_error_line
 
 EXAMPLE = "sessions/examples/27_2-full-s3-faults0.3.jsonl"
@@ -174,8 +174,8 @@ def test_bad_inputs_are_one_line(replanned, tmp_path):
 
 
 def test_live_events_give_the_logged_statuses(tmp_path):
-    from hecg.episodes import start_episode
-    from hecg.graph_draw import statuses_of
+    from hecg.episodes.episode import start_episode
+    from hecg.research.graph_draw import statuses_of
 
     ep = start_episode(EpisodeConfig("11_1", "full", 0, 0.5, hardware_rate=0.05),
                        session_dir=tmp_path)

@@ -21,9 +21,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from hecg.cli import main
+from hecg.cli.main import main
 from hecg.envs.virtualhome import VirtualHomeEnv
-from hecg.episodes import EpisodeConfig, start_episode
+from hecg.episodes.episode import EpisodeConfig, start_episode
 from hecg.exceptions import HECGError, PlanError
 from hecg.llm.phi import parse_ratings
 from hecg.planners.answers import PARSE, read_answer

@@ -26,13 +26,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from hecg.bench import episode_configs
 from hecg.ccgr import CCGR, ExperienceGraph, FlatRetriever
-from hecg.cli import main
+from hecg.cli.main import main
 from hecg.exceptions import ConfigError
-from hecg.pool import LocalPool, job, run_chunk
-from hecg.results import comparable, read_results
-from hecg.sweep import run_sweep
+from hecg.records.results import comparable, read_results
+from hecg.research.bench import episode_configs
+from hecg.research.pool import LocalPool, job, run_chunk
+from hecg.research.sweep import run_sweep
 from tests.hecg.cli_helpers import REPO, hecg_command, hecg_env
 
 EXAMPLE = REPO / "sessions" / "examples" / "experience.json"
@@ -317,7 +317,7 @@ def test_the_shipped_snapshot_is_private_and_checked_on_reuse(tmp_path):
                                                 retrieval="ccgr", experience="/elsewhere/x")]
         rows = [comparable(r) for r in run_chunk(jobs, (sha, content))]
         assert rows == rows_with(str(EXAMPLE)) != rows_with(str(tmp_path / "empty.json"))
-        from hecg.pool import local_snapshot, snapshot_of
+        from hecg.research.pool import local_snapshot, snapshot_of
 
         path = snapshot_of(sha)
         assert path is not None

@@ -1,7 +1,7 @@
 """Files from strangers, a full disk, threads: issue 12, findings 5, 6, 8 (the session
 writer) and 9 (fields of the wrong kind, a full disk, output files, no hard links).
 
-Every test feeds the hostile input through the real command (``hecg.cli.main`` in this
+Every test feeds the hostile input through the real command (``hecg.cli.main.main`` in this
 process, so that a full disk or a filesystem without hard links can be simulated) or the
 real API, and checks: at most one line on stderr, the exit status, no traceback, the files
 that must not change byte for byte the same, no temporary file left behind.
@@ -19,13 +19,13 @@ from pathlib import Path
 
 import pytest
 
-from hecg import session as session_mod
-from hecg.annotations import Annotation, annotations_path, append_annotation
-from hecg.cli import main
+from hecg.cli.main import main
 from hecg.exceptions import SessionCorruptError, SessionError
-from hecg.replay import check_session
-from hecg.results import ResultsWriter
-from hecg.session import SessionWriter, encode_line, read_session
+from hecg.records import session as session_mod
+from hecg.records.annotations import Annotation, annotations_path, append_annotation
+from hecg.records.results import ResultsWriter
+from hecg.records.session import SessionWriter, encode_line, read_session
+from hecg.research.replay import check_session
 
 REPO = Path(__file__).resolve().parents[2]
 EXAMPLE = REPO / "sessions" / "examples" / "27_2-full-s3-faults0.3.jsonl"
@@ -290,7 +290,7 @@ def test_quitting_the_workbench_during_a_long_step_leaves_a_readable_session(tmp
     """What ``hecg-tui`` does on quit (``LiveDriver.close`` from the UI thread) while the
     worker is still inside a step: the step is not recorded, the footer is last."""
     pytest.importorskip("textual")
-    from hecg.episodes import EpisodeConfig
+    from hecg.episodes.episode import EpisodeConfig
     from workbench.driver import LiveDriver
 
     d = LiveDriver.start(EpisodeConfig(TASK, seed=1, fault_rate=0.3), tmp_path)
@@ -479,7 +479,7 @@ def test_hecg_run_on_a_full_disk(capsys, tmp_path, monkeypatch):
 
 
 def test_bench_results_on_a_full_disk_then_resume(capsys, tmp_path, monkeypatch):
-    from hecg.results import read_results
+    from hecg.records.results import read_results
 
     monkeypatch.chdir(tmp_path)
     real, calls = ResultsWriter._append, [0]

@@ -23,7 +23,7 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from rich.console import Console
 
-from hecg.termtext import UNSAFE, UNSAFE_BLOCK, line, pad, text, visible, visible_text
+from hecg.io.termtext import UNSAFE, UNSAFE_BLOCK, line, pad, text, visible, visible_text
 from tests.hecg.cli_helpers import hecg, hecg_command, hecg_env, one_error_line
 from tests.hecg.hostile import (
     HOSTILE,

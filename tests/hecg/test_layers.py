@@ -76,10 +76,10 @@ def import_graph() -> nx.DiGraph:
 
 def test_the_graph_holds_every_module_and_its_lazy_imports():
     graph = import_graph()
-    assert {"hecg.episodes", "hecg.params", "workbench.tui.app", "robots.family"} <= set(graph)
+    assert {"hecg.episodes.episode", "hecg.core.params", "workbench.tui.app", "robots.family"} <= set(graph)
     # a function-level import counts: the family sets VirtualHome episodes up lazily
-    assert graph.has_edge("hecg.envs.registry", "hecg.envs.virtualhome_family")
-    assert graph.has_edge("hecg.episodes", "hecg.envs.registry")
+    assert graph.has_edge("hecg.episodes.registry", "hecg.episodes.virtualhome_family")
+    assert graph.has_edge("hecg.episodes.episode", "hecg.episodes.registry")
 
 
 def test_relative_and_submodule_imports_are_resolved():

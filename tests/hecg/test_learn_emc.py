@@ -7,15 +7,20 @@ from pathlib import Path
 
 import pytest
 
-from hecg.annotations import Annotation, annotations_path, append_annotation, read_annotations
-from hecg.emc import ErrorMatrix, read_likelihoods
-from hecg.episodes import EpisodeConfig, run_episode
-from hecg.events import StepEvent
+from hecg.core.emc import ErrorMatrix, read_likelihoods
+from hecg.core.events import StepEvent
+from hecg.core.params import PolicyParams
+from hecg.episodes.episode import EpisodeConfig, run_episode
 from hecg.exceptions import ConfigError
 from hecg.learning.annotator import AUTHOR, annotate_truth
 from hecg.learning.emc_learn import learn_emc
-from hecg.params import PolicyParams
-from hecg.session import read_session
+from hecg.records.annotations import (
+    Annotation,
+    annotations_path,
+    append_annotation,
+    read_annotations,
+)
+from hecg.records.session import read_session
 
 TRAIN = ("3_1", "6_1", "7_1", "11_1", "12_2", "15_2")
 HELD = ("16_2", "21_2", "27_2", "31_1")

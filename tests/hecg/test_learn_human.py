@@ -16,14 +16,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hecg.episodes import EpisodeConfig, start_episode
-from hecg.events import HumanAnswer
+from hecg.core.events import HumanAnswer
+from hecg.core.params import PolicyParams
+from hecg.core.policy import FIXED_PRIORITY
+from hecg.episodes.episode import EpisodeConfig, start_episode
 from hecg.exceptions import ConfigError, SessionCorruptError
 from hecg.learning import decisions as dec
 from hecg.learning import fit as fitting
-from hecg.params import PolicyParams
-from hecg.policy import FIXED_PRIORITY
-from hecg.session import read_session
+from hecg.records.session import read_session
 from tests.hecg.cli_helpers import hecg, one_error_line
 
 TASKS = ("3_1", "6_1", "7_1", "11_1", "12_2", "15_2", "16_2", "21_2")
@@ -338,7 +338,7 @@ def test_the_careful_operator_is_learned_on_heldout_tasks_and_seeds(tmp_path):
     more often than the defaults. (Its rules are lexicographic, value then cost, which a
     linear logit matches only in part; on the larger set of
     ``benchmarks/learn_operator.py`` the agreement is above 95 %.)"""
-    from hecg.episodes import run_episode
+    from hecg.episodes.episode import run_episode
 
     train, held = tmp_path / "train", tmp_path / "held"
     for task in dev_tasks():

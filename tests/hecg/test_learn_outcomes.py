@@ -8,13 +8,13 @@ from pathlib import Path
 
 import pytest
 
-from hecg.emc import ErrorReport
-from hecg.episodes import EpisodeConfig, run_episode
+from hecg.core.emc import ErrorReport
+from hecg.core.graph import CORR, FB, Edge, Node
+from hecg.core.params import PolicyParams
+from hecg.core.policy import Context, ProgressValue, TableValue, TransitionPolicy
+from hecg.episodes.episode import EpisodeConfig, run_episode
 from hecg.exceptions import ConfigError
-from hecg.graph import CORR, FB, Edge, Node
 from hecg.learning.outcomes import cases, learn_outcomes, value_table
-from hecg.params import PolicyParams
-from hecg.policy import Context, ProgressValue, TableValue, TransitionPolicy
 
 TRAIN = ("3_1", "6_1", "7_1", "11_1", "12_2", "15_2")
 HELD = ("16_2", "21_2", "27_2", "31_1")

@@ -11,8 +11,8 @@ import pytest
 from hecg.exceptions import HECGError
 from hecg.llm import embedded
 from hecg.llm.select import clear_cache
-from hecg.replay import check_session
-from hecg.session import read_session
+from hecg.records.session import read_session
+from hecg.research.replay import check_session
 from tests.hecg.cli_helpers import hecg
 
 pytestmark = pytest.mark.skipif(not embedded.available(),

@@ -17,7 +17,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from hecg.cli import main
+from hecg.cli.main import main
 from hecg.exceptions import LLMError, LLMTimeoutError
 from hecg.llm import embedded
 from hecg.llm.ollama_backend import MAX_RESPONSE_BYTES, OllamaBackend, probe

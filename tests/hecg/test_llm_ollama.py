@@ -10,7 +10,7 @@ from hecg.exceptions import LLMError, LLMModelMissingError, LLMTimeoutError, LLM
 from hecg.llm import embedded
 from hecg.llm.ollama_backend import OllamaBackend, probe, resolve_host
 from hecg.llm.select import parse_spec, select_backend
-from hecg.session import read_session
+from hecg.records.session import read_session
 from tests.hecg.cli_helpers import hecg, one_error_line
 
 DEAD = "127.0.0.1:9"

@@ -6,17 +6,17 @@ import json
 
 import pytest
 
-from hecg.envs.base import Action
+from hecg.core.environment import Action
+from hecg.core.executor import Executor, ReplanRequest
+from hecg.core.graph import OPT
+from hecg.core.policy import TransitionPolicy
 from hecg.envs.virtualhome import VirtualHomeEnv, gold_program
-from hecg.episodes import EpisodeConfig, make_env, run_episode, start_episode
-from hecg.executor import Executor, ReplanRequest
-from hecg.graph import OPT
+from hecg.episodes.episode import EpisodeConfig, make_env, run_episode, start_episode
 from hecg.llm.ollama_backend import OllamaBackend
 from hecg.llm.phi import LLMPhi, RecordedPhi
 from hecg.planners.llm import LLMPlanner, plan_schema, repeats, task_prompt
-from hecg.policy import TransitionPolicy
-from hecg.replay import check_session
-from hecg.session import read_session
+from hecg.records.session import read_session
+from hecg.research.replay import check_session
 from tests.hecg.llm_answers import Recorded, plan_json
 from tests.hecg.ollama_server import OllamaTestServer
 
@@ -90,7 +90,7 @@ def test_phi_asks_once_per_decision_point_and_caches():
     with OllamaTestServer(["m"], Recorded(rating=8)) as srv:
         cfg = EpisodeConfig("27_2", seed=1, faults={"timeout": 0.5})
         env = make_env(cfg)
-        from hecg.episodes import build_plan
+        from hecg.episodes.episode import build_plan
 
         graph, planner = build_plan(cfg, env)
         phi = LLMPhi(OllamaBackend("m", host=srv.host, timeout=5), graph.task, graph)

@@ -3,9 +3,9 @@ import math
 
 import pytest
 
-from hecg.envs.base import GoalReport
+from hecg.core.environment import GoalReport
 from hecg.error_types import ErrorType, EvalCategory
-from hecg.metrics import (
+from hecg.research.metrics import (
     EpisodeResult,
     aa,
     cv,

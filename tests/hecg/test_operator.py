@@ -10,13 +10,13 @@ from pathlib import Path
 
 import pytest
 
-from hecg.emc import ErrorReport
-from hecg.episodes import EpisodeConfig, run_episode, start_episode
-from hecg.events import Escalation
+from hecg.core.emc import ErrorReport
+from hecg.core.events import Escalation
+from hecg.core.operator import Operator, holds_goal, load_rules, packaged_operators
+from hecg.episodes.episode import EpisodeConfig, run_episode, start_episode
 from hecg.exceptions import ConfigError
-from hecg.operator import Operator, holds_goal, load_rules, packaged_operators
-from hecg.replay import check_session
-from hecg.session import read_session
+from hecg.records.session import read_session
+from hecg.research.replay import check_session
 from tests.hecg.cli_helpers import hecg, one_error_line
 
 # episodes where the careful operator overrides the policy and answers an escalation
@@ -76,7 +76,7 @@ def test_no_operator_keeps_the_config_json_and_keys():
     cfg = EpisodeConfig("27_2", seed=1)
     assert "operator" not in cfg.to_json()
     assert EpisodeConfig("27_2", seed=1, operator="careful").to_json()["operator"] == "careful"
-    from hecg.results import episode_key
+    from hecg.records.results import episode_key
 
     assert episode_key(cfg) != episode_key(EpisodeConfig("27_2", seed=1, operator="careful"))
 

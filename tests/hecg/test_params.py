@@ -10,15 +10,15 @@ from pathlib import Path
 import pytest
 
 from hecg import ccgr
+from hecg.ccgr.retrieval import experience_models, make_retriever
 from hecg.ccgr.scoring import MatchWeights
-from hecg.emc import ErrorMatrix
-from hecg.episodes import EpisodeConfig, start_episode
+from hecg.core.emc import ErrorMatrix
+from hecg.core.params import HANDLER_COST, PolicyParams
+from hecg.core.policy import TransitionPolicy
+from hecg.episodes.episode import EpisodeConfig, start_episode
 from hecg.exceptions import ConfigError
-from hecg.params import HANDLER_COST, PolicyParams
-from hecg.policy import TransitionPolicy
-from hecg.replay import session_config
-from hecg.retrieval import experience_models, make_retriever
-from hecg.session import read_session
+from hecg.records.session import read_session
+from hecg.research.replay import session_config
 from tests.hecg.cli_helpers import REPO, hecg, one_error_line
 
 FIRST_KEYS = ["alpha", "beta", "gamma", "lambda", "temperature"]
@@ -177,7 +177,7 @@ def test_replay_uses_the_sessions_own_policy_not_the_defaults(tmp_path):
                 "--policy", policy, "--sessions", "s", cwd=tmp_path)
     assert proc.returncode in (0, 1), proc.stderr
     path = _session(tmp_path / "s")
-    from hecg.replay import SessionReplayer
+    from hecg.research.replay import SessionReplayer
 
     r = SessionReplayer.open(path)
     assert r.executor.policy.params == PolicyParams(temperature=0.05, risk_edge=2.0)

@@ -8,7 +8,8 @@ import sys
 
 import pytest
 
-from hecg.envs.base import BLOCKED, OK, TIMEOUT, Action, Condition
+from hecg.core.environment import BLOCKED, OK, TIMEOUT, Action, Condition
+from hecg.core.human import run_answered
 from hecg.envs.faults import FAULT_TO_ERROR_TYPE, FaultInjector
 from hecg.envs.realistic import (
     LASTING_KINDS,
@@ -17,9 +18,14 @@ from hecg.envs.realistic import (
     UndoingReplanner,
 )
 from hecg.envs.virtualhome import VirtualHomeEnv, gold_program
-from hecg.episodes import EpisodeConfig, make_env, retry_outcomes, run_episode, start_episode
-from hecg.human import run_answered
-from hecg.world import IDEAL, WorldProfile, resolve_world
+from hecg.envs.world import IDEAL, WorldProfile, resolve_world
+from hecg.episodes.episode import (
+    EpisodeConfig,
+    make_env,
+    retry_outcomes,
+    run_episode,
+    start_episode,
+)
 
 REALISTIC = resolve_world("realistic")
 
@@ -50,7 +56,7 @@ def test_ideal_builds_the_first_round_injector():
 
 
 def test_realistic_builds_a_clocked_realistic_world():
-    from hecg.envs.base import Clocked
+    from hecg.core.environment import Clocked
 
     env = make_env(EpisodeConfig("27_2", seed=1, world="realistic"))
     assert isinstance(env, Clocked)
@@ -226,7 +232,7 @@ def test_realistic_episodes_are_deterministic_and_replay_with_check(tmp_path):
     b = run_episode(cfg, record=False)
     assert a.executed == b.executed and a.end_reason == b.end_reason
     assert a.robot_time == b.robot_time > 0 and a.world == "realistic"
-    done = subprocess.run([sys.executable, "-m", "hecg.cli", "replay", a.session, "--check"],
+    done = subprocess.run([sys.executable, "-m", "hecg.cli.main", "replay", a.session, "--check"],
                           capture_output=True, text=True)
     assert done.returncode == 0, done.stdout + done.stderr
 

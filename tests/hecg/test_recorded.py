@@ -12,9 +12,9 @@ from pathlib import Path
 
 import pytest
 
-from hecg.envs.base import UNKNOWN_ACTION, Action
+from hecg.core.environment import UNKNOWN_ACTION, Action
 from hecg.envs.virtualhome import VirtualHomeEnv
-from hecg.episodes import EpisodeConfig, run_episode, start_episode
+from hecg.episodes.episode import EpisodeConfig, run_episode, start_episode
 from hecg.exceptions import ConfigError, PlanError
 from hecg.planners.eai_format import load_outputs, load_prompts, parse_answer
 from hecg.planners.grounder import UNKNOWN_ID
@@ -248,7 +248,7 @@ class _Request:
     """A replan request over a plan graph, as the executor builds it."""
 
     def __init__(self, env, actions, failed, history, rejected):
-        from hecg.build import from_actions
+        from hecg.core.build import from_actions
 
         self.env = env
         self.graph = from_actions(actions, env)
@@ -257,7 +257,7 @@ class _Request:
         self.rejected = sorted(rejected)
 
     def remaining(self):
-        from hecg.executor import ReplanRequest
+        from hecg.core.executor import ReplanRequest
 
         return ReplanRequest.remaining(self)
 

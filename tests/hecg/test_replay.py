@@ -1,4 +1,4 @@
-"""Replay of recorded sessions: ``hecg replay [--check]`` and the API of :mod:`hecg.replay`.
+"""Replay of recorded sessions: ``hecg replay [--check]`` and the API of :mod:`hecg.research.replay`.
 
 Sessions are recorded by the real ``hecg run`` with faults (replanning and escalations
 included); damaged copies of them must give one error line and stay byte for byte as they
@@ -14,10 +14,10 @@ from pathlib import Path
 
 import pytest
 
+from hecg.core.human import AutoHuman, run_answered
 from hecg.exceptions import ConfigError, ReplayMismatchError, SessionCorruptError, SessionError
-from hecg.human import AutoHuman, run_answered
-from hecg.replay import SessionReplayer, check_session, fork
-from hecg.session import read_session
+from hecg.records.session import read_session
+from hecg.research.replay import SessionReplayer, check_session, fork
 from tests.hecg.cli_helpers import hecg, one_error_line
 
 TASK = "27_2"
@@ -370,8 +370,8 @@ def test_replay_serves_the_logged_retrievals(tmp_path):
     """A session recorded with CCGR replays from its log alone, whatever the experience file
     holds afterwards."""
     from hecg.ccgr import ExperienceGraph
-    from hecg.episodes import EpisodeConfig, run_episode, start_episode
-    from hecg.replay import check_session
+    from hecg.episodes.episode import EpisodeConfig, run_episode, start_episode
+    from hecg.research.replay import check_session
 
     xp = tmp_path / "xp.json"
     xg = ExperienceGraph()
@@ -391,7 +391,7 @@ def test_replay_serves_the_logged_retrievals(tmp_path):
 def test_example_session_replays():
     from pathlib import Path
 
-    from hecg.replay import check_session
+    from hecg.research.replay import check_session
 
     path = Path(__file__).resolve().parents[2] / "sessions/examples/27_2-full-s3-faults0.3.jsonl"
     assert check_session(path) == 18

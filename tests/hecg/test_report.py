@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 from rich.console import Console
 
-from hecg.bench import bench
-from hecg.report import (
+from hecg.research.bench import bench
+from hecg.research.report import (
     ALL_TASKS,
     correction_ablation,
     original_performance,
@@ -275,7 +275,7 @@ def check_png(path: Path, size: tuple[int, int]) -> None:
 
 def test_write_plots(result, tmp_path):
     pytest.importorskip("matplotlib")
-    from hecg.plots import write_plots
+    from hecg.research.plots import write_plots
 
     notes: list[str] = []
     written = write_plots(result, tmp_path / "img" / "sub", on_skip=notes.append)
@@ -287,7 +287,7 @@ def test_write_plots(result, tmp_path):
 
 def test_write_plots_skips_what_has_no_data(episodes, tmp_path):
     pytest.importorskip("matplotlib")
-    from hecg.plots import write_plots
+    from hecg.research.plots import write_plots
 
     notes: list[str] = []
     one_scale = [e for e in episodes if e["threshold_scale"] == 1.0]
@@ -301,7 +301,7 @@ def test_plots_never_import_pyplot(result, tmp_path):
     pytest.importorskip("matplotlib")
     data = tmp_path / "bench.json"
     data.write_text(json.dumps(result, default=str))
-    code = ("import json, sys; from hecg.plots import write_plots; "
+    code = ("import json, sys; from hecg.research.plots import write_plots; "
             f"write_plots(json.load(open({str(data)!r})), {str(tmp_path / 'img')!r}); "
             "import matplotlib; "
             "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot imported'; "
@@ -323,7 +323,7 @@ def _env() -> dict[str, str]:
 def hecg(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     exe = Path(sys.executable).with_name("hecg")
     cmd = [str(exe)] if exe.exists() else [
-        sys.executable, "-c", "import sys; from hecg.cli import main; sys.exit(main())"]
+        sys.executable, "-c", "import sys; from hecg.cli.main import main; sys.exit(main())"]
     return subprocess.run([*cmd, *args], cwd=cwd, env=_env(), stdin=subprocess.DEVNULL,
                           capture_output=True, text=True, timeout=300)
 

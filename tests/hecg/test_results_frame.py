@@ -1,4 +1,4 @@
-"""`hecg.results.to_dataframe` and `hecg export results`: a results file and a bench --json
+"""`hecg.records.results.to_dataframe` and `hecg export results`: a results file and a bench --json
 file of the same small sweep, one row per episode."""
 
 from __future__ import annotations
@@ -9,9 +9,9 @@ import sys
 import pandas as pd
 import pytest
 
-from hecg.bench import bench
 from hecg.exceptions import ConfigError
-from hecg.results import read_results, to_dataframe
+from hecg.records.results import read_results, to_dataframe
+from hecg.research.bench import bench
 from tests.hecg.cli_helpers import hecg, one_error_line
 
 CONFIG = ["task_id", "variant", "seed", "fault_rate", "threshold_scale", "key",

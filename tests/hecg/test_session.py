@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 import hecg
-from hecg.envs.base import Action
+from hecg.core.environment import Action
 from hecg.error_types import ErrorType
 from hecg.exceptions import ConfigError, SessionCorruptError, SessionError
-from hecg.session import (
+from hecg.records.session import (
     FORMAT,
     VERSION,
     Session,
@@ -334,7 +334,7 @@ def test_record_after_footer_and_second_header(tmp_path):
 
 CHILD = textwrap.dedent("""
     import sys
-    from hecg.session import SessionWriter
+    from hecg.records.session import SessionWriter
     w = SessionWriter(sys.argv[1], {"task_id": "kill"})
     i = 0
     while True:

@@ -7,9 +7,9 @@ import shutil
 
 import pytest
 
-from hecg.episodes import EpisodeConfig, run_episode
-from hecg.session import SessionWriter, read_session
-from hecg.sessions_index import list_sessions, read_info
+from hecg.episodes.episode import EpisodeConfig, run_episode
+from hecg.records.session import SessionWriter, read_session
+from hecg.records.sessions_index import list_sessions, read_info
 from tests.hecg.cli_helpers import hecg, one_error_line
 
 
@@ -95,14 +95,14 @@ def test_only_the_first_and_last_lines_are_read(folder, tmp_path, monkeypatch):
     lines = open(src, "rb").read().splitlines(keepends=True)
     mid = tmp_path / "mid.jsonl"          # damage in the middle does not matter to the list
     mid.write_bytes(lines[0] + b"\x00garbage\n" * 1000 + lines[-1])
-    import hecg.safeio
-    import hecg.session
+    import hecg.io.safeio
+    import hecg.records.session
 
     def whole_file(*a, **k):
         raise AssertionError("the whole file was read")
 
-    monkeypatch.setattr(hecg.session, "read_session", whole_file)
-    monkeypatch.setattr(hecg.safeio, "read_bytes", whole_file)
+    monkeypatch.setattr(hecg.records.session, "read_session", whole_file)
+    monkeypatch.setattr(hecg.io.safeio, "read_bytes", whole_file)
     info = read_info(mid)
     footer = json.loads(lines[-1])
     assert (info.task_id, info.steps, info.status) == ("27_2", footer["steps"],

@@ -8,10 +8,10 @@ import random
 
 import pytest
 
-from hecg.bench import aggregate, bench
-from hecg.episode_result import EpisodeResult
-from hecg.metrics import summarize
-from hecg.stats import (
+from hecg.records.episode_result import EpisodeResult
+from hecg.research.bench import aggregate, bench
+from hecg.research.metrics import summarize
+from hecg.research.stats import (
     ci95,
     expected_calibration_error,
     match_pairs,
@@ -232,7 +232,7 @@ def test_bench_tables_fit_a_terminal(small_bench):
 
     from rich.console import Console
 
-    from hecg.bench_tables import print_bench
+    from hecg.research.bench_tables import print_bench
 
     con = Console(file=io.StringIO(), width=120, highlight=False)
     print_bench(small_bench, con, tasks=2, seeds=2)

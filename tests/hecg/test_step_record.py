@@ -7,7 +7,7 @@ import pickle
 import pytest
 
 import hecg.envs.virtualhome_state as vh_state
-from hecg.episodes import EpisodeConfig, start_episode
+from hecg.episodes.episode import EpisodeConfig, start_episode
 
 
 @pytest.fixture

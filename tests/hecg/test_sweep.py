@@ -9,13 +9,13 @@ from pathlib import Path
 
 import pytest
 
-from hecg.bench import episode_configs
-from hecg.cli import main
-from hecg.episodes import EpisodeConfig
+from hecg.cli.main import main
+from hecg.episodes.episode import EpisodeConfig
 from hecg.exceptions import ConfigError
-from hecg.pool import LocalPool, RayRunner, chunks, job
-from hecg.results import ResultsWriter, comparable, episode_key, read_results
-from hecg.sweep import run_sweep, session_path
+from hecg.records.results import ResultsWriter, comparable, episode_key, read_results
+from hecg.research.bench import episode_configs
+from hecg.research.pool import LocalPool, RayRunner, chunks, job
+from hecg.research.sweep import run_sweep, session_path
 
 TASKS = ["27_2", "3_1", "11_1"]
 
@@ -226,7 +226,7 @@ def test_workers_read_the_snapshot_taken_at_sweep_start(experience, tmp_path):
 def test_shipped_snapshot_replaces_a_path_the_worker_lacks(experience, tmp_path):
     import hashlib
 
-    from hecg.pool import run_chunk
+    from hecg.research.pool import run_chunk
 
     cfgs = episode_configs(TASKS, ["full"], [0, 1], [0.5], retrieval="ccgr",
                            experience=str(experience))

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from hecg.results import comparable, read_results
+from hecg.records.results import comparable, read_results
 from tests.hecg.cli_helpers import hecg, hecg_command, hecg_env
 
 TASKS = "27_2\n3_1\n11_1\n7_1\n"

@@ -9,10 +9,10 @@ from pathlib import Path
 
 import pytest
 
-from hecg.bench import episode_configs
-from hecg.pool import LocalPool, RayRunner
-from hecg.results import comparable, read_results
-from hecg.sweep import run_sweep
+from hecg.records.results import comparable, read_results
+from hecg.research.bench import episode_configs
+from hecg.research.pool import LocalPool, RayRunner
+from hecg.research.sweep import run_sweep
 from tests.hecg.cli_helpers import hecg
 
 pytestmark = pytest.mark.slow
@@ -84,7 +84,7 @@ def test_ray_workers_read_the_experience_snapshot(ray_head, tmp_path):
 
 
 def _snapshot_files() -> list[Path]:
-    """The experience snapshots the workers of this machine wrote (``hecg.pool``)."""
+    """The experience snapshots the workers of this machine wrote (``hecg.research.pool``)."""
     return list(Path(tempfile.gettempdir()).glob("hecg-experience-*/experience*"))
 
 

@@ -9,10 +9,10 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from hecg.episodes import EpisodeConfig, run_episode
-from hecg.jsonvalues import decode_float
-from hecg.session import SessionWriter, read_session
-from hecg.timeline import (
+from hecg.episodes.episode import EpisodeConfig, run_episode
+from hecg.io.jsonvalues import decode_float
+from hecg.records.session import SessionWriter, read_session
+from hecg.research.timeline import (
     error_timeline,
     inf_row,
     plotted_values,
@@ -127,9 +127,9 @@ def test_bad_inputs_are_one_line(session, tmp_path):
 
 
 def test_live_events_give_the_logged_timeline(tmp_path):
-    from hecg.episodes import start_episode
-    from hecg.human import run_answered
-    from hecg.timeline import timeline_points
+    from hecg.core.human import run_answered
+    from hecg.episodes.episode import start_episode
+    from hecg.research.timeline import timeline_points
 
     ep = start_episode(EpisodeConfig("27_2", "full", 1, 0.3), session_dir=tmp_path)
     for _ in run_answered(ep.executor, ep.human):

@@ -10,7 +10,7 @@ import pytest
 from virtualhome_eval.simulation.evolving_graph import eval_utils
 from virtualhome_eval.simulation.evolving_graph import utils as vh_utils
 
-from hecg.envs.base import (
+from hecg.core.environment import (
     OK,
     REFUSED,
     UNKNOWN_ACTION,
@@ -411,8 +411,8 @@ def test_docstring_examples():
 def test_refusals_name_the_container_to_open():
     """PUTIN into a closed container and GRAB from one are missing an OPEN of the
     container, not an affordance error of the object."""
-    from hecg.envs.base import Condition
-    from hecg.repair import repair_actions
+    from hecg.core.environment import Condition
+    from hecg.core.repair import repair_actions
 
     env = VirtualHomeEnv("27_2")
     for a in gold_program("27_2")[:7]:          # ... up to GRAB soap

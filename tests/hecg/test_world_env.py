@@ -5,16 +5,16 @@ from __future__ import annotations
 
 import pytest
 
-from hecg.envs.base import BROKEN, OK, TIMEOUT, Clocked, Environment, Perturbable
+from hecg.core.environment import BROKEN, OK, TIMEOUT, Clocked, Environment, Perturbable
+from hecg.core.executor import Executor
+from hecg.core.human import AutoHuman, run_answered
 from hecg.envs.faults import FaultInjector
 from hecg.envs.virtualhome import VirtualHomeEnv, gold_program
+from hecg.envs.world import IDEAL, WorldProfile
 from hecg.envs.world_env import WorldEnv, WorldGoalReport
-from hecg.episodes import EpisodeConfig, build_plan, episode_result, make_policy
+from hecg.episodes.episode import EpisodeConfig, build_plan, episode_result, make_policy
 from hecg.exceptions import ConfigError
-from hecg.executor import Executor
-from hecg.human import AutoHuman, run_answered
 from hecg.vocab import Status
-from hecg.world import IDEAL, WorldProfile
 
 TASK = "27_2"
 PROGRAM = gold_program(TASK)

@@ -1,4 +1,4 @@
-"""World profiles (``hecg.world``): reading, checking and writing them back; a malformed
+"""World profiles (``hecg.envs.world``): reading, checking and writing them back; a malformed
 profile is one line naming the file, the key and what was expected, through the real
 ``hecg run`` and ``hecg bench``; a session recorded in the realistic world replays."""
 
@@ -10,9 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from hecg.exceptions import ConfigError
-from hecg.safeio import LIMITS
-from hecg.world import (
+from hecg.envs.world import (
     IDEAL,
     SCHEMA,
     WorldProfile,
@@ -20,6 +18,8 @@ from hecg.world import (
     packaged_worlds,
     resolve_world,
 )
+from hecg.exceptions import ConfigError
+from hecg.io.safeio import LIMITS
 from tests.hecg.cli_helpers import REPO, hecg, one_error_line
 
 REALISTIC_TOML = Path(str(resources.files("hecg") / "data" / "worlds" / "realistic.toml"))
@@ -136,7 +136,7 @@ def _replays(tmp_path: Path, session: Path) -> None:
 
 @pytest.mark.parametrize("seed", [3, 0, 7])
 def test_a_realistic_session_replays_with_check(tmp_path, seed):
-    from hecg.session import read_session
+    from hecg.records.session import read_session
 
     session, _ = _record(tmp_path, "realistic", seed)
     header = read_session(session).header
@@ -145,7 +145,7 @@ def test_a_realistic_session_replays_with_check(tmp_path, seed):
 
 
 def test_a_session_ended_by_its_budget_replays_with_check(tmp_path):
-    from hecg.session import read_session
+    from hecg.records.session import read_session
 
     f = tmp_path / "hurried.toml"
     f.write_text("[budget]\nslack = 0.5\n[durations]\ndefault = 5.0\n[faults]\ntimeout = 0.3\n")
@@ -156,7 +156,7 @@ def test_a_session_ended_by_its_budget_replays_with_check(tmp_path):
     _replays(tmp_path, session)
 
 
-# -- hecg.world ------------------------------------------------------------------------------
+# -- hecg.envs.world ------------------------------------------------------------------------------
 def test_json_round_trip():
     for w in (IDEAL, resolve_world("realistic"),
               WorldProfile.from_json({"lasting": {"stuck": 0.25},

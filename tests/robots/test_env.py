@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hecg.emc import ErrorMatrix
-from hecg.envs.base import BLOCKED, Action, Environment
+from hecg.core.emc import ErrorMatrix
+from hecg.core.environment import BLOCKED, Action, Environment
+from hecg.core.executor import Executor, measure
+from hecg.core.graph import validate
+from hecg.core.human import AutoHuman, run_answered
+from hecg.core.policy import TransitionPolicy
 from hecg.exceptions import ConfigError, UnknownTaskError
-from hecg.executor import Executor, measure
-from hecg.graph import validate
-from hecg.human import AutoHuman, run_answered
-from hecg.policy import TransitionPolicy
 from robots.env import TabletopEnv
 from robots.plan import tabletop_plan
 

@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from hecg.envs.base import Action
+from hecg.core.environment import Action
 from robots.env import TabletopEnv
 from robots.meshcat_view import MeshcatView, start_server
 from robots.scene import MUG_RGBA

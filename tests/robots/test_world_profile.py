@@ -7,12 +7,12 @@ import pytest
 
 pytest.importorskip("pybullet")
 
-from hecg.emc import ErrorMatrix  # noqa: E402
-from hecg.envs.base import BROKEN, Clocked, MeasuresError, OffersWorkbenchActions  # noqa: E402
+from hecg.core.emc import ErrorMatrix  # noqa: E402
+from hecg.core.environment import BROKEN, Clocked, MeasuresError, OffersWorkbenchActions  # noqa: E402
+from hecg.envs.world import WorldProfile, resolve_world  # noqa: E402
 from hecg.envs.world_env import WorldEnv  # noqa: E402
-from hecg.episodes import EpisodeConfig, run_episode  # noqa: E402
+from hecg.episodes.episode import EpisodeConfig, run_episode  # noqa: E402
 from hecg.vocab import Status  # noqa: E402
-from hecg.world import WorldProfile, resolve_world  # noqa: E402
 from robots.env import TabletopEnv  # noqa: E402
 from robots.family import FAMILY  # noqa: E402
 

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from hecg.episodes import EpisodeConfig, start_episode
-from hecg.events import AWAITING_HUMAN, HumanAnswer
+from hecg.core.events import AWAITING_HUMAN, HumanAnswer
+from hecg.episodes.episode import EpisodeConfig, start_episode
 from hecg.exceptions import ConfigError
 from workbench.driver import LiveDriver, ReplayDriver
 
@@ -57,7 +57,7 @@ def test_views_hold_no_run_loop_replay_or_fork_of_their_own(module):
     src = ast.unparse(tree)
     assert not re.search(r"\bex(ecutor)?\.(step|run|resume|override)\(", src), \
         f"{module} drives the executor itself"
-    for call in ("replay_one", "hecg.replay import", "SessionReplayer", "_last_decided",
+    for call in ("replay_one", "hecg.research.replay import", "SessionReplayer", "_last_decided",
                  "make_frame(", "ex.human"):
         assert call not in src, f"{module} calls {call!r} itself"
 
@@ -102,7 +102,7 @@ def test_replay_driver_unchecked_shows_the_logged_steps(tmp_path):
         assert (a.edges, a.emc, a.retrieved, a.log) == (b.edges, b.emc, b.retrieved, b.log)
         assert b.goal is None and a.goal is not None
     assert checked.problem is None and logged.problem is None
-    from hecg.session import read_session
+    from hecg.records.session import read_session
 
     assert len(ReplayDriver(read_session(path)).frames) == 18     # a Session read already
 

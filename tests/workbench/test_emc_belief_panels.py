@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import pytest
 
-from hecg.emc import ErrorReport
-from hecg.events import StepEvent
-from hecg.params import PolicyParams
-from hecg.session import read_session
+from hecg.core.emc import ErrorReport
+from hecg.core.events import StepEvent
+from hecg.core.params import PolicyParams
+from hecg.records.session import read_session
 from tests.workbench.tui_helpers import FAILING, SIZE, press, recorded, replay_app, run, widget_text
 from workbench import panels
 from workbench.notebook import views

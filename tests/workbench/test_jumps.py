@@ -9,11 +9,11 @@ from pathlib import Path
 
 import pytest
 
-from hecg.annotations import Annotation, append_annotation
-from hecg.episodes import EpisodeConfig, run_episode
+from hecg.episodes.episode import EpisodeConfig, run_episode
 from hecg.exceptions import ConfigError
-from hecg.replay import step_events
-from hecg.session import read_session
+from hecg.records.annotations import Annotation, append_annotation
+from hecg.records.session import read_session
+from hecg.research.replay import step_events
 from workbench.driver import LiveDriver, ReplayDriver
 from workbench.jumps import JUMP_KINDS, emc_disagrees, jump_targets, next_step
 

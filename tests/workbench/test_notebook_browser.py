@@ -23,7 +23,7 @@ from pathlib import Path
 
 import pytest
 
-from hecg.graph_draw import STATUS_COLOUR
+from hecg.research.graph_draw import STATUS_COLOUR
 
 ROOT = Path(__file__).resolve().parents[2]
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import pytest
 
-from hecg.events import StepEvent
-from hecg.termtext import visible
+from hecg.core.events import StepEvent
+from hecg.io.termtext import visible
 from tests.hecg.hostile import HOSTILE, assert_no_control
 from workbench.notebook import views
 from workbench.notebook.retrieval_plot import retrieval_figure, retrieval_png

@@ -11,10 +11,10 @@ from pathlib import Path
 
 import pytest
 
-from hecg.graph_draw import STATUS_COLOUR, node_status
-from hecg.jsonvalues import decode_float
-from hecg.session import read_session
-from hecg.timeline import inf_row, timeline_points
+from hecg.io.jsonvalues import decode_float
+from hecg.records.session import read_session
+from hecg.research.graph_draw import STATUS_COLOUR, node_status
+from hecg.research.timeline import inf_row, timeline_points
 from workbench.notebook import ReplayWidget, Stepper
 
 ROOT = Path(__file__).resolve().parents[2]

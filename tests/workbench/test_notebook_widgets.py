@@ -14,9 +14,9 @@ from pathlib import Path
 
 import pytest
 
-from hecg.annotations import read_annotations
-from hecg.replay import check_session
-from hecg.session import read_session
+from hecg.records.annotations import read_annotations
+from hecg.records.session import read_session
+from hecg.research.replay import check_session
 from tests.workbench.widget_html import fields, pre_text, table_rows
 from workbench import panels
 from workbench.notebook import ReplayWidget, Stepper

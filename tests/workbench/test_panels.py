@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from hecg.episodes import EpisodeConfig, start_episode
+from hecg.episodes.episode import EpisodeConfig, start_episode
 from workbench import panels
 
 
@@ -99,13 +99,13 @@ SESSIONS = ["sessions/examples/27_2-full-s3-faults0.3.jsonl",
 
 @pytest.mark.parametrize("path", SESSIONS)
 def test_node_statuses_are_the_drawings(path):
-    """The plan graph panel's statuses are hecg.graph_draw's, after every step: equal on
+    """The plan graph panel's statuses are hecg.research.graph_draw's, after every step: equal on
     every node the drawing does not mark as the current or awaited one (the panel marks the
     driver's current node itself) and the replan and human nodes (not listed with one)."""
-    from hecg.graph import HUMAN_NODE, REPLAN_NODE
-    from hecg.graph_draw import statuses_of
-    from hecg.replay import step_events
-    from hecg.session import read_session
+    from hecg.core.graph import HUMAN_NODE, REPLAN_NODE
+    from hecg.records.session import read_session
+    from hecg.research.graph_draw import statuses_of
+    from hecg.research.replay import step_events
 
     s = read_session(path)
     events = step_events(s)

@@ -8,10 +8,10 @@ import math
 
 import pytest
 
-from hecg.episodes import EpisodeConfig, run_episode
-from hecg.params import PolicyParams
-from hecg.policy import probabilities
-from hecg.session import read_session
+from hecg.core.params import PolicyParams
+from hecg.core.policy import probabilities
+from hecg.episodes.episode import EpisodeConfig, run_episode
+from hecg.records.session import read_session
 from tests.workbench.tui_helpers import FAILING, SIZE, press, replay_app, run, widget_text
 from tests.workbench.widget_html import table_rows
 from workbench import panels

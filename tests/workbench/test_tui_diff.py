@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from hecg.diff import diff_sessions
-from hecg.session import read_session
-from hecg.timeline import error_timeline, sparkline
+from hecg.records.session import read_session
+from hecg.research.diff import diff_sessions
+from hecg.research.timeline import error_timeline, sparkline
 from tests.workbench.tui_helpers import EXAMPLE, SIZE, press, recorded, run
 from workbench.tui.app import diff_app, main
 from workbench.tui.screens.diff import DiffScreen

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from hecg.graph_draw import graph_at, layered_layout, session_drawing
-from hecg.session import read_session
+from hecg.records.session import read_session
+from hecg.research.graph_draw import graph_at, layered_layout, session_drawing
 from tests.workbench.tui_helpers import (
     EXAMPLE,
     FAILING,
@@ -47,7 +47,7 @@ def test_d_draws_the_replayed_graph_with_the_list_statuses():
                     line = _line_of(lines, r.id)
                     assert line[:2] in ("│ ", "↓ ")
                     assert line[2:].startswith(f"{STATUS_GLYPH[r.status]} {r.id} ")
-                # the statuses are the session's (hecg.graph_draw) where the list has them
+                # the statuses are the session's (hecg.research.graph_draw) where the list has them
                 drawn = session_drawing(s, k)
                 assert all(drawn.status(r.id) == r.status for r in main
                            if r.status not in ("current", "awaiting"))

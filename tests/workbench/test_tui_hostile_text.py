@@ -20,10 +20,10 @@ from textual.content import Content
 from textual.geometry import Region
 from textual.widgets import OptionList, Tree
 
-from hecg.episodes import EpisodeConfig, make_policy, start_episode
-from hecg.executor import Executor
-from hecg.graph import PlanGraph
-from hecg.termtext import visible
+from hecg.core.executor import Executor
+from hecg.core.graph import PlanGraph
+from hecg.episodes.episode import EpisodeConfig, make_policy, start_episode
+from hecg.io.termtext import visible
 from tests.hecg.cli_helpers import hecg
 from tests.hecg.hostile import (
     HOSTILE,

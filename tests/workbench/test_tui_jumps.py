@@ -6,10 +6,10 @@ from __future__ import annotations
 import json
 import shutil
 
-from hecg.annotations import Annotation, append_annotation
-from hecg.episodes import EpisodeConfig
-from hecg.replay import step_events
-from hecg.session import read_session
+from hecg.episodes.episode import EpisodeConfig
+from hecg.records.annotations import Annotation, append_annotation
+from hecg.records.session import read_session
+from hecg.research.replay import step_events
 from tests.workbench.tui_helpers import (
     ESCALATING,
     EXAMPLE,

@@ -8,7 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from hecg.session import read_session
+from hecg.records.session import read_session
 from tests.hecg.cli_helpers import hecg, hecg_env
 
 

@@ -10,9 +10,9 @@ from textual.geometry import Region
 from textual.strip import Strip
 from textual.widget import Widget
 
-from hecg.episodes import EpisodeConfig
-from hecg.termtext import visible_text
-from hecg.timeline import timeline_point
+from hecg.episodes.episode import EpisodeConfig
+from hecg.io.termtext import visible_text
+from hecg.research.timeline import timeline_point
 from tests.workbench.tui_helpers import FAILING, SIZE, live_app, press, run, settle
 from workbench.driver import LiveDriver, _timeline_fields
 from workbench.tui.widgets.panel import LinePanel, row_segments

@@ -7,8 +7,8 @@ from pathlib import Path
 
 from textual.widgets import OptionList
 
-from hecg.episodes import EpisodeConfig
-from hecg.sessions_index import list_sessions
+from hecg.episodes.episode import EpisodeConfig
+from hecg.records.sessions_index import list_sessions
 from tests.workbench.tui_helpers import EXAMPLE, REPO, SIZE, press, run
 from workbench.driver import LiveDriver
 from workbench.tui.app import HecgApp, make_app

@@ -8,10 +8,10 @@ import shutil
 import pytest
 from textual.widgets import OptionList
 
-from hecg.annotations import annotations_path, read_annotations
 from hecg.error_types import ErrorType
-from hecg.replay import check_session
-from hecg.session import read_session
+from hecg.records.annotations import annotations_path, read_annotations
+from hecg.records.session import read_session
+from hecg.research.replay import check_session
 from tests.workbench.tui_helpers import (
     FAILING,
     SIZE,

@@ -44,7 +44,7 @@ def test_replay_screen(snap_compare):
 
 
 def test_task_picker(snap_compare):
-    from hecg.episodes import EpisodeConfig
+    from hecg.episodes.episode import EpisodeConfig
 
     app = HecgApp(start=lambda t: LiveDriver.start(EpisodeConfig(t), record=False))
 

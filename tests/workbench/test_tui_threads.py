@@ -15,8 +15,8 @@ import time
 
 import pytest
 
-from hecg.replay import SessionReplayer
-from hecg.session import read_session
+from hecg.records.session import read_session
+from hecg.research.replay import SessionReplayer
 from robots.env import TabletopEnv
 from tests.workbench.tui_helpers import wait_for
 from workbench.tui.app import make_app

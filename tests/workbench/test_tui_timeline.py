@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import asyncio
 
-from hecg.formatting import num
-from hecg.session import read_session
-from hecg.timeline import error_timeline, sparkline
+from hecg.cli.formatting import num
+from hecg.records.session import read_session
+from hecg.research.timeline import error_timeline, sparkline
 from tests.workbench.tui_helpers import (
     EXAMPLE,
     FAILING,

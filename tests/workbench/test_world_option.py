@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from hecg.episodes import EpisodeConfig
-from hecg.session import read_session
-from hecg.world import IDEAL, resolve_world
+from hecg.envs.world import IDEAL, resolve_world
+from hecg.episodes.episode import EpisodeConfig
+from hecg.records.session import read_session
 from tests.workbench.tui_helpers import (
     SIZE,
     live_app,
@@ -172,7 +172,7 @@ def test_the_header_on_screen_names_the_world(tmp_path):
 
 
 def test_a_hostile_world_name_is_shown_as_plain_text():
-    from hecg.world import WorldProfile
+    from hecg.envs.world import WorldProfile
 
     name = "[b]bold[/b] \x1b[2J\nx"
     world = WorldProfile.from_json({"world": {"name": name}, "lasting": {"stuck": 0.1}})

@@ -12,7 +12,7 @@ import sys
 import time
 from pathlib import Path
 
-from hecg.episodes import EpisodeConfig
+from hecg.episodes.episode import EpisodeConfig
 from workbench.driver import LiveDriver
 from workbench.tui.app import HecgApp
 

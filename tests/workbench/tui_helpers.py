@@ -6,7 +6,7 @@ import asyncio
 import time
 from pathlib import Path
 
-from hecg.episodes import EpisodeConfig, run_episode
+from hecg.episodes.episode import EpisodeConfig, run_episode
 from workbench.driver import LiveDriver, ReplayDriver
 from workbench.tui.app import HecgApp
 

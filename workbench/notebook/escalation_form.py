@@ -2,7 +2,7 @@
 
 The form shows the escalation's reason, EMC report and failure history
 (:func:`workbench.panels.escalation_lines`) and sends a
-:class:`~hecg.events.HumanAnswer` (retry / skip / alternative EDGE / replan HINT / abort)
+:class:`~hecg.core.events.HumanAnswer` (retry / skip / alternative EDGE / replan HINT / abort)
 to the callback it was made with, which calls ``Executor.resume``.
 """
 
@@ -12,7 +12,7 @@ from collections.abc import Callable
 
 import ipywidgets as w
 
-from hecg.events import Escalation, HumanAnswer, StepEvent
+from hecg.core.events import Escalation, HumanAnswer, StepEvent
 from hecg.exceptions import ConfigError
 from hecg.vocab import AnswerKind, StepKind
 from workbench import panels

@@ -2,12 +2,12 @@
 panels, the annotation form, export buttons and *fork here*.
 
 A view over :class:`workbench.driver.ReplayDriver`, the driver of the TUI's replay screen:
-the session is re-executed from its log there (:class:`hecg.replay.SessionReplayer`, every
+the session is re-executed from its log there (:class:`hecg.research.replay.SessionReplayer`, every
 world-state hash checked) so that the goal progress and the object names of each step are
 those of the replayed world, and the slider shows that step's frame (the numbers the log
-recorded). Annotations are appended beside the session (:mod:`hecg.annotations`); the
+recorded). Annotations are appended beside the session (:mod:`hecg.records.annotations`); the
 export buttons call the code behind ``hecg export annotations`` and ``hecg export mcap``
-(:mod:`hecg.export`); *fork here* continues live in a :class:`Stepper` over the driver's
+(:mod:`hecg.records.export`); *fork here* continues live in a :class:`Stepper` over the driver's
 fork.
 
 Examples
@@ -30,14 +30,14 @@ from typing import Any
 
 import ipywidgets as w
 
-from hecg import annotations as ann
-from hecg import export
+from hecg.core.events import StepEvent
 from hecg.error_types import ErrorType
-from hecg.events import StepEvent
 from hecg.exceptions import HECGError
-from hecg.graph_draw import GraphDrawing, session_drawing
-from hecg.session import Session
-from hecg.timeline import TimelinePoint, error_timeline, session_title
+from hecg.records import annotations as ann
+from hecg.records import export
+from hecg.records.session import Session
+from hecg.research.graph_draw import GraphDrawing, session_drawing
+from hecg.research.timeline import TimelinePoint, error_timeline, session_title
 from workbench.driver import ReplayDriver
 from workbench.jumps import JUMP_KINDS, JUMP_LABELS, jump_targets, next_step
 from workbench.notebook import views
@@ -54,7 +54,7 @@ class ReplayWidget(WidgetView):
 
     Parameters
     ----------
-    session : the session file (or a :class:`~hecg.session.Session` read from one).
+    session : the session file (or a :class:`~hecg.records.session.Session` read from one).
     check : re-execute the session and verify its world-state hashes (the goal progress
         and object names need it; without it only the logged numbers are shown).
     author : the author written into annotations (default: ``$USER``).

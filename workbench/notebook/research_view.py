@@ -1,9 +1,9 @@
 """The research panels of the notebook widgets: the error timeline and the plan graph drawn.
 
 Both are matplotlib pictures made by :mod:`hecg` (the figures ``hecg plot`` and ``hecg graph
---format png`` write): :func:`hecg.timeline.timeline_figure` of the steps so far (``e_i``
+--format png`` write): :func:`hecg.research.timeline.timeline_figure` of the steps so far (``e_i``
 against each node's ``eps`` and ``eps_max``, coloured by EMC type, the step shown marked),
-and :func:`hecg.graph_draw.draw_graph` of the plan graph with its node statuses (done,
+and :func:`hecg.research.graph_draw.draw_graph` of the plan graph with its node statuses (done,
 recovered, failed, current, waiting for a human, ...) and edge kinds, the edge just taken
 drawn thick. The :class:`~workbench.notebook.Stepper` and the
 :class:`~workbench.notebook.ReplayWidget` redraw them as the episode steps.
@@ -21,18 +21,18 @@ from collections.abc import Callable
 
 import ipywidgets as w
 
-from hecg.events import StepEvent
-from hecg.graph import PlanGraph
-from hecg.graph_draw import (
+from hecg.core.events import StepEvent
+from hecg.core.graph import PlanGraph
+from hecg.io.termtext import visible
+from hecg.research.graph_draw import (
     STATUS_COLOUR,
     STATUS_LABEL,
     GraphDrawing,
     graph_drawing,
     statuses_of,
 )
-from hecg.graph_figure import GraphFigure
-from hecg.termtext import visible
-from hecg.timeline import TimelineFigure, TimelinePoint, plotted_values
+from hecg.research.graph_figure import GraphFigure
+from hecg.research.timeline import TimelineFigure, TimelinePoint, plotted_values
 from workbench.notebook import views
 
 #: colour of the line marking the step shown on the timeline
@@ -48,7 +48,7 @@ class ResearchView:
     """The timeline and plan-graph pictures, as one ``VBox`` (:attr:`widget`).
 
     Each picture is one figure kept from step to step and updated in place
-    (:class:`~hecg.timeline.TimelineFigure`, :class:`~hecg.graph_figure.GraphFigure`: the
+    (:class:`~hecg.research.timeline.TimelineFigure`, :class:`~hecg.research.graph_figure.GraphFigure`: the
     graph's layout and edges drawn once per graph, then only the node colours and the edge
     taken), and not drawn again where what it shows did not change. The *draw* checkbox
     (:attr:`draw`) turns them off, and on again with the step shown then. Widgets hand over

@@ -25,7 +25,7 @@ import networkx as nx
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from hecg.termtext import visible
+from hecg.io.termtext import visible
 from hecg.vocab import StepKind
 from workbench import panels
 

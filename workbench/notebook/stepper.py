@@ -27,11 +27,11 @@ from typing import Any
 
 import ipywidgets as w
 
-from hecg.episodes import Episode, EpisodeConfig, start_episode
-from hecg.events import AWAITING_HUMAN, RUNNING, HumanAnswer
+from hecg.core.events import AWAITING_HUMAN, RUNNING, HumanAnswer
+from hecg.core.executor import Executor
+from hecg.episodes.episode import Episode, EpisodeConfig, start_episode
 from hecg.exceptions import HECGError
-from hecg.executor import Executor
-from hecg.timeline import timeline_points
+from hecg.research.timeline import timeline_points
 from workbench import panels
 from workbench.driver import Frame, LiveDriver
 from workbench.notebook import views
@@ -47,7 +47,7 @@ class Stepper(WidgetView):
     Parameters
     ----------
     executor : the executor to drive (escalations wait for the form).
-    episode : the :class:`~hecg.episodes.Episode` the executor belongs to; when given, it
+    episode : the :class:`~hecg.episodes.episode.Episode` the executor belongs to; when given, it
         is closed (session footer, :attr:`result`) as soon as the episode ends.
     delay : seconds between two steps of *run* (to watch it move).
     driver : a live driver to show instead (a fork's, say); ``executor`` and ``episode``
@@ -107,11 +107,11 @@ class Stepper(WidgetView):
                  delay: float = 0.0, world: Any = None, **options: Any) -> Stepper:
         """A stepper over a fresh episode of ``task_id``, recorded like ``hecg run`` does.
 
-        ``options`` are :class:`~hecg.episodes.EpisodeConfig` fields (``seed``,
+        ``options`` are :class:`~hecg.episodes.episode.EpisodeConfig` fields (``seed``,
         ``fault_rate``, ``faults``, ``hardware_rate``, ``variant``, ``retrieval``,
         ``experience``, ``policy``...). ``world`` is the world profile of ``hecg run
         --world``: ``"ideal"`` (the default), ``"realistic"``, a profile file's path or a
-        :class:`~hecg.world.WorldProfile`; a bad one raises a one-line
+        :class:`~hecg.envs.world.WorldProfile`; a bad one raises a one-line
         :class:`~hecg.exceptions.ConfigError` here. Escalations wait for the widget's form.
 
         >>> Stepper.for_task("27_2", record=False, world="realistic").driver.world
@@ -131,7 +131,7 @@ class Stepper(WidgetView):
 
     @property
     def result(self):
-        """The :class:`~hecg.metrics.EpisodeResult` once the episode ended (with an
+        """The :class:`~hecg.records.episode_result.EpisodeResult` once the episode ended (with an
         episode)."""
         return self.driver.result
 

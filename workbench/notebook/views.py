@@ -1,14 +1,14 @@
 """HTML of the workbench panels, for ipywidgets ``HTML`` widgets.
 
 Every value shown comes from :mod:`workbench.panels` (the one number format of every UI,
-:mod:`hecg.formatting`); this module only lays the rows out as HTML tables, from a
+:mod:`hecg.cli.formatting`); this module only lays the rows out as HTML tables, from a
 :class:`~workbench.driver.Frame`'s rows or from one event. Cells carry ``data-col`` attributes so a
 test (or a reader of the saved notebook) can read the numbers back. Every text is escaped
-for HTML, its control characters made visible (:func:`hecg.termtext.visible`).
+for HTML, its control characters made visible (:func:`hecg.io.termtext.visible`).
 
 Examples
 --------
->>> from hecg.events import StepEvent
+>>> from hecg.core.events import StepEvent
 >>> html = fields_html([("e", "1.000"), ("guard", "e > eps_max")])
 >>> '<td data-col="e">1.000</td>' in html
 True
@@ -19,8 +19,8 @@ from __future__ import annotations
 from html import escape
 from typing import Any
 
-from hecg.events import StepEvent
-from hecg.termtext import visible
+from hecg.core.events import StepEvent
+from hecg.io.termtext import visible
 from workbench import panels
 
 TABLE_STYLE = ("border-collapse:collapse;font-family:monospace;font-size:12px;"

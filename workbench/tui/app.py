@@ -18,7 +18,7 @@ from pathlib import Path
 from textual.app import App, SystemCommand
 from textual.screen import Screen
 
-from hecg.episodes import EpisodeConfig
+from hecg.episodes.episode import EpisodeConfig
 from hecg.exceptions import HECGError
 from workbench.driver import LiveDriver, ReplayDriver
 from workbench.tui.text import PlainNotify, content_markup, visible
@@ -41,7 +41,7 @@ class HecgApp(PlainNotify, App):
                  sessions: str | Path | None = None):
         super().__init__()
         self.driver, self.replay, self.start = driver, replay, start
-        self.diff = diff        # (ReplayDriver a, ReplayDriver b, hecg.diff.diff_sessions)
+        self.diff = diff        # (ReplayDriver a, ReplayDriver b, hecg.research.diff.diff_sessions)
         self.env_name = env     # whose tasks the picker lists
         self.sessions_dir = sessions   # whose recent sessions the picker lists beside
         self.screenshot_dir = Path(screenshot_dir)
@@ -153,8 +153,8 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     """The live parser: the episode options of ``hecg run`` (built by the same function)."""
-    from hecg.cli import episode_options
-    from hecg.policy import VARIANTS
+    from hecg.cli.main import episode_options
+    from hecg.core.policy import VARIANTS
 
     p = _Parser(prog="hecg-tui", description="The HECG workbench: step a plan graph, inspect "
                 "each decision, answer L4 escalations; `hecg-tui replay SESSION` replays one.")
@@ -191,7 +191,7 @@ def build_diff_parser() -> argparse.ArgumentParser:
 
 def diff_app(a: str | Path, b: str | Path, screenshot_dir: str | Path = ".") -> HecgApp:
     """The app of ``hecg-tui diff A B`` (raises ConfigError when they cannot be aligned)."""
-    from hecg.diff import diff_sessions
+    from hecg.research.diff import diff_sessions
 
     da, db = ReplayDriver(a), ReplayDriver(b)
     return HecgApp(diff=(da, db, diff_sessions(da.session, db.session)),
@@ -216,9 +216,9 @@ def make_app(argv: list[str]) -> HecgApp:
         args = build_replay_parser().parse_args(argv[1:])
         return HecgApp(replay=ReplayDriver(args.session), screenshot_dir=args.screenshots,
                        fork_dir=args.sessions)
-    from hecg.envs.registry import check_task
-    from hecg.llm.episode import llm_options
-    from hecg.world import resolve_world
+    from hecg.envs.world import resolve_world
+    from hecg.episodes.llm_setup import llm_options
+    from hecg.episodes.registry import check_task
 
     args = build_parser().parse_args(argv)
     record = not args.no_session

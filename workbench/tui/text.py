@@ -2,7 +2,7 @@
 
 Node ids, object names, notes, reasons and answers come from sessions, plan graphs and
 models nobody vouches for. Every widget gets them as a :class:`rich.text.Text` built by
-:func:`hecg.termtext.text` / :func:`hecg.termtext.line` (re-exported here), never inside a
+:func:`hecg.io.termtext.text` / :func:`hecg.io.termtext.line` (re-exported here), never inside a
 markup string: Textual's widgets read strings as Textual markup, its tree labels as Rich
 markup, and the two escape differently. Where Textual only takes a markup string (the
 command palette), :func:`content_markup` escapes for Textual's own markup.
@@ -18,11 +18,11 @@ Examples
 
 from __future__ import annotations
 
-from hecg.termtext import line, text, visible, visible_text
+from hecg.io.termtext import line, text, visible, visible_text
 
 
 def content_markup(value: object) -> str:
-    """:func:`~hecg.termtext.visible` text as Textual content markup that shows it as it is.
+    """:func:`~hecg.io.termtext.visible` text as Textual content markup that shows it as it is.
 
     Textual reads ``[`` after a backslash as a plain ``[`` (and drops that backslash), so a
     backslash before every ``[`` is exact whatever precedes it; Textual's own ``escape``

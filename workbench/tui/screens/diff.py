@@ -1,6 +1,6 @@
 """``hecg-tui diff A B``: two replays side by side, stepping together, the divergence marked.
 
-Both sessions are aligned step by step (:func:`hecg.diff.diff_sessions`); each side shows
+Both sessions are aligned step by step (:func:`hecg.research.diff.diff_sessions`); each side shows
 its error timeline, the edge table of the decided node and its event log at the same step.
 The status line names the first step where they part and the fields that differ there;
 from that step on, the event logs mark their lines with ``≠``.
@@ -16,7 +16,7 @@ from textual.containers import Horizontal, Vertical
 from textual.screen import Screen
 from textual.widgets import Footer, Header
 
-from hecg.termtext import text, visible
+from hecg.io.termtext import text, visible
 from workbench.driver import ReplayDriver
 from workbench.tui.screens.base import APP_KEYS, REPLAY_KEYS
 from workbench.tui.text import PlainNotify

@@ -9,7 +9,7 @@ from textual.screen import ModalScreen
 from textual.widgets import Input, Label, OptionList, Static
 from textual.widgets.option_list import Option
 
-from hecg.events import HumanAnswer
+from hecg.core.events import HumanAnswer
 from hecg.vocab import AnswerKind
 from workbench.tui.text import PlainNotify, line, text
 

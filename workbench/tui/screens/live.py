@@ -9,8 +9,8 @@ from rich.text import Text
 from textual import work
 from textual.binding import Binding
 
-from hecg.envs.base import OffersWorkbenchActions
-from hecg.events import AWAITING_HUMAN, HumanAnswer
+from hecg.core.environment import OffersWorkbenchActions
+from hecg.core.events import AWAITING_HUMAN, HumanAnswer
 from hecg.exceptions import HECGError
 from workbench.driver import Frame, LiveDriver
 from workbench.tui.screens.base import APP_KEYS, StepScreen
@@ -24,7 +24,7 @@ from workbench.tui.widgets.step_view import StepView
 def env_actions(driver: LiveDriver) -> list[tuple[str, str, object]]:
     """Environment-specific actions: ``(key, description, callback(app))``.
 
-    An environment offers them as :class:`~hecg.envs.base.OffersWorkbenchActions` (a 3D view
+    An environment offers them as :class:`~hecg.core.environment.OffersWorkbenchActions` (a 3D view
     of a tabletop scene); the live screen binds each key and lists it in the footer and the
     command palette. A callback runs in a worker thread, under the driver's lock
     (:meth:`~workbench.driver.LiveDriver.env_action`): it may use the environment's

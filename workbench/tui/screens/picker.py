@@ -1,5 +1,5 @@
 """The task picker: search an environment's tasks by id or name, Enter starts the task;
-beside it the recent sessions (:func:`hecg.sessions_index.list_sessions`), Enter replays one."""
+beside it the recent sessions (:func:`hecg.records.sessions_index.list_sessions`), Enter replays one."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from textual.widgets import Footer, Header, Input, Label, OptionList
 from textual.widgets.option_list import Option
 
 from hecg.exceptions import HECGError
-from hecg.sessions_index import SessionInfo, list_sessions
+from hecg.records.sessions_index import SessionInfo, list_sessions
 from workbench.tui.text import line, text
 
 RECENT = 30      # sessions listed
@@ -20,7 +20,7 @@ HEADER = f"  {'date':<16} {'task':<7} {'variant':<13} {'seed':<4} {'outcome':<10
 
 
 def task_options(query: str = "", env: str = "virtualhome") -> list[tuple[str, str]]:
-    from hecg.envs.registry import get_env
+    from hecg.episodes.registry import get_env
 
     family = get_env(env)
     q = query.strip().lower()

@@ -5,9 +5,9 @@ from __future__ import annotations
 from rich.text import Text
 from textual.binding import Binding
 
-from hecg.annotations import LABELS
 from hecg.error_types import ErrorType
 from hecg.exceptions import HECGError
+from hecg.records.annotations import LABELS
 from workbench.driver import ReplayDriver
 from workbench.jumps import JUMP_KINDS, JUMP_LABELS
 from workbench.tui.screens.base import APP_KEYS, REPLAY_KEYS, StepScreen

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from rich.text import Span, Text
 
-from hecg.termtext import visible
+from hecg.io.termtext import visible
 from workbench.panels import P_DEFAULTS, P_POLICY, EdgeRow
 from workbench.tui.widgets.panel import LinePanel
 

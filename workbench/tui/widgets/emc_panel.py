@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from rich.text import Text
 
-from hecg.termtext import visible
+from hecg.io.termtext import visible
 from workbench.panels import EmcFields
 from workbench.tui.widgets.panel import LinePanel
 

@@ -1,4 +1,4 @@
-"""The plan graph drawn as a graph: :func:`hecg.graph_draw.layered_layout` in text.
+"""The plan graph drawn as a graph: :func:`hecg.research.graph_draw.layered_layout` in text.
 
 The main path runs down the first column, one node a line; each node's corrections and
 options stand on its line in the columns beside it, joined by the glyph of the edge kind
@@ -14,9 +14,9 @@ from __future__ import annotations
 
 from rich.text import Text
 
-from hecg.graph import REPLAN_NODE
-from hecg.graph_draw import DrawnEdge, DrawnNode, GraphDrawing
-from hecg.termtext import visible
+from hecg.core.graph import REPLAN_NODE
+from hecg.io.termtext import visible
+from hecg.research.graph_draw import DrawnEdge, DrawnNode, GraphDrawing
 from hecg.vocab import EdgeKind
 from workbench.panels import EDGE_COLOUR, EDGE_GLYPH, STATUS_GLYPH
 from workbench.tui.widgets.panel import WindowPanel

@@ -19,7 +19,7 @@ from textual.geometry import Region
 from textual.strip import Strip
 from textual.widget import Widget
 
-from hecg.termtext import visible_text
+from hecg.io.termtext import visible_text
 
 
 class Panel(Widget):

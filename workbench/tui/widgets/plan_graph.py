@@ -8,7 +8,7 @@ from itertools import groupby
 
 from rich.text import Text
 
-from hecg.termtext import pad, visible
+from hecg.io.termtext import pad, visible
 from workbench.panels import EDGE_COLOUR, EDGE_GLYPH, NodeRow
 from workbench.tui.widgets.panel import WindowPanel
 

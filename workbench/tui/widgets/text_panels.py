@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from rich.text import Text
 
-from hecg.termtext import text, visible
+from hecg.io.termtext import text, visible
 from workbench.panels import GoalProgress
 from workbench.tui.widgets.panel import LinePanel, WindowPanel
 

@@ -1,6 +1,6 @@
 """The error timeline panel: ``e_i`` per step against ``eps`` / ``eps_max`` as a sparkline.
 
-One bar per step (:func:`hecg.timeline.sparkline`): green up to ``eps``, yellow up to
+One bar per step (:func:`hecg.research.timeline.sparkline`): green up to ``eps``, yellow up to
 ``eps_max``, red above it, ``·`` for a step that measured nothing. Under each bar the
 correction level of a failure (``1``..``4``), or what a step without a measure was
 (``R`` replan, ``E`` escalation, ``H`` human answer, ``O`` override); then the numbers of
@@ -11,9 +11,9 @@ from __future__ import annotations
 
 from rich.text import Text
 
-from hecg.formatting import num
-from hecg.termtext import visible
-from hecg.timeline import TimelinePoint, sparkline
+from hecg.cli.formatting import num
+from hecg.io.termtext import visible
+from hecg.research.timeline import TimelinePoint, sparkline
 from hecg.vocab import StepKind
 from workbench.tui.widgets.panel import WindowPanel
 

@@ -1,0 +1,260 @@
+"""What ``hecg diff``, ``hecg plot``, ``hecg sessions``, ``hecg graph --format svg|png``
+(and ``--session``) and ``hecg export results`` do (arguments in :mod:`hecg.cli.main`; the
+functions they print are in :mod:`hecg.research.diff`, :mod:`hecg.research.timeline`, :mod:`hecg.research.graph_draw`,
+:mod:`hecg.records.sessions_index` and :mod:`hecg.records.results`).
+
+Every name, id and note of a session is shown through :mod:`hecg.io.termtext`; every file is
+written through :func:`hecg.io.safeio.atomic_write`.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+
+from hecg.exceptions import ConfigError
+from hecg.io.jsonvalues import to_jsonable
+from hecg.io.termtext import line, pad, visible
+from hecg.vocab import StepKind
+
+out = Console(highlight=False, emoji=False, width=None if sys.stdout.isatty() else 160)
+
+
+def _out_path(option: str, path: Path, sources: list[Path] = ()) -> Path:
+    """``path`` once it can be written: not a folder, its folder there, none of ``sources``."""
+    from hecg.io.safeio import is_recorded_file
+
+    if path.is_dir():
+        raise ConfigError(f"{option} {path} is a folder; give a file name")
+    if not path.absolute().parent.is_dir():
+        raise ConfigError(f"cannot write {option} {path}: its folder does not exist")
+    if is_recorded_file(path) or any(path.resolve() == Path(s).resolve() for s in sources):
+        raise ConfigError(f"{option} {path} is a recorded session or an input file; "
+                          "choose another file")
+    return path
+
+
+def _n(x: Any) -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, float):
+        return f"{x:.3g}"
+    return str(x)
+
+
+# -- hecg diff ------------------------------------------------------------------------------
+def _step_line(side: str, s: dict[str, Any] | None):
+    if s is None:
+        return line(f"  {side}: ", ("(no such step: the session ended before)", "dim"))
+    what = f" {s['action']}" if s.get("action") else ""
+    parts = [f"  {side}: #{s['step']} {s['kind']} {s['node']}{what}"]
+    if s["kind"] == StepKind.ACTION:
+        parts.append(f"  e={_n(s['e'])} (eps {_n(s['eps'])}, eps_max {_n(s['eps_max'])})")
+        if s.get("emc_type") not in (None, "None"):
+            parts.append(f"  {s['emc_type']} {s.get('emc_level') or ''}".rstrip())
+    if s.get("answer"):
+        parts.append(f"  answer {s['answer']}")
+    parts.append(f"  -> {s.get('chosen') or s.get('next_node') or '-'}")
+    if s.get("chosen_by"):
+        parts.append(f" by {s['chosen_by']}")
+    return line(*parts)
+
+
+def _edge_lines(edges: list[dict[str, Any]]):
+    for e in edges:
+        kind = e["kind"] + (f"/{e['handler']}" if e.get("handler") else "")
+        yield line("      ", ("*" if e["chosen"] else " ", "bold"),
+                   f" p={pad(_n(e['p']), 7)} {pad(kind, 18)} -> {pad(e['target'], 14)} "
+                   f"Q={_n(e['Q'])} C={_n(e['C'])} R={_n(e['R'])} Phi={_n(e['Phi'])} "
+                   f"logit={_n(e['logit'])}  {e.get('guard') or ''}")
+
+
+def diff_command(args) -> int:
+    """``hecg diff A B [--json OUT]``: exit 0 when the sessions never part, 1 when they do."""
+    from hecg.io.safeio import atomic_write
+    from hecg.records.session import read_session
+    from hecg.research.diff import diff_sessions
+
+    if args.json is not None:
+        _out_path("--json", args.json, [args.a, args.b])
+    a, b = read_session(args.a), read_session(args.b)
+    report = diff_sessions(a, b)
+    for name in ("a", "b"):
+        s = report[name]
+        out.print(line(f"{name}: {s['path']} ({s['variant'] or '-'}, seed {_n(s['seed'])}, "
+                       f"{s['steps']} steps)"))
+    if report["relation"]:
+        out.print(line(f"  {report['relation']}"))
+    for k, v in report["config_differs"].items():
+        if k == "policy" and isinstance(v, dict):
+            for p, (x, y) in v.items():
+                out.print(line(f"  policy.{p}: {json.dumps(x)} | {json.dumps(y)}"))
+        else:
+            out.print(line(f"  {k}: {json.dumps(v[0])} | {json.dumps(v[1])}"))
+    for note in report["notes"]:
+        out.print(line(("note: ", "dim"), note))
+    div = report["first_divergence"]
+    if div is None:
+        out.print(line(("no divergence", "green"), f": the {report['aligned_steps']} steps "
+                       "are the same"))
+    else:
+        out.print(line((f"first divergence at step {div['step']}", "bold yellow"),
+                       f" (differs: {', '.join(div['differs'])}; the {div['step']} steps "
+                       "before are the same)"))
+        for side in ("a", "b"):
+            out.print(_step_line(side, div[side]))
+            if div[side]:
+                for row in _edge_lines(div[side]["edges"]):
+                    out.print(row)
+    oc = report["outcomes"]
+    if not oc["differs"]:
+        out.print(line("outcomes: the same"))
+    else:
+        out.print(line("outcomes differ:"))
+        for name in oc["differs"]:
+            if name.startswith("corrections."):
+                lvl = name.split(".", 1)[1]
+                x, y = oc["a"]["corrections"][lvl], oc["b"]["corrections"][lvl]
+            else:
+                x, y = oc["a"][name], oc["b"][name]
+            out.print(line(f"  {pad(name, 16)} {pad(_n(x), 12)} | {_n(y)}"))
+    if args.json is not None:
+        atomic_write(args.json, json.dumps(to_jsonable(report), indent=1) + "\n",
+                     error=ConfigError)
+        out.print(line(f"diff: {args.json}"))
+    return 0 if div is None else 1
+
+
+# -- hecg plot ------------------------------------------------------------------------------
+def plot_command(args) -> int:
+    """``hecg plot SESSION --out FILE.png|svg``."""
+    from hecg.records.session import read_session
+    from hecg.research.timeline import error_timeline, figure_format, write_timeline
+
+    fmt = figure_format(args.out, getattr(args, "format", None))
+    _out_path("--out", args.out, [args.session])
+    s = read_session(args.session)
+    write_timeline(s, args.out, fmt)
+    pts = error_timeline(s)
+    fails = sum(p.failed for p in pts)
+    out.print(line(f"{args.out}: error timeline of {len(pts)} steps ({fails} failures)"))
+    return 0
+
+
+# -- hecg sessions --------------------------------------------------------------------------
+def sessions_command(args) -> int:
+    """``hecg sessions [DIR] [--task ID] [--variant V] [--world W] [--outcome O,...] [--json]``."""
+    from hecg.records.sessions_index import list_sessions
+
+    outcomes = [o.strip() for o in (args.outcome or "").split(",") if o.strip()]
+    found = list_sessions(args.folder, task=args.task, variant=args.variant, world=args.world,
+                          outcome=outcomes)
+    if args.json:
+        sys.stdout.write(json.dumps(to_jsonable(found.to_json()), indent=1) + "\n")
+        return 0
+    if found.sessions:
+        out.print(line((f"{pad('created', 19)} {pad('task', 10)} {pad('variant', 13)} "
+                        f"{pad('seed', 5)} {pad('outcome', 11)} {pad('steps', 5)} path",
+                        "bold")))
+    for s in found.sessions:
+        steps = "?" if s.steps is None else str(s.steps)
+        out.print(line(f"{pad(s.created[:19].replace('T', ' '), 19)} {pad(s.task_id, 10)} "
+                       f"{pad(s.variant, 13)} {pad(_n(s.seed), 5)} ",
+                       (pad(s.outcome, 11), {"success": "green", "failure": "red"}.get(
+                           s.outcome, "yellow")),
+                       f" {pad(steps, 5)} {s.path}"))
+    out.print(line(f"{len(found.sessions)} session(s) in {args.folder}"
+                   + (f"; {len(found.damaged)} damaged file(s) skipped" if found.damaged
+                      else "")))
+    for path, why in found.damaged:
+        out.print(line(("skipped: ", "dim"), f"{path}: {why}"))
+    return 0
+
+
+# -- hecg graph --format svg|png, --session ---------------------------------------------------
+def graph_command(args) -> int:
+    """``hecg graph`` for a session's graph (``--session S [--step K]``) or as a picture."""
+    from hecg.core.graph import to_dot, to_mermaid
+    from hecg.io.safeio import atomic_write
+    from hecg.research.graph_draw import graph_drawing, session_drawing, write_graph_image
+
+    image = args.format in ("svg", "png")
+    if args.session is not None and args.task is not None:
+        raise ConfigError("give --task ID or --session SESSION, not both")
+    if args.session is None and args.task is None:
+        raise ConfigError("give --task ID (the plan graph of a task) or --session SESSION")
+    if args.step is not None and args.session is None:
+        raise ConfigError("--step needs --session SESSION")
+    if image and args.out is None:
+        raise ConfigError(f"--format {args.format} needs --out FILE")
+    if args.out is not None:
+        _out_path("--out", args.out, [args.session] if args.session else [])
+    if args.session is not None:
+        from hecg.records.session import read_session
+        from hecg.research.graph_draw import graph_at
+
+        s = read_session(args.session)
+        if image:
+            drawing = session_drawing(s, args.step)
+        else:
+            graph = graph_at(s, args.step)
+    else:
+        from hecg.episodes.episode import EpisodeConfig, build_plan, make_env
+        from hecg.episodes.registry import check_task, get_env
+
+        cfg = EpisodeConfig(args.task, env=args.env)
+        check_task(args.env, args.task)
+        graph, _ = build_plan(cfg, make_env(cfg))
+        if image:
+            drawing = graph_drawing(graph, title=f"{args.task} "
+                                    f"{get_env(args.env).task_name(args.task)}")
+    if image:
+        write_graph_image(drawing, args.out, args.format)
+        counts: dict[str, int] = {}
+        for n in drawing.nodes:
+            counts[n.status] = counts.get(n.status, 0) + 1
+        shown = ", ".join(f"{v} {k}" for k, v in sorted(counts.items()))
+        out.print(line(f"{args.out}: {len(drawing.nodes)} nodes ({shown}), "
+                       f"{len(drawing.edges)} edges"))
+        return 0
+    text = {"json": graph.dumps, "dot": lambda: to_dot(graph),
+            "mermaid": lambda: to_mermaid(graph)}[args.format]()
+    if args.out:
+        atomic_write(args.out, text, error=ConfigError)
+    else:
+        text = visible(text, multiline=True)
+        sys.stdout.write(text if text.endswith("\n") else text + "\n")
+    return 0
+
+
+# -- hecg export results --------------------------------------------------------------------
+def export_results(args) -> int:
+    """``hecg export results RESULTS --format csv|parquet --out PATH``."""
+    from hecg.io.safeio import atomic_write
+    from hecg.records.results import to_dataframe
+
+    _out_path("--out", args.out, [args.results])
+    frame = to_dataframe(args.results)
+    if args.format == "csv":
+        data = frame.to_csv(index=False).encode("utf-8", "surrogateescape")
+    else:
+        try:
+            import pyarrow  # noqa: F401
+        except ImportError:
+            raise ConfigError("--format parquet needs pyarrow (pip install "
+                              "'hecg-workbench[export]')") from None
+        buf = io.BytesIO()
+        frame.to_parquet(buf, index=False)
+        data = buf.getvalue()
+    atomic_write(args.out, data, error=ConfigError)
+    out.print(line(f"{args.out}: {len(frame)} episodes, {len(frame.columns)} columns"))
+    return 0
+
+
+__all__ = ["diff_command", "plot_command", "sessions_command", "graph_command",
+           "export_results"]

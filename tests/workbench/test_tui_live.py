@@ -8,6 +8,7 @@ import time
 import pytest
 from textual.widgets import OptionList
 
+from hecg.episodes.episode import EpisodeConfig
 from hecg.records.session import read_session
 from hecg.research.replay import check_session
 from tests.workbench.tui_helpers import (
@@ -222,7 +223,7 @@ class SlowEnv:
 
 
 def test_keys_answer_while_a_step_is_in_flight(tmp_path):
-    d = LiveDriver.start(__import__("hecg.episodes.episode").episodes.EpisodeConfig(**FAILING), tmp_path)
+    d = LiveDriver.start(EpisodeConfig(**FAILING), tmp_path)
     d.ex.env = SlowEnv(d.ex.env, delay=4.0)
     app = HecgApp(driver=d)
 
@@ -250,7 +251,7 @@ def test_task_picker_searches_and_starts(tmp_path):
 
     def start(task_id):
         started.append(task_id)
-        return LiveDriver.start(__import__("hecg.episodes.episode").episodes.EpisodeConfig(task_id),
+        return LiveDriver.start(EpisodeConfig(task_id),
                                 record=False)
 
     app = HecgApp(start=start)
@@ -292,7 +293,7 @@ def test_screenshot_and_help(tmp_path):
 
 
 def test_pause_stops_a_run_after_the_step_in_flight(tmp_path):
-    d = LiveDriver.start(__import__("hecg.episodes.episode").episodes.EpisodeConfig(**FAILING), tmp_path)
+    d = LiveDriver.start(EpisodeConfig(**FAILING), tmp_path)
     d.ex.env = SlowEnv(d.ex.env, delay=0.3)
     app = HecgApp(driver=d)
 
@@ -346,7 +347,7 @@ class WithView:
 
 
 def test_environment_actions_get_a_key_in_the_footer(tmp_path):
-    d = LiveDriver.start(__import__("hecg.episodes.episode").episodes.EpisodeConfig(**FAILING), record=False)
+    d = LiveDriver.start(EpisodeConfig(**FAILING), record=False)
     env = d.ex.env = WithView(d.ex.env)
     app = HecgApp(driver=d)
 

@@ -116,17 +116,15 @@ class HecgApp(PlainNotify, App):
         """Every key of the screen in the command palette as well."""
         yield from super().get_system_commands(screen)
         seen = set()
-        for bindings in screen._bindings.key_to_bindings.values():
-            for b in bindings:
-                if not b.description or b.action in seen:
-                    continue
-                seen.add(b.action)
-                target = self if b.action.startswith("app.") else screen
-                action = b.action.removeprefix("app.")
-                # the palette reads titles and help as markup
-                yield SystemCommand(content_markup(b.description.capitalize()),
-                                    content_markup(f"key: {b.key}"),
-                                    partial(self.call_later, target.run_action, action))
+        for active in screen.active_bindings.values():
+            b = active.binding
+            if not b.description or b.action in seen:
+                continue
+            seen.add(b.action)
+            # the palette reads titles and help as markup
+            yield SystemCommand(content_markup(b.description.capitalize()),
+                                content_markup(f"key: {b.key}"),
+                                partial(self.call_later, self.run_action, b.action, active.node))
 
     def on_unmount(self) -> None:
         for d in self._live_drivers():

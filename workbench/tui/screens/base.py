@@ -8,7 +8,7 @@ from textual.screen import Screen
 from workbench.tui.text import PlainNotify
 from workbench.tui.widgets.footer import StepFooter
 from workbench.tui.widgets.header import StepHeader
-from workbench.tui.widgets.panel import KeptLines, LinePanel
+from workbench.tui.widgets.panel import LinePanel
 from workbench.tui.widgets.step_view import StepView
 
 #: the keys that step through a recorded session (forward, back, first, last)
@@ -28,7 +28,7 @@ APP_KEYS = [
 ]
 
 
-class StepScreen(PlainNotify, KeptLines, Screen):
+class StepScreen(PlainNotify, Screen):
     """A status line over the panels of one step (:class:`StepView`); ``painted`` counts the
     repaints (the latency benchmark waits on it)."""
 

@@ -16,8 +16,6 @@ from textual import events
 from textual.screen import Screen
 from textual.widget import Widget
 
-from workbench.tui.widgets.panel import KeptLines
-
 
 class FooterKey(NamedTuple):
     """One key the footer shows."""
@@ -29,7 +27,7 @@ class FooterKey(NamedTuple):
     enabled: bool
 
 
-class StepFooter(KeptLines, Widget):
+class StepFooter(Widget):
     """The screen's shown bindings (one per action, the first), then the command palette's
     key at the right end; :attr:`keys` lists them."""
 

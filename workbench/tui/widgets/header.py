@@ -11,14 +11,12 @@ from textual import events
 from textual.content import Content
 from textual.widget import Widget
 
-from workbench.tui.widgets.panel import KeptLines
-
 ICON = "⭘"
 ICON_WIDTH = 8      # Textual's header icon: 8 cells, padded by one
 CLOCK_WIDTH = 10    # the clock's place on the right, left empty as Textual's header does
 
 
-class StepHeader(KeptLines, Widget):
+class StepHeader(Widget):
     """The app's icon at the left, ``title — sub_title`` centred (the screen's, else the
     app's, formatted by :meth:`App.format_title`)."""
 

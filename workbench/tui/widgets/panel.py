@@ -14,7 +14,6 @@ from rich.cells import cell_len, set_cell_size
 from rich.segment import Segment
 from rich.style import Style
 from rich.text import Text
-from textual.dom import NoScreen
 from textual.geometry import Region
 from textual.strip import Strip
 from textual.widget import Widget
@@ -115,29 +114,6 @@ def _rendered(plain: str, t: Text, spans: list, style: Style, console) -> list[S
     return list(Segment.simplify(Segment.apply_style(cut.render(console, end=""), style)))
 
 
-class KeptLines:
-    """A widget mixin: :meth:`render_lines` gives the lines of its last render again while
-    nothing asked for a repaint of the widget (Textual renders every widget under a
-    changed screen row on each frame, each line from its styles cache; a widget that
-    stays as it was, the screen's background, header, footer, is asked again each time)."""
-
-    _kept: tuple | None = None
-
-    def _set_dirty(self, *regions: Region) -> None:
-        super()._set_dirty(*regions)
-        self._kept = None
-
-    def render_lines(self, crop: Region) -> list[Strip]:
-        kept = self._kept
-        filters = self.app.get_line_filters()
-        if kept is not None and kept[0] == crop and kept[1] == self._size and \
-                kept[2] == filters:
-            return list(kept[3])
-        strips = super().render_lines(crop)
-        self._kept = (crop, self._size, filters, list(strips))
-        return strips
-
-
 class LinePanel(Widget):
     """A fixed-size panel of one-line rows; a change repaints only the rows that changed.
 
@@ -149,6 +125,8 @@ class LinePanel(Widget):
     """
 
     DEFAULT_CSS = "LinePanel { height: 1fr; }"
+    _shown = None
+    _drawn = None
 
     def __init__(self, **kw):
         super().__init__(**kw)
@@ -189,14 +167,13 @@ class LinePanel(Widget):
         self._keys[id(t)] = (t, key)     # the row kept: its id is not reused meanwhile
         return key
 
-    def _set_dirty(self, *regions: Region) -> None:
-        super()._set_dirty(*regions)
-        if not regions:             # a full repaint (theme, size, focus): read all again
-            self._shown = None
-            self._drawn = None
-        elif self._drawn is not None:
-            for r in regions:           # content coordinates
-                self._changed_rows.update(range(r.y, r.bottom))
+    def on_resize(self) -> None:
+        self.refresh()              # a new size: every line is read again
+
+    def notify_style_update(self) -> None:
+        super().notify_style_update()
+        self._shown = None          # a new style (theme, focus, class): read again
+        self._drawn = None
 
     def changed(self) -> None:
         """The rows changed: repaint the lines that differ from those shown."""
@@ -215,21 +192,19 @@ class LinePanel(Widget):
             self.repaint_rows(dirty)
 
     def repaint_rows(self, regions: list[Region]) -> None:
-        """Repaint ``regions`` (content coordinates) on the next frame: what
-        ``refresh(*regions)`` does for a widget whose size and style stay, told to the
-        screen at once (``refresh`` wakes the widget to tell it on its next idle)."""
-        try:
-            screen = self.screen
-        except NoScreen:
-            screen = None
-        dirty = getattr(screen, "_dirty_widgets", None)
-        if not self._is_mounted or self._closing or dirty is None:
-            self.refresh(*regions)
-            return
-        self._set_dirty(*regions)
-        if self.display and screen in screen._compositor:
-            dirty.add(self)
-            screen.check_idle()
+        """Repaint ``regions`` (content coordinates) on the next frame."""
+        self.refresh(*regions)
+
+    def refresh(self, *regions: Region, **kw):
+        """Textual's ``refresh``, noting what it repaints: the rows of ``regions`` are drawn
+        into the kept lines (:meth:`render_lines`); no region, every line is read again."""
+        if not regions:
+            self._shown = None
+            self._drawn = None
+        elif self._drawn is not None:
+            for r in regions:           # content coordinates
+                self._changed_rows.update(range(r.y, r.bottom))
+        return super().refresh(*regions, **kw)
 
     def render_line(self, y: int) -> Strip:
         shown = self._shown
@@ -264,13 +239,13 @@ class LinePanel(Widget):
     def render_lines(self, crop: Region) -> list[Strip]:
         drawn, made = self._drawn, self._drawn_for
         filters = self.app.get_line_filters()
-        if drawn is None or made[0] != crop or made[1] != self._size or made[2] != filters \
-                or (self.auto_links and self.hover_style._link_id):
+        if drawn is None or made[0] != crop or made[1] != self.outer_size or made[2] != filters \
+                or (self.auto_links and self.hover_style.link_id):
             return self._render_whole(crop, filters)
         changed = self._changed_rows
         if changed:
             sides, width = self._sides, made[1].width
-            top, content_width, inner, background = made[3:]
+            top, content_width, background = made[3:]
             if content_width != self._row_width or \
                     not all(0 <= y < len(sides) for y in changed):
                 return self._render_whole(crop, filters)   # a border or padding line
@@ -302,16 +277,15 @@ class LinePanel(Widget):
         the content: every render of those is left to Textual)."""
         self._changed_rows.clear()
         strips = super().render_lines(crop)
-        size, styles = self._size, self.styles
+        size, styles = self.outer_size, self.styles
         if crop != size.region or self._shown is None or styles.has_rule("hatch") or \
                 styles.tint.a or styles.text_opacity != 1 or self.opacity != 1:
             self._drawn = None
             return strips
         gutter = styles.gutter
         backgrounds = self.background_colors
-        inner = self._styles_cache.get_inner_outer(*backgrounds)[0].rich_style
         self._drawn = list(strips)
-        self._drawn_for = (crop, size, filters, gutter.top, size.width - gutter.width, inner,
+        self._drawn_for = (crop, size, filters, gutter.top, size.width - gutter.width,
                            backgrounds[1])
         left, right = gutter.left, size.width - gutter.right
         self._sides = [(list(s.crop(0, left)), list(s.crop(right, size.width)))

@@ -12,12 +12,12 @@ from textual.widgets import Tree
 
 from workbench.panels import RetrievalItem
 from workbench.tui.text import line, text
-from workbench.tui.widgets.panel import KeptLines, LinePanel
+from workbench.tui.widgets.panel import LinePanel
 
 NOTHING = "nothing retrieved (no failure yet, or --retrieval none)"
 
 
-class RetrievalPanel(KeptLines, Tree):
+class RetrievalPanel(Tree):
     BORDER_TITLE = "retrieval (CCGR)"
 
     def __init__(self, **kw):

@@ -48,6 +48,10 @@ class AnnotationCorruptError(AnnotationError):
     """An annotation file whose content is damaged (not only a torn last line)."""
 
 
+class CampaignError(HECGError):
+    """A rating campaign, an item or a ratings file that cannot be made or read."""
+
+
 class ReplayMismatchError(SessionError):
     """Replay re-executed a step and reached another world state than the log records."""
 

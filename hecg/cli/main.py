@@ -255,6 +255,9 @@ def build_parser() -> argparse.ArgumentParser:
     from hecg.learning.cli import add_parser as add_learn
 
     add_learn(sub)
+    from hecg.cli.rating_commands import add_parser as add_rate
+
+    add_rate(sub)
     return p
 
 

@@ -46,6 +46,11 @@ LIMITS: dict[str, int] = {
     "profile": 1 * 2**20,
     "policy": 16 * 2**20,
     "tasks": 16 * 2**20,      # a list of task ids (bench --tasks)
+    "campaign": 1 * 2**20,    # a rating campaign's description, a ratings report
+    "campaign items": 256 * 2**20,
+    "campaign key": 64 * 2**20,
+    "ratings": 256 * 2**20,   # one rater's ratings file
+    "rater rules": 1 * 2**20,
 }
 
 #: JSON nesting deeper than this is refused before the parser recurses into it.

@@ -3,7 +3,9 @@
 ``hecg-tui [--task ID] [episode options of hecg run]`` opens a live session (a task picker
 when no ``--task`` is given; ``--world ideal|realistic|PATH.toml`` as for ``hecg run``, the
 world's name shown beside the task when it is not ``ideal``); ``hecg-tui replay SESSION``
-opens a recorded one; ``hecg-tui diff A B`` shows two recorded ones side by side.
+opens a recorded one; ``hecg-tui diff A B`` shows two recorded ones side by side;
+``hecg-tui rate CAMPAIGN --rater NAME`` rates a campaign's items one at a time
+(``--rater script:FILE.toml`` rates them by stated rules, with no screen).
 """
 
 from __future__ import annotations
@@ -38,8 +40,9 @@ class HecgApp(PlainNotify, App):
                  start: Callable[[str], LiveDriver] | None = None,
                  screenshot_dir: str | Path = ".", fork_dir: str | Path | None = None,
                  env: str = "virtualhome", diff: tuple | None = None,
-                 sessions: str | Path | None = None):
+                 sessions: str | Path | None = None, rate=None):
         super().__init__()
+        self.rate = rate        # a workbench.rating.RatingSession: the rating screen
         self.driver, self.replay, self.start = driver, replay, start
         self.diff = diff        # (ReplayDriver a, ReplayDriver b, hecg.research.diff.diff_sessions)
         self.env_name = env     # whose tasks the picker lists
@@ -52,7 +55,8 @@ class HecgApp(PlainNotify, App):
     def get_default_screen(self) -> Screen:
         """The live screen itself for a live episode (its first frame the app's first, with
         no empty screen under it to lay out and render before it); else an empty one."""
-        if self.diff is None and self.replay is None and self.driver is not None:
+        if self.diff is None and self.replay is None and self.driver is not None \
+                and self.rate is None:
             from workbench.tui.screens.live import LiveScreen
 
             return LiveScreen(self.driver)
@@ -62,7 +66,11 @@ class HecgApp(PlainNotify, App):
         from workbench.tui.screens.picker import TaskPickerScreen
         from workbench.tui.screens.replay import ReplayScreen
 
-        if self.diff is not None:
+        if self.rate is not None:
+            from workbench.tui.screens.rate import RatingScreen
+
+            self.push_screen(RatingScreen(self.rate))
+        elif self.diff is not None:
             from workbench.tui.screens.diff import DiffScreen
 
             self.push_screen(DiffScreen(*self.diff))
@@ -189,6 +197,24 @@ def build_diff_parser() -> argparse.ArgumentParser:
     return p
 
 
+def build_rate_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="hecg-tui rate", description="Rate a campaign's items one at a time, "
+                "blinded: sensible, not sensible or cannot tell (see `hecg rate new`).")
+    p.add_argument("campaign", type=Path, metavar="CAMPAIGN")
+    p.add_argument("--rater", required=True, metavar="NAME|script:FILE.toml",
+                   help="who rates: a name (the ratings go to CAMPAIGN/ratings/NAME.jsonl), or "
+                        "rules of a scripted rater, applied with no screen")
+    p.add_argument("--screenshots", type=Path, default=Path("."))
+    return p
+
+
+def rate_app(campaign: str | Path, rater: str, screenshot_dir: str | Path = ".") -> HecgApp:
+    """The app of ``hecg-tui rate CAMPAIGN --rater NAME``."""
+    from workbench.rating import RatingSession
+
+    return HecgApp(rate=RatingSession(campaign, rater), screenshot_dir=screenshot_dir)
+
+
 def diff_app(a: str | Path, b: str | Path, screenshot_dir: str | Path = ".") -> HecgApp:
     """The app of ``hecg-tui diff A B`` (raises ConfigError when they cannot be aligned)."""
     from hecg.research.diff import diff_sessions
@@ -209,6 +235,9 @@ def config_from_args(args: argparse.Namespace, task_id: str, **resolved) -> Epis
 
 def make_app(argv: list[str]) -> HecgApp:
     """Parse ``argv`` and set the app up (raises HECGError on bad input)."""
+    if argv[:1] == ["rate"]:
+        args = build_rate_parser().parse_args(argv[1:])
+        return rate_app(args.campaign, args.rater, args.screenshots)
     if argv[:1] == ["diff"]:
         args = build_diff_parser().parse_args(argv[1:])
         return diff_app(args.a, args.b, args.screenshots)
@@ -242,6 +271,14 @@ def make_app(argv: list[str]) -> HecgApp:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
+        if argv[:1] == ["rate"]:
+            from hecg.research.rating.scripted import PREFIX, rate_campaign
+
+            args = build_rate_parser().parse_args(argv[1:])
+            if args.rater.startswith(PREFIX):   # stated rules: no screen to show
+                rater, n = rate_campaign(args.campaign, args.rater)
+                print(visible(f"{rater} (scripted): {n} item(s) rated"))
+                return 0
         app = make_app(argv)
     except HECGError as exc:
         sys.stderr.write(f"hecg-tui: error: {visible(exc)}\n")

@@ -185,6 +185,11 @@ def cmd_bench(args) -> int:
 
     world = resolve_world(args.world)                                     # read once
 
+    ratings = None
+    if getattr(args, "ratings", None) is not None:
+        from hecg.research.rating.report import load_report
+
+        ratings = load_report(args.ratings)                                # read once
     check_options(args.results, args.resume, args.learn, args.experience, not args.no_sessions)
     session_dir = sweep_session_dir(args.sessions, args.no_sessions, args.results, args.resume)
     if session_dir is not None and session_dir.exists() and not session_dir.is_dir():
@@ -232,7 +237,7 @@ def cmd_bench(args) -> int:
     if getattr(args, "tables", True):
         from hecg.research.report import paper_tables, print_reports
 
-        print_reports(paper_tables(result["episodes"]), out)
+        print_reports(paper_tables(result["episodes"], ratings=ratings), out)
     if args.json is not None:   # a temporary file renamed into place; never over a session
         from hecg.io.safeio import atomic_write
 

@@ -177,6 +177,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="write the figures (PNG) into this folder; needs matplotlib")
     b.add_argument("--tables", action=argparse.BooleanOptionalAction, default=True,
                    help="print the paper-shaped tables after the summary (default: on)")
+    b.add_argument("--ratings", type=Path, default=None, metavar="REPORT.json",
+                   help="a rating campaign's report (hecg rate report --json): the policy "
+                        "ablation table shows its semantic consistency")
 
     bc = sub.add_parser("bench-ccgr", help="retrieval latency of CCGR against a brute-force "
                                            "scan on a large experience graph")

@@ -361,7 +361,8 @@ def correction_ablation(episodes: Sequence[dict[str, Any]]) -> Report:
                   f"{_rates_text(eps)} pooled, {scale}, every task")
 
 
-def policy_ablation(episodes: Sequence[dict[str, Any]], by_task: bool = False) -> Report:
+def policy_ablation(episodes: Sequence[dict[str, Any]], by_task: bool = False,
+                    ratings: dict[str, Any] | None = None) -> Report:
     """Paper Tables 4 and 5: the transition policy without one of its terms.
 
     ``full`` against ``no_value`` (alpha = 0), ``no_cost`` (beta = 0), ``no_risk``
@@ -375,18 +376,26 @@ def policy_ablation(episodes: Sequence[dict[str, Any]], by_task: bool = False) -
         The bench output's ``episodes``.
     by_task : bool
         One block of rows per task name (as the paper does) instead of every task pooled.
+    ratings : dict, optional
+        A rating campaign's report (``hecg rate report --json``,
+        :func:`hecg.research.rating.report.report`): adds the paper's semantic consistency
+        column, each variant's share of items judged sensible (on the rows pooling every
+        task; a campaign pools its tasks), its header saying when the raters are scripted.
 
     Returns
     -------
     Report
-        Rows ``task, variant, episodes, tsr, recovery_steps, efficiency`` (``task`` is
-        ``"all tasks"`` and not shown unless ``by_task``); skipped unless at least two of the
-        five variants ran.
+        Rows ``task, variant, episodes, tsr, recovery_steps, efficiency`` (and
+        ``semantic_consistency`` with ``ratings``; ``task`` is ``"all tasks"`` and not shown
+        unless ``by_task``); skipped unless at least two of the five variants ran.
     """
     cols = [*([Column("task", "task")] if by_task else []), Column("variant", "variant"),
             Column("episodes", "episodes", "d"), Column("tsr", "TSR"),
             Column("recovery_steps", "recovery steps", ".2f"),
             Column("efficiency", "efficiency")]
+    consistency = _consistency(ratings)
+    if ratings is not None:
+        cols.append(Column("semantic_consistency", consistency_header(ratings)))
     title = "Policy component ablation (paper Tables 4-5)"
     eps, scale = nominal_episodes(episodes)
     per = _of_variants(eps, POLICY_VARIANTS)
@@ -409,9 +418,34 @@ def policy_ablation(episodes: Sequence[dict[str, Any]], by_task: bool = False) -
             rs = _results(group)
             rows.append({"task": name, "variant": v, "episodes": len(rs), "tsr": tsr(rs),
                          "recovery_steps": mean(r.recovery_steps for r in rs),
-                         "efficiency": efficiency(rs)})
-    return Report("policy_components", title, cols, rows, f"{_rates_text(eps)} pooled, {scale}",
+                         "efficiency": efficiency(rs),
+                         "semantic_consistency": consistency.get(v) if name == ALL_TASKS
+                         else None})
+    caption = f"{_rates_text(eps)} pooled, {scale}"
+    if ratings is not None:
+        caption += (f"; semantic consistency: {ratings.get('items', '?')} rated items, "
+                    f"{ratings.get('label', 'raters')}")
+    return Report("policy_components", title, cols, rows, caption,
                   group="task" if by_task else None)
+
+
+def _consistency(ratings: dict[str, Any] | None) -> dict[str, float]:
+    methods = (ratings or {}).get("methods") or {}
+    return {m: row["consistency"] for m, row in methods.items()
+            if isinstance(row, dict) and isinstance(row.get("consistency"), int | float)}
+
+
+def consistency_header(ratings: dict[str, Any]) -> str:
+    """The semantic consistency column's header: it says when scripted raters gave it.
+
+    >>> consistency_header({"all_scripted": True, "scripted": True})
+    'semantic consistency (scripted)'
+    """
+    if ratings.get("all_scripted"):
+        return "semantic consistency (scripted)"
+    if ratings.get("scripted"):
+        return "semantic consistency (human + scripted)"
+    return "semantic consistency"
 
 
 def transition_shares(episodes: Iterable[dict[str, Any]]) -> tuple[int, dict[str, float]]:
@@ -517,19 +551,23 @@ TABLES: tuple[Callable[[Sequence[dict[str, Any]]], Report], ...] = (
     transition_distribution, threshold_sensitivity)
 
 
-def paper_tables(episodes: Sequence[dict[str, Any]]) -> list[Report]:
+def paper_tables(episodes: Sequence[dict[str, Any]],
+                 ratings: dict[str, Any] | None = None) -> list[Report]:
     """Every table of this module, in the paper's order (skipped ones included).
 
     Parameters
     ----------
     episodes : list of dict
         The bench output's ``episodes``.
+    ratings : dict, optional
+        A rating campaign's report: the policy ablation shows its semantic consistency.
 
     Returns
     -------
     list of Report
     """
-    return [make(episodes) for make in TABLES]
+    return [policy_ablation(episodes, ratings=ratings) if make is policy_ablation
+            else make(episodes) for make in TABLES]
 
 
 # ---------------------------------------------------------------------------------------------

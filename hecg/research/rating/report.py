@@ -111,7 +111,7 @@ def permutation_p(a: list[float], b: list[float]) -> float | None:
     import numpy as np
     from scipy.stats import permutation_test
 
-    if len(a) < 1 or len(b) < 1:
+    if len(a) < 2 or len(b) < 2:    # too few items to exchange
         return None
     if len(set(a) | set(b)) == 1:
         return 1.0
@@ -178,6 +178,26 @@ def report(folder: str | Path) -> dict[str, Any]:
             "agreement": everyone, "pairs": pairs, "problems": got.problems}
 
 
+def load_report(path: str | Path) -> dict[str, Any]:
+    """A report written by ``hecg rate report --json`` (what ``hecg bench --ratings`` reads).
+
+    Raises
+    ------
+    CampaignError
+        Not such a report, or one whose methods are not readable.
+    """
+    from hecg.exceptions import CampaignError
+    from hecg.io import safeio
+
+    doc = safeio.load(path, kind="campaign", error=CampaignError)
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+        raise CampaignError(f"{path}: not a ratings report (hecg rate report --json)")
+    if not isinstance(doc.get("methods"), dict) or not all(
+            isinstance(v, dict) for v in doc["methods"].values()):
+        raise CampaignError(f"{path}: the report's methods are not readable")
+    return doc
+
+
 def label(all_scripted: bool, any_scripted: bool) -> str:
     """How a figure from these raters is labelled.
 
@@ -235,5 +255,5 @@ def tables(rep: dict[str, Any]) -> list:
     return [t, g, r]
 
 
-__all__ = ["BASELINE", "FORMAT", "Ratings", "collect", "label", "permutation_p", "report",
-           "tables"]
+__all__ = ["BASELINE", "FORMAT", "Ratings", "collect", "label", "load_report", "permutation_p",
+           "report", "tables"]

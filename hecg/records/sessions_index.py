@@ -248,7 +248,8 @@ def read_info(path: str | os.PathLike[str]) -> SessionInfo:
 
 def session_files(folder: str | os.PathLike[str]) -> list[Path]:
     """Every ``*.jsonl`` file under ``folder`` (its sub-folders included) but annotation
-    files and hidden temporary files, sorted by name."""
+    files and hidden temporary files, sorted by name. A rating campaign's folder (one
+    holding a ``campaign.json``: items and ratings, no session) is passed over."""
     folder = Path(folder)
     if not folder.exists():
         raise ConfigError(f"no such folder: {folder}")
@@ -256,7 +257,8 @@ def session_files(folder: str | os.PathLike[str]) -> list[Path]:
         raise ConfigError(f"{folder} is a file, not a folder of sessions")
     out = []
     for root, dirs, files in os.walk(folder, onerror=None):
-        dirs[:] = sorted(d for d in dirs if not d.startswith("."))
+        dirs[:] = sorted(d for d in dirs if not d.startswith(".")
+                         and not os.path.isfile(os.path.join(root, d, "campaign.json")))
         for name in sorted(files):
             if name.endswith(".jsonl") and not name.endswith(".annotations.jsonl") \
                     and not name.startswith("."):

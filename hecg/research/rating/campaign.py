@@ -232,6 +232,9 @@ def _write(out: Path, items: list[Item], meta: dict, key_doc: dict) -> None:
     try:
         parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=parent))
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o777 & ~umask)      # a folder as mkdir makes it, not mkdtemp's 0700
     except OSError as exc:
         raise CampaignError(f"cannot create {out}: {exc.strerror or exc}") from None
     try:

@@ -47,7 +47,8 @@ class RatingScreen(PlainNotify, Screen):
     def compose(self):
         yield Header(show_clock=False)
         yield LinePanel(id="rate-status")
-        yield ProgressBar(total=len(self.session.items), show_eta=False, id="rate-progress")
+        yield ProgressBar(total=len(self.session.items), show_eta=False, show_percentage=False,
+                          id="rate-progress")
         with VerticalScroll(id="rate-body"):
             yield Static(id="rate-item")
         yield LinePanel(id="rate-verdict")

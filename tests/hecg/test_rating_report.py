@@ -203,3 +203,22 @@ def test_the_shipped_rules_are_commented_and_every_rule_says_why():
     assert all(r.why for r in rules.rules)
     assert rules.path.read_text().count("\n#") >= 5
     assert not math.isnan(len(rules.sha256))
+
+
+def test_hecg_bench_ratings_shows_the_column_and_refuses_another_file(campaign, tmp_path):
+    c = _copy(campaign, tmp_path)
+    rate_campaign(c, "script:common_sense")
+    code, _, err = run_cli(["rate", "report", str(c), "--json", str(tmp_path / "r.json")])
+    assert code == 0, err
+    want = load_report(tmp_path / "r.json")["methods"]
+    argv = ["bench", "--limit", "1", "--variants", "full,no_value", "--seeds", "1",
+            "--fault-rate", "0.3", "--no-sessions"]
+    code, out, err = run_cli([*argv, "--ratings", str(tmp_path / "r.json")])
+    assert code == 0, err
+    lines = out.splitlines()
+    head = next(k for k, ln in enumerate(lines) if "semantic consistency (scripted)" in ln)
+    for v in ("full", "no_value"):
+        row = next(ln for ln in lines[head:] if ln.startswith(f"│ {v} "))
+        assert row.rstrip(" │").endswith(f"{want[v]['consistency']:.3f}")
+    code, out, err = run_cli([*argv, "--ratings", str(c / "campaign.json")])
+    assert code == 2 and err.count("\n") == 1 and "not a ratings report" in err

@@ -11,9 +11,10 @@ from each method, shuffles them all with the seed and writes the campaign folder
       ratings/            one <rater>.jsonl per rater, appended
 
 The *method* of a session is its header's ``method`` (a name, or an object with a ``name``)
-when there is one, else its ``variant``. Candidates are sorted by session content and step
-before sampling, so the campaign depends on the sessions and the seed, not on the order
-they were given in.
+when there is one, else its ``variant``. Candidates are sorted by what their session ran
+(task, seed, configuration) and step before sampling (the content hash breaking ties), so the
+campaign depends on the episodes and the seed, not on the order the sessions were given in
+nor on when they were recorded.
 
 Examples
 --------
@@ -131,6 +132,7 @@ def session_inputs(inputs: list[str | os.PathLike[str]]) -> list[Path]:
 @dataclass
 class _Candidate:
     method: str
+    run: str
     sha: str
     path: Path
     task: str
@@ -166,7 +168,9 @@ def candidates(paths: list[Path]) -> tuple[list[_Candidate], dict[str, int]]:
         events = _events(s)
         task = str(s.header.get("task_name") or s.header.get("task_id") or "?")
         sha = hashlib.sha256(data).hexdigest()
-        out.extend(_Candidate(method, sha, p, task, events, graph, pt)
+        run = json.dumps([s.header.get("task_id"), s.header.get("seed"),
+                          s.header.get("config")], sort_keys=True, default=str)
+        out.extend(_Candidate(method, run, sha, p, task, events, graph, pt)
                    for pt in decision_points(events))
     return out, sessions
 
@@ -200,7 +204,7 @@ def new_campaign(inputs: list[str | os.PathLike[str]], per_method: int, seed: in
     notes: list[str] = []
     methods: dict[str, dict[str, int]] = {}
     for m, cs in by_method.items():
-        cs.sort(key=lambda c: (c.sha, c.point.step))
+        cs.sort(key=lambda c: (c.run, c.point.step, c.sha))
         k = min(per_method, len(cs))
         methods[m] = {"sessions": n_sessions[m], "decision_points": len(cs), "items": k}
         if k < per_method:

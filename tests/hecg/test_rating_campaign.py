@@ -4,12 +4,10 @@ from __future__ import annotations
 
 import hashlib
 import json
-import re
 from pathlib import Path
 
 import pytest
 
-from hecg.core.policy import VARIANTS
 from hecg.episodes.episode import EpisodeConfig, run_episode
 from hecg.exceptions import CampaignError
 from hecg.records.session import read_session
@@ -22,15 +20,7 @@ from hecg.research.rating.campaign import (
     session_inputs,
 )
 from hecg.research.rating.items import decision_points
-from tests.hecg.rating_helpers import METHODS, record_sessions, run_cli
-
-#: what would tell a rater the method: its name, a probability, a logit, a score
-LEAK = re.compile(r"\b(" + "|".join(VARIANTS) + r"|method|variant|probab\w*|logit\w*|"
-                  r"scores?|phi|p\s*=)\b|\b[QCR]\s*=|\b0\.\d+\b|\b1\.0+\b", re.IGNORECASE)
-
-
-def leaks(text: str) -> list[str]:
-    return [m.group(0) for m in LEAK.finditer(text)]
+from tests.hecg.rating_helpers import METHODS, leaks, record_sessions, run_cli
 
 
 @pytest.fixture(scope="module")

@@ -8,8 +8,7 @@ import shutil
 
 from hecg.research.rating.campaign import read_items
 from hecg.research.rating.ratings_file import read_ratings
-from tests.hecg.rating_helpers import EXAMPLE_CAMPAIGN
-from tests.hecg.test_rating_campaign import leaks
+from tests.hecg.rating_helpers import EXAMPLE_CAMPAIGN, leaks
 from workbench.notebook import RatingWidget
 
 

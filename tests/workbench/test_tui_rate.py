@@ -9,8 +9,7 @@ import shutil
 
 from hecg.research.rating.campaign import read_items
 from hecg.research.rating.ratings_file import read_ratings
-from tests.hecg.rating_helpers import EXAMPLE_CAMPAIGN
-from tests.hecg.test_rating_campaign import leaks
+from tests.hecg.rating_helpers import EXAMPLE_CAMPAIGN, leaks
 from tests.workbench.tui_helpers import SIZE, press, run, widget_text
 from workbench.tui.app import main, rate_app
 from workbench.tui.screens.choice import PromptScreen

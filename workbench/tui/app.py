@@ -165,7 +165,8 @@ def build_parser() -> argparse.ArgumentParser:
     from hecg.core.policy import VARIANTS
 
     p = _Parser(prog="hecg-tui", description="The HECG workbench: step a plan graph, inspect "
-                "each decision, answer L4 escalations; `hecg-tui replay SESSION` replays one.")
+                "each decision, answer L4 escalations; `hecg-tui replay SESSION` replays one; "
+                "`hecg-tui rate CAMPAIGN --rater NAME` rates a campaign's items.")
     p.add_argument("--task", default=None, help="task id (see `hecg tasks`); without it a task "
                    "picker opens")
     episode_options(p)

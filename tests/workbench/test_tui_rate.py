@@ -116,3 +116,14 @@ def test_a_scripted_rater_needs_no_screen_and_bad_input_is_one_line(tmp_path, ca
     assert err.startswith("hecg-tui: error:") and err.count("\n") == 1
     assert main(["rate", str(c), "--rater", "a/b"]) == 2
     assert "bad rater name" in capsys.readouterr().err
+
+
+def test_rating_screen_snapshot(snap_compare, tmp_path):
+    """The rating screen at 120x40 after one verdict (--snapshot-update to accept a change
+    after looking at it); the blinding test above reads the same screenshots' text."""
+    app = rate_app(_campaign(tmp_path), "ann")
+
+    async def before(pilot):
+        await press(pilot, "s")
+
+    assert snap_compare(app, terminal_size=SIZE, run_before=before)

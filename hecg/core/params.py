@@ -105,8 +105,8 @@ class PolicyParams:
         ones).
     likelihoods : the error matrix's likelihood table, a packaged name (``"realistic"``) or
         a ``.tsv`` file, overriding the world profile's (``None``: the world's).
-    value_table : values learned from outcomes, ``(error type, handler, failures bucket,
-        q)`` rows (:mod:`hecg.learning.outcomes`): the policy's Q of a correction, option
+    value_table : values learned from outcomes, rows of
+        ``(error type, handler, failures bucket, q)`` (:mod:`hecg.learning.outcomes`): the policy's Q of a correction, option
         or fallback edge whose row it holds (:class:`~hecg.core.policy.TableValue`); empty (the
         default): :class:`~hecg.core.policy.ProgressValue` alone. In JSON a list of
         ``[type, handler, bucket, q]``, left out when empty.

@@ -27,8 +27,9 @@ class EpisodeResult:
     Attributes
     ----------
     task_id, variant, seed, fault_rate : which run this was.
-    goal : ``GoalReport.to_json()`` of the final state (``node_total, node_met, edge_total,
-        edge_met, action_total, action_met, unmet, ratio, success``).
+    goal : ``GoalReport.to_json()`` of the final state (``node_total``, ``node_met``,
+        ``edge_total``, ``edge_met``, ``action_total``, ``action_met``, ``unmet``, ``ratio``,
+        ``success``).
     state : the executor's final state, one of ``DONE, FAILED, AWAITING_HUMAN, RUNNING``.
     steps : executor decisions taken.
     executed : scripts of every action attempted in the environment, in order.

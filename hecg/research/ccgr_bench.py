@@ -237,7 +237,7 @@ def run(nodes: int, queries: int, k: int = 3, seed: int = 0, real: int = 342,
         adds: int = 20) -> dict[str, Any]:
     """Build the graph into a store, open it, time ``queries`` retrievals both ways and
     ``adds`` durable additions of one episode (twice: to an open store, and opening it each
-time); the figures as a dict.
+    time); the figures as a dict.
 
     ``store``: the store's file (it must not exist yet; default: a temporary file, removed
     afterwards).

@@ -26,7 +26,6 @@ extensions = [
     "sphinx.ext.autodoc",
     "sphinx.ext.autosummary",
     "numpydoc",
-    "sphinx.ext.viewcode",
 ]
 
 # The notebooks live in notebooks/ (executed by the test suite); they are copied in here at

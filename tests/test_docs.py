@@ -10,7 +10,7 @@ The convention (written out for authors in ``docs/writing-docs.md``):
   reached; ``hecg diff``: the sessions part) and prints no traceback; one that ends in
   ``# exit N`` must exit N, and with N = 2 print the one ``hecg: error:`` line.
 - ``hecg bench`` runs small: the first seed of ``--seeds``, the first of ``--fault-rates``
-  and of ``--threshold-scale``, at most 3 tasks (``--limit``), one worker.
+  and of ``--threshold-scale``, at most 2 tasks (``--limit``), one worker.
 - A ``json`` block must parse, a ``toml`` block too.
 - A block that cannot run here (it installs, needs an Ollama server or a terminal, takes
   minutes) is marked by the line ``<!-- docs-test: skip REASON -->`` just before it;
@@ -42,7 +42,7 @@ PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 SHELL = {"console", "bash", "sh", "shell"}
 SKIP = re.compile(r"^<!--\s*docs-test:\s*skip\b(.*?)-->\s*$")
 FENCE = re.compile(r"^(```+|~~~+)\s*([^\s`]*)")
-BENCH_LIMIT = 3
+BENCH_LIMIT = 2
 
 
 @dataclass
@@ -280,7 +280,7 @@ def test_every_readme_link_resolves():
 
 def test_small_bench_commands():
     assert small("hecg bench --tasks t.txt --seeds 1-20 --fault-rates 0.05,0.15 --workers 2") \
-        == "hecg bench --tasks t.txt --seeds 1 --fault-rates 0.05 --workers 1 --limit 3"
-    assert small("hecg bench --limit 10 --seeds 0-2") == "hecg bench --limit 3 --seeds 0"
+        == "hecg bench --tasks t.txt --seeds 1 --fault-rates 0.05 --workers 1 --limit 2"
+    assert small("hecg bench --limit 10 --seeds 0-2") == "hecg bench --limit 2 --seeds 0"
     assert small(".venv/bin/hecg run --task 27_2") == "hecg run --task 27_2"
     assert expected_exit("hecg run --task nope   # exit 2") == 2

@@ -20,9 +20,16 @@ forcing consequence of ``[consequences]``):
   by itself, a walk by the room's way gets round it, or a human clears it), an appliance
   that does not switch on (only another instance, or a human's skip, gets past it).
 
-Every draw is a function of the seed, the task, what is drawn and the step it is drawn at
-(a hash of ``f"{seed}:{task}:{what}:{key}"``), so that queries never shift later
-draws and a session replays exactly. The ideal world never builds one of these.
+The world's own draws (lasting causes, what is seen, stale readings, misread checks,
+confusions, what clears) are each a function of the seed, the task, what is drawn and the
+step it is drawn at (a hash of ``f"{seed}:{task}:{what}:{key}"``), so that queries never
+shift them. The natural and ``--fault-rate`` faults come from the wrapped
+:class:`~hecg.envs.faults.FaultInjector`'s seeded generator, drawn in sequence once per
+executed action (a query draws nothing from it): an episode is deterministic and a session
+replays exactly, but a different sequence of actions sees different faults after the point
+where it departs. One step has one cause: an active lasting cause replaces the fault drawn
+at the same step, except a hardware fault, which stops the arm whatever the door or the
+object. The ideal world never builds one of these.
 
 Examples
 --------
@@ -202,8 +209,8 @@ class RealisticInjector(FaultInjector):
             if self.draw("approach", target, n) < self.lasting.stuck_approach_frees:
                 self.freed.add(target)
                 lasting = None
-        if lasting is not None:
-            kind = lasting
+        if lasting is not None and kind != HARDWARE_FAULT:
+            kind = lasting                        # one cause a step; a hardware stop wins
         expected = self.env.expected_outcome(action)
         pre = {c: bool(self.env.holds(c)) for c in expected} \
             if kind == SENSOR_DROPOUT or (self.sensors_down and self.stale) else {}
@@ -289,8 +296,9 @@ class RealisticInjector(FaultInjector):
         o = self.observability
         target = obs.action.args[0] if obs.action.args else ("target", -1)
         if obs.status == TIMEOUT and self.draw("looks", n) < o.timeout_looks_blocked:
-            return replace(obs, status=BLOCKED, message=f"path blocked: no progress towards "
-                                                        f"<{target[0]}> ({target[1]})")
+            # reads as a real collision does: the message is no tell of the truth
+            return replace(obs, status=BLOCKED, message=f"path blocked: collision on the way "
+                                                        f"to <{target[0]}> ({target[1]})")
         if obs.status == BLOCKED and self.draw("looks", n) < o.blocked_looks_timeout:
             return replace(obs, status=TIMEOUT, message=f"no completion within "
                                                         f"{self.timeout_text} s: "

@@ -9,9 +9,11 @@ the consequences of its ``[consequences]`` section.
   ``timeout`` observation ``budget.timeout_s`` more (the deadline it waited for); the
   executor charges a replan (``budget.replan_s``) and a human's answer (``budget.human_s``);
 - **consequences**: a grasp (``consequences.grasp_actions``) of a fragile object
-  (``consequences.fragile``, its class compared lower-case) that grasps it again (an earlier
-  grasp of the same object id was tried in this episode) breaks it with probability
-  ``consequences.regrasp_break``: the observation's status becomes
+  (``consequences.fragile``, its class compared lower-case) that grasps it again after a
+  failed grasp of the same object id (one that did not run, or whose object slipped, seen
+  or not) breaks it with probability ``consequences.regrasp_break``, as the profile
+  states; a program that grasps an object twice by design, with no failed grasp between,
+  breaks nothing. A re-grasp that holds the object settles it until a grasp fails again. the observation's status becomes
   :data:`~hecg.core.environment.BROKEN` and :attr:`WorldEnv.irreversible` says what broke, which
   ends the episode (``end_reason`` ``irreversible``). The goals cannot be reached any more:
   :meth:`WorldEnv.goal_report` says so (a :class:`WorldGoalReport`).
@@ -47,6 +49,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from hecg.core.environment import BROKEN, OK, TIMEOUT, Action, Environment, GoalReport, Observation
+from hecg.envs.faults import GRASP_SLIP
 from hecg.envs.world import WorldProfile
 from hecg.exceptions import ConfigError
 
@@ -85,6 +88,7 @@ class WorldSnapshot:
     grasps: tuple[tuple[int, int], ...]
     broken: tuple[tuple[int, str], ...]
     irreversible: str | None
+    dropped: tuple[int, ...] = ()
 
 
 class WorldEnv:
@@ -121,6 +125,7 @@ class WorldEnv:
     def _start(self) -> None:
         self.clock = 0.0
         self.grasps: dict[int, int] = {}          # object id -> grasp attempts so far
+        self.dropped: set[int] = set()            # objects whose latest grasp failed
         self.broken: dict[int, str] = {}          # object id -> "<class> (id)"
         self.irreversible: str | None = None
 
@@ -167,10 +172,15 @@ class WorldEnv:
         cls, oid = action.args[0]
         n = self.grasps.get(oid, 0)
         self.grasps[oid] = n + 1
+        after_failure = oid in self.dropped
+        if obs.status != OK or obs.injected == GRASP_SLIP:
+            self.dropped.add(oid)       # this grasp failed: the next one is a re-grasp
+        else:
+            self.dropped.discard(oid)
         p = self.world.consequences.regrasp_break
-        if n == 0 or p <= 0 or obs.status != OK or cls.lower() not in self._fragile \
-                or oid in self.broken:
-            return obs      # a first grasp, a grasp that did not happen, a sturdy object
+        if not after_failure or p <= 0 or obs.status != OK or \
+                cls.lower() not in self._fragile or oid in self.broken:
+            return obs      # no failed grasp before, a grasp that did not happen, sturdy
         if self.draw("regrasp_break", oid, n) >= p:
             return obs
         what = f"<{cls}> ({oid})"
@@ -204,7 +214,8 @@ class WorldEnv:
     def snapshot(self) -> WorldSnapshot:
         """The wrapped environment's snapshot, the clock, the grasps and what broke."""
         return WorldSnapshot(self.env.snapshot(), self.clock, tuple(self.grasps.items()),
-                             tuple(self.broken.items()), self.irreversible)
+                             tuple(self.broken.items()), self.irreversible,
+                             tuple(sorted(self.dropped)))
 
     def restore(self, snap: WorldSnapshot) -> None:
         self.env.restore(snap.env)
@@ -212,6 +223,7 @@ class WorldEnv:
         self.grasps = dict(snap.grasps)
         self.broken = dict(snap.broken)
         self.irreversible = snap.irreversible
+        self.dropped = set(snap.dropped)
 
     def state_hash(self) -> str:
         """The wrapped world's hash; with the broken objects in it once any broke (a world

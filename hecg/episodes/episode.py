@@ -273,6 +273,7 @@ def episode_result(cfg: EpisodeConfig, ex: Executor, gold: list[Action], wall_s:
     corrections = {lvl: 0 for lvl in LEVELS}
     emc_pairs = []
     confidence: list[float] = []
+    undetected = 0
     failures = recovery = steps = 0
     in_recovery = False
     transitions: dict[str, int] = {}
@@ -283,11 +284,13 @@ def episode_result(cfg: EpisodeConfig, ex: Executor, gold: list[Action], wall_s:
         if ev.chosen and ev.kind in (StepKind.ACTION, StepKind.OVERRIDE):
             kind = ev.chosen.rsplit(":", 1)[-1].split("/", 1)[0]
             transitions[kind] = transitions.get(kind, 0) + 1
-        if ev.kind == StepKind.ACTION and ev.injected and ev.injected != FALSE_ALARM:
-            # one pair per injected fault (a misread check is no fault: not paired)
-            emc_pairs.append((FAULT_TO_ERROR_TYPE[ev.injected].value, ev.report.type))
+        judged = emc_truth(ev)
+        if judged is not None:
+            emc_pairs.append((judged, ev.report.type))
             belief = ev.report.belief     # no belief: the one type, with certainty
             confidence.append(float(belief.get(ev.report.type, 0.0)) if belief else 1.0)
+        elif ev.kind == StepKind.ACTION and ev.injected and ev.injected != FALSE_ALARM:
+            undetected += 1               # a fault that acted, unseen at its step
         if ev.kind == StepKind.ACTION and ev.failed:
             failures += 1
             errors_by_type[ev.report.type] = errors_by_type.get(ev.report.type, 0) + 1
@@ -319,7 +322,33 @@ def episode_result(cfg: EpisodeConfig, ex: Executor, gold: list[Action], wall_s:
         exec_success=exec_success, session=session, transitions=transitions,
         plan_source=cfg.plan_source, end_reason=end, emc_confidence=confidence,
         world=cfg.world.name, robot_time=round(clock.clock_s(), 3) if clock else 0.0,
-        retries=retry_outcomes(ex.events))
+        retries=retry_outcomes(ex.events), emc_undetected=undetected)
+
+
+def emc_truth(ev: StepEvent) -> str | None:
+    """The true error type of a step the error matrix judged, ``None`` for a step it did not.
+
+    The belief is used where a step failed: those steps are scored. A failed step under an
+    injected fault has that fault's type; a failed step under a false alarm (a misread
+    check, nothing wrong) has truth ``"None"``. A fault that acted on a step that did not
+    fail (unseen at its step: a slip, a stop short, a reversion, a stale reading) was never
+    judged and is counted apart (``EpisodeResult.emc_undetected``), as is a failed step
+    that no injected label explains (its truth is not known).
+
+    >>> from hecg.core.emc import ErrorReport
+    >>> def ev(failed, injected):
+    ...     return StepEvent(1, StepKind.ACTION, "n1", e=1.0 if failed else 0.0, eps=0.5,
+    ...                      report=ErrorReport(type="Timeout"), injected=injected)
+    >>> emc_truth(ev(True, "timeout")), emc_truth(ev(True, "false_alarm"))
+    ('Timeout', 'None')
+    >>> emc_truth(ev(False, "grasp_slip")) is None, emc_truth(ev(True, None)) is None
+    (True, True)
+    """
+    if ev.kind != StepKind.ACTION or not ev.failed or not ev.injected:
+        return None
+    if ev.injected == FALSE_ALARM:
+        return "None"
+    return FAULT_TO_ERROR_TYPE[ev.injected].value
 
 
 def retry_outcomes(events: list[StepEvent]) -> dict[str, list[int]]:
@@ -360,4 +389,4 @@ def end_reason(ex: Executor, goals_met: bool) -> str:
 
 __all__ = ["EpisodeConfig", "Episode", "start_episode", "run_episode", "make_env",
            "build_plan", "make_policy", "make_retriever", "session_header", "SessionRecorder",
-           "episode_result", "end_reason", "retry_outcomes", "RETRIEVALS", "IDEAL"]
+           "episode_result", "emc_truth", "end_reason", "retry_outcomes", "RETRIEVALS", "IDEAL"]

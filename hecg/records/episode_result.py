@@ -42,7 +42,9 @@ class EpisodeResult:
     recovery_steps : steps spent between a failure and getting back onto a main edge.
     llm_calls : LLM requests made during the episode (the initial plan's included).
     llm_tokens, llm_s : tokens in and out, and seconds, of those requests.
-    emc_pairs : ``(injected ground-truth type, EMC-predicted type)``, one per injected fault.
+    emc_pairs : ``(true type, EMC-predicted type)``, one per step the error matrix judged: a
+        failed action step under an injected fault (its type) or a false alarm (truth
+        ``"None"``); see :func:`hecg.episodes.episode.emc_truth`.
     wall_s : wall-clock seconds.
     unrecoverable : the episode ended with an unrecoverable failure.
     exec_success : the plan ran to its terminal node.
@@ -59,6 +61,8 @@ class EpisodeResult:
     robot_time : robot seconds the episode took (0 in a world without durations).
     retries : retries of a node that failed under a fault, along its own retry edge:
         ``{"lasting": [tries, successes], "transient": [tries, successes]}``.
+    emc_undetected : action steps where an injected fault acted but the step did not fail
+        (unseen at its step, so never judged by the error matrix).
     """
 
     task_id: str
@@ -93,6 +97,7 @@ class EpisodeResult:
     world: str = "ideal"
     robot_time: float = 0.0
     retries: dict[str, list[int]] = field(default_factory=dict)
+    emc_undetected: int = 0
 
     # -- derived ------------------------------------------------------------------------------
     @property

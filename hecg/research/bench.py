@@ -126,8 +126,10 @@ def summary(results: list[EpisodeResult]) -> dict[str, Any]:
 def aggregate(rows: list[dict]) -> dict[str, Any]:
     """Summaries per variant (all rows), and per fault rate and threshold scale (each a
     :func:`summary`); with ``full`` in the run, ``paired``: per fault rate, every other
-    variant against ``full`` over the same episodes (:func:`hecg.research.stats.paired`)."""
-    from hecg.research.stats import PAIRED_TESTS, paired
+    variant against ``full`` over the same episodes (:func:`hecg.research.stats.paired`),
+    each fault rate's p-values corrected together by Holm (``p_<metric>_holm``,
+    :func:`hecg.research.stats.correct_table`; named in ``paired_correction``)."""
+    from hecg.research.stats import CORRECTION, PAIRED_TESTS, correct_table, paired
 
     by_variant: dict[str, list[EpisodeResult]] = {}
     by_rate: dict[str, dict[str, list[EpisodeResult]]] = {}
@@ -152,7 +154,10 @@ def aggregate(rows: list[dict]) -> dict[str, Any]:
         out["paired"] = {k: {v: paired(rs["full"], rs[v]) for v in order
                              if v != "full" and v in rs}
                          for k, rs in rows_by_rate.items() if "full" in rs}
+        for per_variant in out["paired"].values():
+            correct_table(per_variant)
         out["paired_tests"] = dict(PAIRED_TESTS)
+        out["paired_correction"] = CORRECTION
     return out
 
 

@@ -85,7 +85,7 @@ def success_table(rate: str, per_variant: dict[str, dict], tasks: int, seeds: in
 
 
 DETAIL_COLS = ["tsr_r", "tsr_c", "er", "aa", "efficiency", "escalations", "replans",
-               "emc_macro_accuracy", "emc_ece"]
+               "emc_macro_accuracy", "emc_ece", "emc_undetected"]
 
 
 def detail_table(rate: str, per_variant: dict[str, dict]) -> Table:
@@ -101,19 +101,24 @@ PAIRED = (("tsr", "tsr"), ("goal_sr", "goal_sr"), ("recovery_steps", "recovery")
 
 
 def paired_table(rate: str, per_variant: dict[str, dict], tests: dict[str, str]) -> Table:
-    """Each variant minus ``full`` over the same episodes: difference, p-value and minimum
-    detectable difference (alpha 0.05, power 0.8) per metric."""
+    """Each variant minus ``full`` over the same episodes: difference, p-value (raw, then
+    Holm-corrected over the table where the results carry it) and minimum detectable
+    difference (alpha 0.05, power 0.8) per metric."""
     named = "; ".join(f"{short}: {tests[m]}" for m, short in PAIRED if m in tests)
+    if len(set(tests.get(m) for m, _ in PAIRED)) == 1 and PAIRED[0][0] in tests:
+        named = tests[PAIRED[0][0]]
     headers = ["variant", "n_pairs"]
     for _, short in PAIRED:
-        headers += [short, "p", "mde"]
+        headers += [short, "p / Holm", "mde"]
     t = _table(f"fault rate {rate}: paired against full, variant minus full ({named})",
                headers)
     for v, p in per_variant.items():
         cells = [num(p.get("n_pairs"))]
         for m, _ in PAIRED:
-            cells += [num(p.get(f"delta_{m}")), p_value(p.get(f"p_{m}")),
-                      num(p.get(f"mde_{m}"))]
+            pv = p_value(p.get(f"p_{m}"))
+            if f"p_{m}_holm" in p:
+                pv += f" / {p_value(p.get(f'p_{m}_holm'))}"
+            cells += [num(p.get(f"delta_{m}")), pv, num(p.get(f"mde_{m}"))]
         t.add_row(text(v), *[text(c) for c in cells])
     return t
 
@@ -168,7 +173,8 @@ def print_bench(result: dict[str, Any], console: Console, tasks: int, seeds: int
             console.print(text(
                 f"EMC confusion matrix, {shown}, all episodes (rows true, columns "
                 f"predicted): macro accuracy {num(s.get('emc_macro_accuracy'))}, "
-                f"ECE {num(s.get('emc_ece'))}"))
+                f"ECE {num(s.get('emc_ece'))} over the {num(s.get('emc_judged'))} steps it "
+                f"judged; faults undetected at their step {num(s.get('emc_undetected'))}"))
             console.print(conf)
 
 

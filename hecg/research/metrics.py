@@ -435,7 +435,10 @@ def emc_macro_accuracy(pairs: Iterable[tuple[Any, Any]]) -> float | None:
     .. math:: \mathrm{MacroAcc} = \frac{1}{|T|}\sum_{a \in T}
        \frac{|\{(t, p) : t = p = a\}|}{|\{(t, p) : t = a\}|}
 
-    with :math:`T` the true types present. ``None`` when there are no pairs.
+    with :math:`T` the true types present. ``None`` when there are no pairs. In a summary
+    the pairs are the steps the EMC judged (``EpisodeResult.emc_pairs``: failed steps under
+    a fault or a false alarm, whose truth ``"None"`` is then one of the types); faults
+    unseen at their step are not among them (:func:`emc_undetected_share`).
 
     Examples
     --------
@@ -454,6 +457,25 @@ def emc_macro_accuracy(pairs: Iterable[tuple[Any, Any]]) -> float | None:
     if not totals:
         return None
     return mean(hits[t] / totals[t] for t in totals)
+
+
+def emc_undetected_share(results: Sequence[EpisodeResult]) -> float | None:
+    r"""The share of injected faults left undetected at their step: faults that acted on an
+    action step that did not fail (``emc_undetected``), among those and the judged faults
+    (``emc_pairs`` whose truth is not ``"None"``, false alarms left out).
+
+    .. math:: \mathrm{undetected} = \frac{U}{U + |\{(t, p) : t \ne \mathrm{None}\}|}
+
+    ``None`` without injected faults.
+
+    >>> r = EpisodeResult("t", "v", 0, 0.3, {}, "DONE", emc_undetected=1,
+    ...                   emc_pairs=[("Timeout", "Timeout"), ("None", "Timeout")])
+    >>> emc_undetected_share([r])
+    0.5
+    """
+    unseen = sum(int(r.emc_undetected) for r in results)
+    judged = sum(label(t) != "None" for r in results for t, _ in r.emc_pairs)
+    return unseen / (unseen + judged) if unseen + judged else None
 
 
 # ---------------------------------------------------------------------------------------------
@@ -528,7 +550,8 @@ def summarize(results: Sequence[EpisodeResult]) -> dict[str, Any]:
     ``error_ratios, goal_compliance, emc_macro_accuracy, emc_confusion, wall_s_median``,
     ``autonomous_goal_sr``, ``end_reasons`` (episodes by end reason), ``robot_time`` (mean
     robot seconds), ``emc_ece`` (expected calibration error of the EMC, ``None`` without
-    injected faults).
+    judged steps), ``emc_judged`` (steps the EMC judged: the population of its macro
+    accuracy, confusion matrix and ECE), ``emc_undetected`` (:func:`emc_undetected_share`).
 
     Examples
     --------
@@ -572,10 +595,13 @@ def summarize(results: Sequence[EpisodeResult]) -> dict[str, Any]:
         "end_reasons": end_reasons(results),
         "robot_time": mean(_seconds(r) for r in results),
         "emc_ece": emc_ece(results),
+        "emc_judged": len(pairs),
+        "emc_undetected": emc_undetected_share(results),
     }
 
 
 __all__ = ["EpisodeResult", "LEVELS", "STATES", "mean", "lcs_length", "tsr", "tsr_r", "tsr_c",
            "er", "goal_sr", "exec_sr", "cv", "aa", "efficiency", "episode_goal_compliance",
            "goal_compliance", "error_ratios", "emc_confusion", "emc_macro_accuracy",
-           "per_completed", "autonomous_goal_sr", "end_reasons", "emc_ece", "summarize"]
+           "per_completed", "autonomous_goal_sr", "end_reasons", "emc_ece", "emc_undetected_share",
+           "summarize"]

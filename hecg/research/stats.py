@@ -35,9 +35,14 @@ from hecg.records.episode_result import EpisodeResult, label
 #: the fields that match an episode with its ``full`` counterpart
 PAIR_KEY = ("task_id", "seed", "fault_rate", "threshold_scale", "plan_source")
 #: the tests :func:`paired` uses, by metric (what a report names)
-PAIRED_TESTS = {"tsr": "exact sign test", "goal_sr": "McNemar exact",
-                "autonomous_goal_sr": "McNemar exact",
-                "recovery_steps": "Wilcoxon signed-rank (zsplit)"}
+PAIRED_TESTS = {m: "sign-flip permutation test of the mean, tasks as units"
+                for m in ("tsr", "goal_sr", "autonomous_goal_sr", "recovery_steps")}
+#: the metrics :func:`paired` compares
+PAIRED_METRICS = ("tsr", "goal_sr", "autonomous_goal_sr", "recovery_steps")
+#: the metrics of a printed table, whose p-values form one family for Holm's correction
+TABLE_METRICS = ("tsr", "goal_sr", "recovery_steps")
+#: how the p-values of one table are corrected (what a report names)
+CORRECTION = "Holm over the tests of a table (its variants x TSR, goal SR, recovery steps)"
 #: significance level and power of the minimum detectable differences
 ALPHA, POWER = 0.05, 0.8
 #: fewest discordant pairs, all one way, that a two-sided exact test at ``ALPHA`` can call
@@ -76,7 +81,10 @@ def ci95(values_by_task: Mapping[Any, Iterable[float]],
 
     The unit resampled is the task: each task's episode values are averaged first (see
     :func:`task_means`), then ``scipy.stats.bootstrap`` resamples those task means with the
-    BCa (bias-corrected and accelerated) method; where BCa gives no finite interval (too few
+    BCa (bias-corrected and accelerated) method. Where tasks have unequal episode counts
+    (with the default statistic) the estimand is still the mean over episodes, the point
+    estimate the bench reports: the tasks are resampled with their sums and counts (a
+    ratio estimator), so the point lies in its interval; where BCa gives no finite interval (too few
     distinct tasks for its jackknife), the percentile method is used. A degenerate input --
     a single task, or every task mean equal -- gives ``[x, x]``.
 
@@ -110,6 +118,10 @@ def ci95(values_by_task: Mapping[Any, Iterable[float]],
     x = np.asarray(task_means(values_by_task), dtype=float)
     if x.size == 0:
         return [math.nan, math.nan]
+    counts = [len(list(v)) for v in values_by_task.values()]
+    counts = [c for c in counts if c]
+    if statistic is _mean and len(set(counts)) > 1:
+        return _ci95_weighted(values_by_task, seed, n_resamples)
     if statistic is _mean:
         point = math.fsum(x.tolist()) / x.size
         point = float(x[0]) if np.all(x == x[0]) else point   # [x, x], not x +- rounding
@@ -123,6 +135,39 @@ def ci95(values_by_task: Mapping[Any, Iterable[float]],
             res = stats.bootstrap((x,), statistic, n_resamples=n_resamples,
                                   confidence_level=0.95, method=method,
                                   random_state=np.random.default_rng(seed))
+        lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
+        if math.isfinite(lo) and math.isfinite(hi):
+            return [lo, hi]
+    return [point, point]
+
+
+def _ratio(sums, counts, axis=-1):
+    import numpy as np
+
+    return np.sum(sums, axis=axis) / np.sum(counts, axis=axis)
+
+
+def _ci95_weighted(values_by_task: Mapping[Any, Iterable[float]], seed: int,
+                   n_resamples: int) -> list[float]:
+    """The interval of the mean over episodes when tasks have unequal episode counts: the
+    tasks are resampled, each with its sum and its count (a ratio estimator), so that the
+    interval is of the same estimand as the point estimate (the mean over episodes)."""
+    import numpy as np
+    from scipy import stats
+
+    rows = [[float(v) for v in vals] for vals in values_by_task.values()]
+    rows = [r for r in rows if r]
+    sums = np.array([math.fsum(r) for r in rows])
+    counts = np.array([float(len(r)) for r in rows])
+    point = float(math.fsum(sums.tolist()) / counts.sum())
+    if np.all(sums / counts == sums[0] / counts[0]):
+        return [point, point]
+    for method in ("BCa", "percentile"):
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore")
+            res = stats.bootstrap((sums, counts), _ratio, paired=True,
+                                  n_resamples=n_resamples, confidence_level=0.95,
+                                  method=method, random_state=np.random.default_rng(seed))
         lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
         if math.isfinite(lo) and math.isfinite(hi):
             return [lo, hi]
@@ -201,10 +246,21 @@ def _z_sum() -> float:
     return float(norm.ppf(1 - ALPHA / 2) + norm.ppf(POWER))
 
 
+def _finite(diffs: Sequence[float]):
+    import numpy as np
+
+    d = np.asarray(list(diffs), dtype=float)
+    if d.size and not np.all(np.isfinite(d)):
+        raise ValueError("paired differences must be finite numbers (a NaN or an infinity "
+                         "was given)")
+    return d
+
+
 def sign_test(diffs: Sequence[float]) -> float:
     """Two-sided exact sign test of paired differences: ``binomtest`` of the positive ones
     among the non-zero ones; with 0/1 values it is McNemar's exact test. ``1.0`` when no
-    difference is non-zero.
+    difference is non-zero. It counts directions only: it is no test of the mean difference
+    (see :func:`sign_flip_test`), and is kept for the counts it reports.
 
     >>> sign_test([1] * 10) == 2 / 1024
     True
@@ -213,33 +269,152 @@ def sign_test(diffs: Sequence[float]) -> float:
     """
     from scipy.stats import binomtest
 
-    up = sum(d > 0 for d in diffs)
-    down = sum(d < 0 for d in diffs)
+    d = _finite(diffs)
+    up, down = int((d > 0).sum()), int((d < 0).sum())
     if up + down == 0:
         return 1.0
     return min(1.0, float(binomtest(up, up + down, 0.5).pvalue))
 
 
+#: the largest scale tried to put differences on an integer lattice (exact test by counting)
+_LATTICE_MAX = 100_000
+#: the largest lattice sum whose distribution is counted exactly
+_LATTICE_SUM_MAX = 2_000_000
+#: up to this many non-zero differences, every sign pattern is enumerated
+_ENUMERATE_MAX = 18
+#: sign patterns drawn where the test can be neither counted nor enumerated
+SIGN_FLIPS = 100_000
+
+
+def _lattice(a):
+    """The smallest integer ``k`` that makes every ``a * k`` an integer, with the scaled
+    values; ``None`` when none up to :data:`_LATTICE_MAX` does, or their sum is too large."""
+    import numpy as np
+
+    for lo in range(1, _LATTICE_MAX + 1, 2000):
+        ks = np.arange(lo, min(lo + 2000, _LATTICE_MAX + 1), dtype=float)
+        x = np.outer(ks, a)
+        ok = np.all(np.abs(x - np.rint(x)) < 1e-7, axis=1)
+        if ok.any():
+            k = ks[int(np.argmax(ok))]
+            ints = np.rint(a * k).astype(np.int64)
+            return (int(k), ints) if ints.sum() <= _LATTICE_SUM_MAX else None
+    return None
+
+
+def sign_flip_test(diffs: Sequence[float], n_resamples: int = SIGN_FLIPS,
+                   seed: int = 0) -> float:
+    r"""Two-sided sign-flip permutation test of the mean of paired differences.
+
+    Under the null hypothesis each difference is as likely to have either sign, so the
+    observed sum :math:`T = \sum_i d_i` is compared with :math:`\sum_i s_i d_i` over the
+    sign patterns :math:`s \in \{-1, 1\}^n`: :math:`p = P(|\sum_i s_i d_i| \ge |T|)`. The
+    estimate it tests is the mean difference itself (so estimate and p never disagree in
+    what they measure), and zero differences -- most of the pairs in a bench's ablations --
+    neither count for nor against (no ``zsplit`` that dilutes the signal, no dropped ranks).
+    With ``0/±1`` differences it is McNemar's exact test.
+
+    The p-value is exact where it can be: differences on an integer lattice (counts, goal
+    ratios with small denominators, their sums) have the distribution of their signed sum
+    counted; up to 18 other non-zero ones are enumerated; otherwise ``n_resamples`` sign
+    patterns are drawn (seeded), ``p = (1 + hits) / (1 + n_resamples)``.
+
+    Parameters
+    ----------
+    diffs : sequence of float
+        Paired differences (other minus full), per episode or per task.
+    n_resamples, seed : int
+        The drawn patterns, where the test is not exact.
+
+    Returns
+    -------
+    float
+        The p-value; ``1.0`` when every difference is 0.
+
+    Raises
+    ------
+    ValueError
+        When a difference is NaN or infinite.
+
+    Examples
+    --------
+    >>> sign_flip_test([1] * 10 + [0] * 500) == 2 / 1024     # ten ties broken, one way
+    True
+    >>> sign_flip_test([1, 2, 3, 4, 5, -6]) == 28 / 64       # 28 of 64 patterns as far out
+    True
+    >>> sign_flip_test([0, 0])
+    1.0
+    """
+    import numpy as np
+
+    d = _finite(diffs)
+    d = d[d != 0]
+    if d.size == 0:
+        return 1.0
+    observed = abs(math.fsum(d.tolist()))
+    a = np.abs(d)
+    lattice = _lattice(a)
+    if lattice is not None and lattice[1].size * int(lattice[1].sum()) <= 4e8:
+        k, ints = lattice
+        total = int(ints.sum())
+        dist = np.zeros(total + 1)       # P(sum of the positive |d| = j), j = 0 .. total
+        dist[0] = 1.0
+        for x in ints.tolist():
+            shifted = np.zeros_like(dist)
+            shifted[x:] = dist[: total + 1 - x]
+            dist = 0.5 * (dist + shifted)
+        t = int(round(observed * k))
+        signed = np.abs(2 * np.arange(total + 1) - total)     # |sum s_i |d_i|| by j
+        return min(1.0, float(dist[signed >= t].sum()))
+    tol = 1e-9 * max(1.0, float(a.sum()))
+    if d.size <= _ENUMERATE_MAX:
+        sums = np.zeros(1)
+        for x in a.tolist():
+            sums = np.concatenate([sums + x, sums - x])
+        return min(1.0, float(np.mean(np.abs(sums) >= observed - tol)))
+    rng = np.random.default_rng(seed)
+    hits, left = 0, n_resamples
+    while left:
+        n = min(left, max(1, 2_000_000 // d.size))
+        signs = rng.integers(0, 2, size=(n, d.size), dtype=np.int8) * 2 - 1
+        hits += int((np.abs(signs @ a) >= observed - tol).sum())
+        left -= n
+    return (1 + hits) / (1 + n_resamples)
+
+
 def signed_rank_test(diffs: Sequence[float]) -> float:
-    """Two-sided Wilcoxon signed-rank test of paired differences (``scipy.stats.wilcoxon``,
-    zeros split between the ranks, ``zero_method="zsplit"``). ``1.0`` when every difference
-    is 0.
+    """Two-sided Wilcoxon signed-rank test of paired differences (``scipy.stats.wilcoxon``
+    with ``zero_method="wilcox"``: zero differences are dropped before ranking, which fits
+    ties at zero; ``zsplit`` would count them half for each side and bias the test toward
+    "no difference" when most pairs are equal). ``1.0`` when every difference is 0.
+
+    Not what :func:`paired` uses (a test of the median of the Walsh averages, not of the
+    mean difference it reports); kept as a cross-check.
 
     >>> round(signed_rank_test([1, 2, 3, 4, 5, 6]), 4)
     0.0312
+    >>> round(signed_rank_test([1] * 10 + [0] * 500), 4) < 0.01
+    True
     >>> signed_rank_test([0, 0])
     1.0
+
+    Raises
+    ------
+    ValueError
+        When a difference is NaN or infinite (not a silent p = 1).
     """
     import numpy as np
     from scipy.stats import wilcoxon
 
-    d = np.asarray(diffs, dtype=float)
+    d = _finite(diffs)
     if d.size == 0 or np.all(d == 0):
         return 1.0
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore")
-        p = float(wilcoxon(d, zero_method="zsplit").pvalue)
-    return min(1.0, p) if math.isfinite(p) else 1.0
+        p = float(wilcoxon(d, zero_method="wilcox").pvalue)
+    if not math.isfinite(p):
+        raise ValueError("the signed-rank test gave no p-value for these differences")
+    return min(1.0, p)
 
 
 def mde_mean(diffs: Sequence[float]) -> float | None:
@@ -248,7 +423,8 @@ def mde_mean(diffs: Sequence[float]) -> float | None:
 
     .. math:: \mathrm{MDE} = (z_{0.975} + z_{0.8})\,\frac{s_d}{\sqrt{n}}
 
-    with :math:`s_d` the sample standard deviation of the :math:`n` paired differences.
+    with :math:`s_d` the sample standard deviation of the :math:`n` paired differences: the
+    normal approximation of the sign-flip test of the mean (:func:`sign_flip_test`).
     ``None`` with fewer than two pairs; ``0.0`` when the differences do not vary.
 
     >>> round(mde_mean([0, 2] * 8), 3)  # s_d = 1.033, n = 16
@@ -262,20 +438,53 @@ def mde_mean(diffs: Sequence[float]) -> float | None:
     return _z_sum() * sd / math.sqrt(n)
 
 
+def floor_power(n: int, rate: float) -> float:
+    r"""The exact power of the discordance floor: the probability that ``n`` pairs, each
+    discordant one way with probability ``rate`` (and never the other way), give at least
+    :data:`MIN_DISCORDANT` discordant pairs, the fewest that an exact two-sided test at
+    ``ALPHA`` can call significant.
+
+    >>> round(floor_power(510, 6 / 510), 3)      # the old 6 / n floor
+    0.555
+    """
+    from scipy.stats import binom
+
+    return float(binom.sf(MIN_DISCORDANT - 1, n, rate))
+
+
+def mde_floor(n: int) -> float:
+    r"""The smallest difference of two paired success rates that ``n`` pairs detect with
+    power :data:`POWER` however little they disagree: the rate ``r`` at which
+    :func:`floor_power` ``(n, r)`` is ``POWER`` (about 7.9 / n: 7.88 / n at n = 510; 6 / n, six
+    discordant pairs expected, has a power of only 0.555). ``1.0`` where no rate does.
+
+    >>> round(mde_floor(510), 4), round(mde_floor(510) * 510, 2)
+    (0.0155, 7.88)
+    """
+    from scipy.optimize import brentq
+
+    if n < MIN_DISCORDANT:
+        return 1.0
+    if floor_power(n, 1.0) < POWER:
+        return 1.0
+    return float(brentq(lambda r: floor_power(n, r) - POWER, 1e-12, 1.0, xtol=1e-12))
+
+
 def mde_proportion(diffs: Sequence[float]) -> float | None:
     r"""Minimum detectable difference of two paired success rates (McNemar's test) at
     ``ALPHA`` = 0.05 and power 0.8, from the observed discordance:
 
     .. math:: \mathrm{MDE} = \max\!\left((z_{0.975} + z_{0.8})\sqrt{\frac{p_{disc}}{n}},
-       \ \frac{6}{n}\right)
+       \ r_{floor}(n)\right)
 
     with :math:`p_{disc}` the share of the :math:`n` pairs that disagree, and at most 1.
-    The floor :math:`6/n` is what the exact test needs at the least: six discordant pairs
-    all one way (:data:`MIN_DISCORDANT`). ``None`` with fewer than six pairs, where no
-    difference can be significant.
+    The floor :math:`r_{floor}(n)` (:func:`mde_floor`, about 7.9 / n) is the one-way
+    discordance rate at which at least six discordant pairs (:data:`MIN_DISCORDANT`, the
+    fewest the exact test can call significant) come with probability 0.8. ``None`` with
+    fewer than six pairs, where no difference can be significant.
 
-    >>> round(mde_proportion([1, -1] + [0] * 98), 3)  # p_disc = 0.02, n = 100
-    0.06
+    >>> round(mde_proportion([1, -1] + [0] * 98), 3)  # p_disc = 0.02, n = 100: the floor
+    0.078
     >>> round(mde_proportion([1] * 20 + [0] * 80), 3)
     0.125
     >>> mde_proportion([1, 1, 1, 1, 1, 1]), mde_proportion([1, 1, 1]) is None
@@ -285,18 +494,81 @@ def mde_proportion(diffs: Sequence[float]) -> float | None:
     if n < MIN_DISCORDANT:
         return None
     disc = sum(d != 0 for d in diffs) / n
-    return min(1.0, max(_z_sum() * math.sqrt(disc / n), MIN_DISCORDANT / n))
+    return min(1.0, max(_z_sum() * math.sqrt(disc / n), mde_floor(n)))
+
+
+def task_sums(keys: Sequence[Any], diffs: Sequence[float]) -> list[float]:
+    """The paired differences summed per task (``keys[i]`` the task of ``diffs[i]``), in
+    order of first appearance: the units that :func:`paired`'s task-level test flips.
+
+    >>> task_sums(["a", "b", "a"], [1.0, -1.0, 2.0])
+    [3.0, -1.0]
+    """
+    out: dict[Any, list[float]] = {}
+    for k, d in zip(keys, diffs, strict=True):
+        out.setdefault(k, []).append(float(d))
+    return [math.fsum(v) for v in out.values()]
+
+
+def mde_tasks(sums: Sequence[float], n_pairs: int) -> float | None:
+    r"""Minimum detectable mean paired difference of the task-level test: the normal
+    approximation of the sign-flip test of the task sums :math:`S_t` over :math:`T` tasks,
+    in the units of one pair,
+
+    .. math:: \mathrm{MDE} = (z_{0.975} + z_{0.8})\,\frac{\sqrt{T}\,s_S}{N}
+
+    (:math:`N` pairs; with as many pairs in every task it is :func:`mde_mean` of the task
+    means). ``None`` with fewer than two tasks.
+
+    >>> round(mde_tasks([0.0, 2.0] * 8, 16), 3) == round(mde_mean([0, 2] * 8), 3)
+    True
+    """
+    t = len(sums)
+    if t < 2 or n_pairs < 1:
+        return None
+    m = math.fsum(sums) / t
+    sd = math.sqrt(math.fsum((s - m) ** 2 for s in sums) / (t - 1))
+    return _z_sum() * math.sqrt(t) * sd / n_pairs
+
+
+def holm(pvalues: Mapping[Any, float | None]) -> dict[Any, float | None]:
+    r"""Holm's step-down correction of a family of p-values: sorted ascending,
+    :math:`p_{(i)}` becomes :math:`\max_{j \le i} \min(1, (m - j + 1)\,p_{(j)})`, with
+    :math:`m` the tests given a p (``None`` stays ``None``). It holds the family-wise error
+    rate at the level compared with, whatever the dependence between the tests.
+
+    >>> holm({"a": 0.01, "b": 0.04, "c": 0.03, "d": None})
+    {'a': 0.03, 'b': 0.06, 'c': 0.06, 'd': None}
+    """
+    given = sorted(((p, k) for k, p in pvalues.items() if p is not None),
+                   key=lambda pk: pk[0])
+    m = len(given)
+    out: dict[Any, float | None] = dict.fromkeys(pvalues)
+    running = 0.0
+    for i, (p, k) in enumerate(given):
+        running = max(running, min(1.0, (m - i) * p))
+        out[k] = round(running, 15)
+    return out
 
 
 def paired(full_rows: Iterable[Any], other_rows: Iterable[Any]) -> dict[str, Any]:
     """A variant against ``full`` over the episodes they share (see :func:`match_pairs`).
 
     For each metric ``m`` of ``tsr, goal_sr, autonomous_goal_sr, recovery_steps``:
-    ``delta_m`` (mean of other minus full), ``p_m`` (two-sided p-value of the test in
-    :data:`PAIRED_TESTS`) and ``mde_m`` (the smallest difference this many pairs could
-    detect: :func:`mde_proportion` for the success rates, :func:`mde_mean` for TSR and
-    recovery steps; ``None`` where too few pairs); and ``n_pairs``. Without pairs every
-    other value is ``None``.
+
+    - ``delta_m``: the mean paired difference (other minus full) over the episodes;
+    - ``p_m``: two-sided p-value of the sign-flip test of that mean at the level the
+      intervals resample, the task (:func:`sign_flip_test` of the per-task sums of the
+      differences, :func:`task_sums`: a task's seeds move together, as in :func:`ci95`);
+    - ``p_m_episodes``: the same test with every episode a unit (what treats the seeds of
+      a task as independent; for the success rates it is McNemar's exact test);
+    - ``mde_m``: the smallest difference the task-level test could detect at ``ALPHA`` and
+      power ``POWER`` (:func:`mde_tasks`; for the success rates at least
+      :func:`mde_floor` of the pairs; ``None`` with fewer than six tasks, where the
+      task-level test can call nothing significant: 2 / 2**5 > 0.05);
+
+    and ``n_pairs``, ``n_tasks``. Without pairs every other value is ``None``. A family of
+    these p-values is corrected by :func:`holm` (the bench does so per table).
 
     Parameters
     ----------
@@ -305,27 +577,51 @@ def paired(full_rows: Iterable[Any], other_rows: Iterable[Any]) -> dict[str, Any
 
     Examples
     --------
-    >>> def row(seed, ok):
-    ...     return {"task_id": "t", "variant": "v", "seed": seed, "fault_rate": 0.1,
+    >>> def row(task, seed, ok):
+    ...     return {"task_id": task, "variant": "v", "seed": seed, "fault_rate": 0.1,
     ...             "goal": {"ratio": float(ok), "success": ok}, "state": "DONE"}
-    >>> p = paired([row(s, True) for s in range(10)], [row(s, False) for s in range(10)])
-    >>> p["n_pairs"], p["delta_goal_sr"], p["p_goal_sr"] == 2 / 1024
-    (10, -1.0, True)
+    >>> full = [row(t, s, True) for t in "abcdefgh" for s in (1, 2)]
+    >>> p = paired(full, [row(t, s, s == 2) for t in "abcdefgh" for s in (1, 2)])
+    >>> p["n_pairs"], p["n_tasks"], p["delta_goal_sr"]
+    (16, 8, -0.5)
+    >>> p["p_goal_sr"] == 2 / 2 ** 8, p["p_goal_sr_episodes"] == 2 / 2 ** 8
+    (True, True)
     """
     pairs = match_pairs(full_rows, other_rows)
-    out: dict[str, Any] = {"n_pairs": len(pairs)}
+    tasks = sorted({pair_key(f)[0] for f, _ in pairs})
+    out: dict[str, Any] = {"n_pairs": len(pairs), "n_tasks": len(tasks)}
+    keys = [pair_key(f)[0] for f, _ in pairs]
     vals = [(episode_values(f), episode_values(o)) for f, o in pairs]
-    for m, test in (("tsr", sign_test), ("goal_sr", sign_test),
-                    ("autonomous_goal_sr", sign_test), ("recovery_steps", signed_rank_test)):
+    for m in PAIRED_METRICS:
         diffs = [o[m] - f[m] for f, o in vals]
         if not diffs:
-            out.update({f"delta_{m}": None, f"p_{m}": None, f"mde_{m}": None})
+            out.update({f"delta_{m}": None, f"p_{m}": None, f"p_{m}_episodes": None,
+                        f"mde_{m}": None})
             continue
-        mde = mde_proportion if m.endswith("goal_sr") else mde_mean
+        sums = task_sums(keys, diffs)
         out[f"delta_{m}"] = math.fsum(diffs) / len(diffs)
-        out[f"p_{m}"] = test(diffs)
-        out[f"mde_{m}"] = mde(diffs)
+        out[f"p_{m}"] = sign_flip_test(sums)
+        out[f"p_{m}_episodes"] = sign_flip_test(diffs)
+        mde = mde_tasks(sums, len(diffs)) if len(sums) >= MIN_DISCORDANT else None
+        if m.endswith("goal_sr") and mde is not None:
+            mde = min(1.0, max(mde, mde_floor(len(diffs))))
+        out[f"mde_{m}"] = mde
     return out
+
+
+def correct_table(per_variant: Mapping[str, dict[str, Any]],
+                  metrics: Sequence[str] = TABLE_METRICS) -> None:
+    """Add ``p_m_holm`` to every variant's :func:`paired` result: Holm's correction
+    (:func:`holm`) over the family of the task-level p-values of ``metrics`` of every
+    variant of one table (one plan source and fault rate).
+
+    >>> t = {"a": {"p_tsr": 0.01, "p_goal_sr": 0.02, "p_recovery_steps": 0.5}}
+    >>> correct_table(t); t["a"]["p_tsr_holm"], t["a"]["p_goal_sr_holm"]
+    (0.03, 0.04)
+    """
+    family = {(v, m): d.get(f"p_{m}") for v, d in per_variant.items() for m in metrics}
+    for (v, m), p in holm(family).items():
+        per_variant[v][f"p_{m}_holm"] = p
 
 
 # ---------------------------------------------------------------------------------------------
@@ -394,9 +690,14 @@ def episode_confidences(r: EpisodeResult) -> list[float]:
 
 
 def emc_ece(results: Iterable[EpisodeResult], bins: int = 10) -> float | None:
-    """Expected calibration error of the EMC over the episodes' injected faults
-    (:func:`expected_calibration_error` of ``emc_pairs`` and
-    ``emc_confidence``; confidence 1.0 where a row gives none). ``None`` without pairs.
+    """Expected calibration error of the EMC over the steps it judged.
+
+    The population is each episode's ``emc_pairs`` (:func:`hecg.episodes.episode.emc_truth`):
+    the failed action steps that carry an injected label, a fault (its error type) or a
+    false alarm (truth ``"None"``), with the belief's probability of the type it chose
+    (``emc_confidence``; 1.0 where a row gives none). Faults unseen at their step are not
+    in it -- the belief never judged them -- and are reported apart
+    (:func:`hecg.research.metrics.emc_undetected_share`). ``None`` without pairs.
 
     >>> r = EpisodeResult("t", "v", 0, 0.3, {}, "DONE",
     ...                   emc_pairs=[("Timeout", "Timeout"), ("Timeout", "SensorFailure")])
@@ -409,7 +710,9 @@ def emc_ece(results: Iterable[EpisodeResult], bins: int = 10) -> float | None:
     return expected_calibration_error(pairs, conf, bins)
 
 
-__all__ = ["PAIR_KEY", "PAIRED_TESTS", "ALPHA", "POWER", "MIN_DISCORDANT", "task_means", "ci95",
-           "pair_key", "episode_values", "match_pairs", "sign_test", "signed_rank_test",
-           "mde_mean", "mde_proportion", "paired", "expected_calibration_error",
+__all__ = ["PAIR_KEY", "PAIRED_TESTS", "PAIRED_METRICS", "TABLE_METRICS", "CORRECTION",
+           "ALPHA", "POWER", "MIN_DISCORDANT", "SIGN_FLIPS", "task_means", "ci95",
+           "pair_key", "episode_values", "match_pairs", "sign_test", "sign_flip_test",
+           "signed_rank_test", "mde_mean", "floor_power", "mde_floor", "mde_proportion",
+           "task_sums", "mde_tasks", "holm", "paired", "correct_table", "expected_calibration_error",
            "episode_confidences", "emc_ece"]

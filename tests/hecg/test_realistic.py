@@ -253,3 +253,35 @@ def test_snapshot_and_restore_come_back_to_the_same_world():
         return events
 
     assert strip(first) == strip(again)
+
+
+# -- what the error matrix's figures count --------------------------------------------------
+def test_a_timeout_that_looks_blocked_reads_as_a_collision_does():
+    walk = gold_program("27_2")[0]
+    looks = RealisticInjector(VirtualHomeEnv("27_2"),
+                              world(faults={"timeout": 1.0},
+                                    observability={"timeout_looks_blocked": 1.0}), seed=1)
+    real = RealisticInjector(VirtualHomeEnv("27_2"), world(faults={"collision": 1.0}), seed=1)
+    a, b = looks.execute(walk), real.execute(walk)
+    assert (a.status, a.message) == (b.status, b.message) == \
+        (BLOCKED, f"path blocked: collision on the way to <{walk.args[0][0]}> "
+                  f"({walk.args[0][1]})")
+    assert (a.injected, b.injected) == ("timeout", "collision")
+
+
+def test_the_emc_is_scored_on_the_steps_it_judged():
+    # every grasp slips and none is seen: the belief never judges those steps, so they are
+    # no EMC pairs (they were, each a confident "None" against GraspSlip) but undetected
+    slips = EpisodeConfig("27_2", "full", seed=1, world=world(
+        faults={"grasp_slip": 1.0}, observability={"detect_grasp_slip": 0.0}))
+    r = run_episode(slips, record=False)
+    assert r.emc_undetected >= 1
+    assert all(t != FAULT_TO_ERROR_TYPE["grasp_slip"].value or p != "None"
+               for t, p in r.emc_pairs)
+    # misread checks: the failed steps they cause are judged, with truth "None"
+    alarms = EpisodeConfig("27_2", "full", seed=1, world=world(
+        observability={"check_false_negative": 0.3}))
+    r = run_episode(alarms, record=False)
+    assert r.failures >= 1
+    assert any(t == "None" for t, _ in r.emc_pairs)
+    assert len(r.emc_pairs) == len(r.emc_confidence) <= r.failures

@@ -125,6 +125,26 @@ def test_a_first_grasp_never_breaks_a_regrasp_does():
     assert env.state_hash() != before and env.state_hash() != env.env.state_hash()
 
 
+def test_a_fragile_object_grasped_twice_by_design_does_not_break():
+    # the profile: "grasped again after a failed grasp". 26_1's gold program grabs the cup,
+    # puts it in the sink and grabs it again by design: no failed grasp, nothing breaks, at
+    # a break rate of 1
+    cup = profile(consequences={"fragile": ["cup"], "regrasp_break": 1.0})
+    env = WorldEnv(FaultInjector(VirtualHomeEnv("26_1")), cup, None, 0)
+    program = gold_program("26_1")
+    grabs = [a for a in program if a.name == "GRAB"]
+    assert len(grabs) == 2 and grabs[0] == grabs[1]
+    for a in program:
+        assert env.execute(a).status == OK, a.script()
+    assert env.irreversible is None and env.grasps == {grabs[0].args[0][1]: 2}
+    assert env.goal_report(program).success
+    # once a grasp failed, the next one is a re-grasp and breaks it (rate 1)
+    slipping = wrapped(fragile_soap(1.0), grasp_slip=1.0)
+    up_to_grab(slipping)
+    assert slipping.execute(GRAB_SOAP).injected == "grasp_slip"
+    assert slipping.execute(GRAB_SOAP).status == BROKEN
+
+
 def test_a_sturdy_object_or_a_zero_rate_never_breaks():
     for world in (fragile_soap(0.0), profile(consequences={"regrasp_break": 1.0,
                                                            "fragile": ["cup"]})):

@@ -7,8 +7,8 @@ Records sessions of ``full`` on every other task of ``benchmarks/dev_tasks.txt``
 3rd, ...) x seeds 1-5 into a temporary folder, learns the value table and the weights from
 their outcomes (:func:`hecg.learning.outcomes.learn_outcomes`), then runs the defaults and the
 learned policy on the other tasks x seeds 6-10 (not recorded) and prints both figures and
-the paired test (:func:`hecg.research.stats.paired`: sign test for TSR and goal success, Wilcoxon
-signed-rank for recovery steps), whatever they are.
+the paired test (:func:`hecg.research.stats.paired`: a sign-flip permutation test of the mean
+difference, tasks as units, for TSR, goal success and recovery steps), whatever they are.
 """
 
 from __future__ import annotations
@@ -76,10 +76,10 @@ def main() -> int:
     print(_row("held-out: learned", held["learned"]))
     p = held["paired"]
     print(f"\npaired (learned - defaults, {p['n_pairs']} pairs): "
-          f"recovery steps {p['delta_recovery_steps']:+.3f} (Wilcoxon p = "
+          f"recovery steps {p['delta_recovery_steps']:+.3f} (sign-flip p = "
           f"{p['p_recovery_steps']:.3g}, MDE {p['mde_recovery_steps']:.3f}); "
-          f"TSR {p['delta_tsr']:+.4f} (sign test p = {p['p_tsr']:.3g}); "
-          f"goal SR {p['delta_goal_sr']:+.4f} (McNemar p = {p['p_goal_sr']:.3g})")
+          f"TSR {p['delta_tsr']:+.4f} (sign-flip p = {p['p_tsr']:.3g}); "
+          f"goal SR {p['delta_goal_sr']:+.4f} (sign-flip p = {p['p_goal_sr']:.3g})")
     fewer = p["delta_recovery_steps"] < 0 and p["p_recovery_steps"] < 0.05
     kept = p["delta_tsr"] >= 0 or p["p_tsr"] >= 0.05
     print("verdict: " + ("fewer recovery steps at no loss of TSR" if fewer and kept else

@@ -3,8 +3,10 @@ paired comparison against full, and the world's mechanisms as the episodes met t
 
     python benchmarks/world_table.py results/realistic-gold.json results/realistic-gpt35.json
 
-One table per file (each a run of one plan source), then one line per file with the EMC's
-macro accuracy and calibration error, the retries of lasting and transient faults and how
+One table per file (each a run of one plan source), each difference with its p-value raw
+and Holm-corrected over the table (``*`` raw p < 0.05, ``**`` Holm's too), then one line per
+file with the EMC's macro accuracy and calibration error over the steps it judged and the
+share of faults undetected at their step, the retries of lasting and transient faults and how
 often they succeeded, and how the episodes ended.
 """
 
@@ -32,10 +34,15 @@ def _p(p) -> str:
 
 
 def _delta(d: dict | None, key: str, digits: int = 3) -> str:
+    """``delta (p raw / Holm)``: ``*`` where the raw p < 0.05, ``**`` where the Holm-corrected
+    one is too."""
     if not d or d.get(f"delta_{key}") is None:
         return "-"
-    star = "*" if d.get(f"p_{key}") is not None and d[f"p_{key}"] < 0.05 else ""
-    return f"{d[f'delta_{key}']:+.{digits}f} (p {_p(d.get(f'p_{key}'))}){star}"
+    p, holm = d.get(f"p_{key}"), d.get(f"p_{key}_holm")
+    star = "*" if p is not None and p < 0.05 else ""
+    star += "*" if holm is not None and holm < 0.05 else ""
+    shown = _p(p) if holm is None else f"{_p(p)} / {_p(holm)}"
+    return f"{d[f'delta_{key}']:+.{digits}f} (p {shown}){star}"
 
 
 def table(run: dict, name: str) -> list[str]:
@@ -83,7 +90,8 @@ def mechanisms(run: dict, name: str) -> str:
 
     ends = ", ".join(f"{k} {v}" for k, v in full.get("end_reasons", {}).items())
     return (f"- {name} (full): EMC macro accuracy {_f(full.get('emc_macro_accuracy'))}, "
-            f"ECE {_f(full.get('emc_ece'))}; retries that succeeded: lasting faults "
+            f"ECE {_f(full.get('emc_ece'))} over the {full.get('emc_judged', '-')} steps it "
+            f"judged, faults undetected at their step {_f(full.get('emc_undetected'))}; retries that succeeded: lasting faults "
             f"{rate('lasting')}, transient {rate('transient')}; ended: {ends}; mean robot "
             f"time {_f(full.get('robot_time'), 0)} s")
 

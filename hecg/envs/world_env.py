@@ -10,8 +10,8 @@ the consequences of its ``[consequences]`` section.
   executor charges a replan (``budget.replan_s``) and a human's answer (``budget.human_s``);
 - **consequences**: a grasp (``consequences.grasp_actions``) of a fragile object
   (``consequences.fragile``, its class compared lower-case) that grasps it again after a
-  failed grasp of the same object id (one that did not run, or whose object slipped, seen
-  or not) breaks it with probability ``consequences.regrasp_break``, as the profile
+  failed grasp of the same object id (one that did not run, or that a slip, a positioning
+  error or a wrong instance left without the object, seen or not: :data:`GRASP_FAILURES`) breaks it with probability ``consequences.regrasp_break``, as the profile
   states; a program that grasps an object twice by design, with no failed grasp between,
   breaks nothing. A re-grasp that holds the object settles it until a grasp fails again. the observation's status becomes
   :data:`~hecg.core.environment.BROKEN` and :attr:`WorldEnv.irreversible` says what broke, which
@@ -49,10 +49,12 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from hecg.core.environment import BROKEN, OK, TIMEOUT, Action, Environment, GoalReport, Observation
-from hecg.envs.faults import GRASP_SLIP
+from hecg.envs.faults import GRASP_SLIP, PERCEPTION_MISMATCH, POSITIONING_ERROR
 from hecg.envs.world import WorldProfile
 from hecg.exceptions import ConfigError
 
+#: injected faults after which a grasp that ran did not leave the object held (seen or not)
+GRASP_FAILURES = frozenset({GRASP_SLIP, POSITIONING_ERROR, PERCEPTION_MISMATCH})
 #: what :meth:`WorldEnv.charge` knows, and the ``[budget]`` key of its robot seconds
 CHARGES = {"replan": "replan_s", "human": "human_s"}
 
@@ -173,7 +175,7 @@ class WorldEnv:
         n = self.grasps.get(oid, 0)
         self.grasps[oid] = n + 1
         after_failure = oid in self.dropped
-        if obs.status != OK or obs.injected == GRASP_SLIP:
+        if obs.status != OK or obs.injected in GRASP_FAILURES:
             self.dropped.add(oid)       # this grasp failed: the next one is a re-grasp
         else:
             self.dropped.discard(oid)
@@ -243,4 +245,4 @@ class WorldEnv:
         return getattr(self.env, name)
 
 
-__all__ = ["WorldEnv", "WorldGoalReport", "WorldSnapshot", "CHARGES"]
+__all__ = ["WorldEnv", "WorldGoalReport", "WorldSnapshot", "CHARGES", "GRASP_FAILURES"]

@@ -2,20 +2,20 @@
 paired tests of a variant against ``full``, and the calibration of the error matrix
 classifier (EMC).
 
-Every test and interval comes from :mod:`scipy.stats` (imported when first needed):
+Every interval comes from :mod:`scipy.stats` (imported when first needed), every test is a
+sign-flip permutation test of the mean difference (:func:`sign_flip_test`, exact where the
+differences allow):
 
 * :func:`ci95` -- a 95 % bootstrap interval (``scipy.stats.bootstrap``) that resamples
-  *tasks*: each task's episodes are first averaged over seeds, then the tasks are resampled.
+  *tasks*: each task's episodes are first averaged over seeds, then the tasks are resampled
+  (with unequal episode counts, their sums and counts: the estimand stays the mean over
+  episodes).
 * :func:`paired` -- each episode of a variant matched with the ``full`` episode of the same
-  task, seed, fault rate, threshold scale and plan source:
-
-  - goal SR and autonomous goal SR: McNemar's exact test (``scipy.stats.binomtest`` on the
-    discordant pairs);
-  - TSR (the per-episode goal ratio of :func:`hecg.research.metrics.tsr`): the exact sign test on
-    the pairs whose ratios differ (``binomtest`` again; it is McNemar's exact test when the
-    ratios are 0 or 1);
-  - recovery steps: Wilcoxon's signed-rank test (``scipy.stats.wilcoxon``,
-    ``zero_method="zsplit"``).
+  task, seed, fault rate, threshold scale and plan source; for TSR (the per-episode goal
+  ratio), goal SR, autonomous goal SR and recovery steps the mean difference and the
+  p-value of the sign-flip test of that mean with the *task* as the unit (as the interval
+  resamples; the episode-level p beside it), and the smallest difference the test could
+  detect. :func:`holm` / :func:`correct_table` correct a table's p-values together.
 
 * :func:`expected_calibration_error` -- the EMC's confidence against its accuracy.
 

@@ -97,7 +97,7 @@ def detail_table(rate: str, per_variant: dict[str, dict]) -> Table:
 
 
 #: the paired metrics printed (the JSON also has ``autonomous_goal_sr``), with their headers
-PAIRED = (("tsr", "tsr"), ("goal_sr", "goal_sr"), ("recovery_steps", "recovery"))
+PAIRED = (("tsr", "tsr"), ("goal_sr", "goal_sr"), ("recovery_steps", "rec"))
 
 
 def paired_table(rate: str, per_variant: dict[str, dict], tests: dict[str, str]) -> Table:
@@ -107,17 +107,17 @@ def paired_table(rate: str, per_variant: dict[str, dict], tests: dict[str, str])
     named = "; ".join(f"{short}: {tests[m]}" for m, short in PAIRED if m in tests)
     if len(set(tests.get(m) for m, _ in PAIRED)) == 1 and PAIRED[0][0] in tests:
         named = tests[PAIRED[0][0]]
-    headers = ["variant", "n_pairs"]
+    headers = ["variant", "pairs"]
     for _, short in PAIRED:
-        headers += [short, "p / Holm", "mde"]
+        headers += [short, "p/Holm", "mde"]
     t = _table(f"fault rate {rate}: paired against full, variant minus full ({named})",
                headers)
     for v, p in per_variant.items():
         cells = [num(p.get("n_pairs"))]
         for m, _ in PAIRED:
             pv = p_value(p.get(f"p_{m}"))
-            if f"p_{m}_holm" in p:
-                pv += f" / {p_value(p.get(f'p_{m}_holm'))}"
+            if f"p_{m}_holm" in p:    # raw/Holm, without the leading zeros to fit
+                pv = f"{pv}/{p_value(p.get(f'p_{m}_holm'))}".replace("0.", ".")
             cells += [num(p.get(f"delta_{m}")), pv, num(p.get(f"mde_{m}"))]
         t.add_row(text(v), *[text(c) for c in cells])
     return t

@@ -48,6 +48,8 @@ def main(argv: list[str] | None = None) -> int:
                               "import IN.json STORE")
         verb, a, b = args
         if verb == "export":
+            if not Path(a).exists():
+                raise ConfigError(f"{a}: no such file (the experience store to export)")
             if not is_store(a) or not Path(a).is_file():
                 raise ConfigError(f"{a} is not an experience store (.sqlite or .db)")
             n = export_json(a, b)

@@ -9,16 +9,16 @@ from pathlib import Path
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-from hecg.cli.formatting import step_report
+from hecg.cli.console import console
+from hecg.cli.formatting import level_counts, step_report
 from hecg.core.events import StepEvent
 from hecg.exceptions import ConfigError, HECGError
 from hecg.io.termtext import line, pad, visible
 from hecg.vocab import AnswerKind
 
-# wide enough for the tables when the output is not a terminal (a file, a pipe); no emoji
-# codes: `:thumbs_up:` in a name is shown as it is
-out = Console(highlight=False, emoji=False, width=None if sys.stdout.isatty() else 160)
-err = Console(stderr=True, highlight=False, emoji=False)
+# the terminal's width on a terminal; never wrapped in a file or a pipe (hecg.cli.console)
+out = console()
+err = console(stderr=True)
 
 
 # -- printing steps -------------------------------------------------------------------------
@@ -41,7 +41,7 @@ def print_result(res, console: Console = out) -> None:
         f"{g['node_met'] + g['edge_met'] + g['action_met']}/"
         f"{g['node_total'] + g['edge_total'] + g['action_total']}"
         f" ({'success' if g['success'] else 'not reached'}), {res.steps} steps, "
-        f"{res.failures} failures, corrections {res.corrections}, "
+        f"{res.failures} failures, corrections {level_counts(res.corrections)}, "
         f"{res.escalations} escalations"))
     if g.get("unmet"):
         console.print(line("  unmet: " + "; ".join(map(str, g["unmet"]))))
@@ -256,25 +256,24 @@ def cmd_bench(args) -> int:
 
 
 def cmd_bench_ccgr(args) -> int:
-    from hecg.research.ccgr_bench import main as bench_main
+    from hecg.research.ccgr_bench import run_parsed
 
-    argv = ["--nodes", str(args.nodes), "--queries", str(args.queries), "--adds", str(args.adds)]
-    if args.json is not None:
-        argv += ["--json", str(args.json)]
-    if args.store is not None:
-        argv += ["--store", str(args.store)]
-    return bench_main(argv)
+    return run_parsed(args)
 
 
 def cmd_tasks(args) -> int:
     from hecg.episodes.registry import get_env
 
     family = get_env(args.env)
-    q = args.search.lower()
-    for tid in family.task_ids():
-        name = family.task_name(tid)
-        if q in tid.lower() or q in name.lower():
-            out.print(line(f"{pad(tid, 10)} {name}"))
+    q = args.search.strip().lower()
+    found = [(tid, family.task_name(tid)) for tid in family.task_ids()]
+    found = [(tid, name) for tid, name in found if q in tid.lower() or q in name.lower()]
+    if not found:
+        raise ConfigError(f"no {args.env} task matches {args.search.strip()!r}: search by a "
+                          "task id or a word of its name (`hecg tasks` lists them all)")
+    width = max(10, *(len(visible(tid)) for tid, _ in found))   # the longest id sets it
+    for tid, name in found:
+        out.print(line(f"{pad(tid, width)} {name}"))
     return 0
 
 
@@ -285,10 +284,42 @@ def cmd_emc(args) -> int:
     return 0
 
 
+#: the format of ``hecg graph --out FILE`` named by the file's suffix
+GRAPH_SUFFIXES = {".json": "json", ".dot": "dot", ".gv": "dot", ".mmd": "mermaid",
+                  ".mermaid": "mermaid", ".svg": "svg", ".png": "png"}
+
+
+def graph_format(fmt: str | None, out: Path | None) -> str:
+    """The format ``hecg graph`` writes: ``fmt`` (``--format``), else the one the suffix of
+    ``out`` names, else ``json``.
+
+    Raises
+    ------
+    ConfigError
+        ``fmt`` and the suffix of ``out`` name different formats.
+
+    Examples
+    --------
+    >>> graph_format(None, Path("plan2.png")), graph_format(None, None)
+    ('png', 'json')
+    >>> graph_format("dot", Path("plan.gv")), graph_format(None, Path("plan.txt"))
+    ('dot', 'json')
+    """
+    named = GRAPH_SUFFIXES.get(out.suffix.lower()) if out is not None else None
+    if fmt is None:
+        return named or "json"
+    if named is not None and named != fmt:
+        raise ConfigError(f"--format {fmt} does not match --out {out} (a {named} file name); "
+                          f"leave --format out or give a matching name")
+    return fmt
+
+
 def cmd_graph(args) -> int:
     from hecg.core.graph import to_dot, to_mermaid
     from hecg.episodes.episode import EpisodeConfig, build_plan, make_env
     from hecg.episodes.registry import check_task
+
+    args.format = graph_format(getattr(args, "format", None), getattr(args, "out", None))
 
     # a session's graph, or a picture: hecg.cli.research_commands
     if getattr(args, "session", None) is not None or getattr(args, "format", "") in (

@@ -55,6 +55,17 @@ def num(x: Any, digits: int = 3) -> str:
     return f"{x:.{digits}f}"
 
 
+def level_counts(counts: dict[str, Any]) -> str:
+    """Corrections per level as text: ``L1=4 L2=0 L3=1 L4=0`` (the run summary's).
+
+    >>> level_counts({"L1": 4, "L2": 0, "L3": 1, "L4": 0})
+    'L1=4 L2=0 L3=1 L4=0'
+    >>> level_counts({})
+    'none'
+    """
+    return " ".join(f"{k}={v}" for k, v in counts.items()) or "none"
+
+
 def as_event(ev: StepEvent | dict[str, Any]) -> StepEvent:
     """A :class:`StepEvent` from an event, its JSON, or a session ``step`` record."""
     if isinstance(ev, StepEvent):
@@ -105,6 +116,44 @@ def step_line(ev: StepEvent | dict[str, Any]) -> str:
     return f"{head} {ev.note}"
 
 
+def emc_outcome(ev: StepEvent | dict[str, Any]) -> str:
+    """The end of a failed step's EMC line: the correction level and handler the error
+    matrix names, then, where the edge taken carries out another handler, why the matrix's
+    was not available and which edge was taken.
+
+    >>> from hecg.core.policy import EdgeScore
+    >>> retry = EdgeScore("n5>n5:corr/retry", "corr", "n5", "retry", True, "", p=1.0)
+    >>> ev = StepEvent(6, "action", "n5", "[FIND] <soap> (1002)", e=1.0, eps=0.1,
+    ...                eps_max=1.0, chosen=retry.key, handler="retry", scores=[retry])
+    >>> ev.report.level, ev.report.handler = "L1", "reinit_sensors"
+    >>> emc_outcome(ev)
+    'L1 reinit_sensors, not available: no edge of n5 carries it; taken corr/retry'
+    >>> ev.report.handler = "retry"
+    >>> emc_outcome(ev)
+    'L1 retry'
+    """
+    ev = as_event(ev)
+    r = ev.report
+    named = f"{r.level} {r.handler}".rstrip()
+    taken = next((s for s in ev.scores if s.key == ev.chosen), None) if ev.chosen else None
+    if taken is None or not r.handler:
+        return named
+    done = ev.handler or taken.handler
+    if done == r.handler:
+        return named
+    edge = f"{taken.kind}/{taken.handler or '-'}"
+    same = [s for s in ev.scores if s.handler == r.handler]
+    open_ = [s for s in same if s.admissible]
+    if not same:
+        why = f"not available: no edge of {ev.node} carries it"
+    elif not open_:
+        why = f"not available: its edge is not admissible ({same[0].guard or 'guard'})"
+    else:
+        best = max(open_, key=lambda s: s.p)
+        why = f"not chosen: p={num(best.p)} against p={num(taken.p)}"
+    return f"{named}, {why}; taken {edge}"
+
+
 def step_report(ev: StepEvent | dict[str, Any]) -> list[list[Segment]]:
     """The lines ``hecg run`` / ``hecg replay`` print for a step, as styled segments: the
     step, then (at a failure) the admissible edges by probability.
@@ -128,7 +177,7 @@ def step_report(ev: StepEvent | dict[str, Any]) -> list[list[Segment]]:
                         f"max {num(ev.eps_max)}) ", ok]
         r = ev.report
         if r.type != "None":
-            parts.append(f"  EMC {r.type} / {r.source} / {r.severity} -> {r.level} {r.handler}")
+            parts.append(f"  EMC {r.type} / {r.source} / {r.severity} -> {emc_outcome(ev)}")
         lines = [parts]
         shown = [s for s in ev.scores if s.admissible]
         if ev.failed and shown:
@@ -147,4 +196,4 @@ def step_report(ev: StepEvent | dict[str, Any]) -> list[list[Segment]]:
     return [[*head, f" {ev.note}"]]
 
 
-__all__ = ["Segment", "answered", "as_event", "num", "step_line", "step_report", "verdict"]
+__all__ = ["Segment", "answered", "as_event", "emc_outcome", "level_counts", "num", "step_line", "step_report", "verdict"]

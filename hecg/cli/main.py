@@ -179,14 +179,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="print the paper-shaped tables after the summary (default: on)")
 
     bc = sub.add_parser("bench-ccgr", help="retrieval latency of CCGR against a brute-force "
-                                           "scan on a large experience graph")
-    bc.add_argument("--nodes", type=int, default=100000)
-    bc.add_argument("--queries", type=int, default=200)
-    bc.add_argument("--json", type=Path, default=None)
-    bc.add_argument("--store", type=Path, default=None, metavar="PATH.sqlite",
-                    help="build the experience store here (a new file; default a temporary one)")
-    bc.add_argument("--adds", type=int, default=20,
-                    help="durable one-episode additions to time (add_episode_ms, median)")
+                                           "scan on a large experience graph",
+                        description="Retrieval latency of CCGR against a brute-force scan on "
+                                    "an experience graph built from real episodes.")
+    from hecg.research.ccgr_bench import add_options as bench_ccgr_options
+
+    bench_ccgr_options(bc)
 
     t = sub.add_parser("tasks", help="list task ids and names")
     t.add_argument("search", nargs="?", default="", help="filter by id or name")
@@ -205,8 +203,11 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--env", default="virtualhome", metavar="NAME",
                    help="environment of the task (default virtualhome)")
     g.add_argument("--format", choices=("json", "dot", "mermaid", "svg", "png"),
-                   default="json")
-    g.add_argument("--out", type=Path, default=None)
+                   default=None, help="default: from the suffix of --out (.json, .dot/.gv, "
+                                      ".mmd/.mermaid, .svg, .png), else json")
+    g.add_argument("--out", type=Path, default=None, metavar="FILE",
+                   help="write here (default: standard output); a suffix that names another "
+                        "format than --format is refused")
 
     v = sub.add_parser("validate", help="validate a plan graph JSON file")
     v.add_argument("graph", type=Path)

@@ -15,14 +15,15 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from rich.console import Console
+from rich.table import Table
 
+from hecg.cli.console import console
 from hecg.exceptions import ConfigError
 from hecg.io.jsonvalues import to_jsonable
-from hecg.io.termtext import line, pad, visible
+from hecg.io.termtext import line, pad, text, visible
 from hecg.vocab import StepKind
 
-out = Console(highlight=False, emoji=False, width=None if sys.stdout.isatty() else 160)
+out = console()   # never wrapped in a file or a pipe (hecg.cli.console)
 
 
 def _out_path(option: str, path: Path, sources: list[Path] = ()) -> Path:
@@ -147,6 +148,26 @@ def plot_command(args) -> int:
 
 
 # -- hecg sessions --------------------------------------------------------------------------
+OUTCOME_STYLE = {"success": "green", "failure": "red"}
+
+
+def sessions_table(sessions) -> Table:
+    """The sessions as a table: each column as wide as its widest cell, the path last; on a
+    terminal narrower than the rows, the path folds inside its column (never past the
+    terminal's edge); in a pipe the rows are never wrapped (:mod:`hecg.cli.console`)."""
+    table = Table(box=None, pad_edge=False, show_edge=False, header_style="bold",
+                  padding=(0, 1, 0, 0))
+    for name in ("created", "task", "variant", "seed", "outcome", "steps"):
+        table.add_column(name, no_wrap=True)
+    table.add_column("path", overflow="fold", min_width=12)
+    for s in sessions:
+        table.add_row(text(s.created[:19].replace("T", " ")), text(s.task_id),
+                      text(s.variant), text(_n(s.seed)),
+                      text(s.outcome, OUTCOME_STYLE.get(s.outcome, "yellow")),
+                      text("?" if s.steps is None else s.steps), text(s.path))
+    return table
+
+
 def sessions_command(args) -> int:
     """``hecg sessions [DIR] [--task ID] [--variant V] [--world W] [--outcome O,...] [--json]``."""
     from hecg.records.sessions_index import list_sessions
@@ -158,16 +179,7 @@ def sessions_command(args) -> int:
         sys.stdout.write(json.dumps(to_jsonable(found.to_json()), indent=1) + "\n")
         return 0
     if found.sessions:
-        out.print(line((f"{pad('created', 19)} {pad('task', 10)} {pad('variant', 13)} "
-                        f"{pad('seed', 5)} {pad('outcome', 11)} {pad('steps', 5)} path",
-                        "bold")))
-    for s in found.sessions:
-        steps = "?" if s.steps is None else str(s.steps)
-        out.print(line(f"{pad(s.created[:19].replace('T', ' '), 19)} {pad(s.task_id, 10)} "
-                       f"{pad(s.variant, 13)} {pad(_n(s.seed), 5)} ",
-                       (pad(s.outcome, 11), {"success": "green", "failure": "red"}.get(
-                           s.outcome, "yellow")),
-                       f" {pad(steps, 5)} {s.path}"))
+        out.print(sessions_table(found.sessions))
     out.print(line(f"{len(found.sessions)} session(s) in {args.folder}"
                    + (f"; {len(found.damaged)} damaged file(s) skipped" if found.damaged
                       else "")))

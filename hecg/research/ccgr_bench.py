@@ -339,28 +339,47 @@ def _measure(path, nodes, queries, k, seed, real, fault_rate, progress, adds):
     return out
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="hecg bench-ccgr", description=__doc__.split("\n\n")[0])
-    p.add_argument("--nodes", type=int, default=100_000, help="experience graph size (nodes)")
-    p.add_argument("--queries", type=int, default=200, help="queries to time")
-    p.add_argument("--k", type=int, default=3, help="results per query")
-    p.add_argument("--real", type=int, default=342,
-                   help="real episodes to run before copying (one per task, then next seed)")
-    p.add_argument("--fault-rate", type=float, default=0.2, help="fault rate of the real episodes")
-    p.add_argument("--seed", type=int, default=0, help="seed of the copies and query draw")
-    p.add_argument("--json", type=Path, default=None, help="write the figures here")
-    p.add_argument("--store", type=Path, default=None,
+def add_options(p: argparse.ArgumentParser) -> None:
+    """The options of ``hecg bench-ccgr``, each with its description and default (the same
+    in ``hecg bench-ccgr --help`` and ``python -m hecg.research.ccgr_bench --help``)."""
+    p.add_argument("--nodes", type=int, default=100_000, metavar="N",
+                   help="experience graph size in nodes, at least 1 (default %(default)s)")
+    p.add_argument("--queries", type=int, default=200, metavar="Q",
+                   help="queries to time, at least 1 (default %(default)s)")
+    p.add_argument("--k", type=int, default=3, metavar="K",
+                   help="results per query, at least 1 (default %(default)s)")
+    p.add_argument("--real", type=int, default=342, metavar="N",
+                   help="real episodes to run before copying (one per task, then the next "
+                        "seed), at least 1 (default %(default)s)")
+    p.add_argument("--fault-rate", type=float, default=0.2, metavar="R",
+                   help="fault rate of the real episodes, within 0..1 (default %(default)s)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the copies and of the query draw (default %(default)s)")
+    p.add_argument("--json", type=Path, default=None, metavar="OUT",
+                   help="write the figures here (default: print them only)")
+    p.add_argument("--store", type=Path, default=None, metavar="PATH.sqlite",
                    help="build the experience store here (a new .sqlite file; default: a "
                         "temporary one, removed afterwards)")
-    p.add_argument("--adds", type=int, default=20,
-                   help="durable one-episode additions to time (add_episode_ms: median)")
+    p.add_argument("--adds", type=int, default=20, metavar="N",
+                   help="durable one-episode additions to time (add_episode_ms: median), at "
+                        "least 1 (default %(default)s)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="hecg bench-ccgr", description=__doc__.split("\n\n")[0])
+    add_options(p)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     """``hecg bench-ccgr``: print the figures (and write them with ``--json``); exit 0."""
-    args = _parser().parse_args(argv)
+    return run_parsed(_parser().parse_args(argv))
+
+
+def run_parsed(args: argparse.Namespace) -> int:
+    """Run the benchmark of parsed options (:func:`add_options`); a bad value is one error
+    line and a non-zero exit."""
     try:
         return _main(args)
     except HECGError as exc:
@@ -383,8 +402,9 @@ def _main(args) -> int:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
     from rich.table import Table
 
-    if args.nodes < 1 or args.queries < 1 or args.k < 1 or args.real < 1 or args.adds < 1:
-        raise ConfigError("--nodes, --queries, --k, --real and --adds must be at least 1")
+    for option in ("nodes", "queries", "k", "real", "adds"):
+        if getattr(args, option) < 1:
+            raise ConfigError(f"--{option} must be at least 1, got {getattr(args, option)}")
     if args.store is not None:
         from hecg.ccgr.store import is_store
 

@@ -32,6 +32,26 @@ def task_options(query: str = "", env: str = "virtualhome") -> list[tuple[str, s
     return out
 
 
+def search_example(env: str = "virtualhome") -> tuple[str, str]:
+    """Two searches that find tasks of ``env``: the word most task names hold (four letters
+    or more), and the first task id; the search box suggests them."""
+    from collections import Counter
+
+    from hecg.episodes.registry import get_env
+
+    family = get_env(env)
+    ids = list(family.task_ids())
+    words = Counter(w for tid in ids for w in set(family.task_name(tid).lower().split())
+                    if len(w) >= 4 and w.isalpha())
+    word = words.most_common(1)[0][0] if words else ""
+    return word, ids[0] if ids else ""
+
+
+def no_match_note(query: str) -> str:
+    """What the picker and ``hecg tasks`` say when a search finds no task."""
+    return (f"no task matches {query.strip()!r}: search by a task id or a word of its name")
+
+
 def session_label(s: SessionInfo) -> str:
     """One line of the recent sessions: date, task, variant, seed, outcome, steps."""
     when = s.created[:16].replace("T", " ") if s.created else "?"
@@ -76,7 +96,8 @@ class TaskPickerScreen(Screen[str | Path]):
                 what = "VirtualHome" if self.env_name == "virtualhome" else self.env_name
                 yield Label(line((f"Choose a {what} task", "b"),
                                  " (type to search by id or name, Enter to start)"))
-                yield Input(placeholder="search, e.g. 'laundry' or '27_'", id="task-search")
+                word, tid = search_example(self.env_name)
+                yield Input(placeholder=f"search, e.g. '{word}' or '{tid}'", id="task-search")
                 yield OptionList(id="task-list")
                 yield Label("", id="task-count")
             if self.sessions_dir is not None:
@@ -114,7 +135,8 @@ class TaskPickerScreen(Screen[str | Path]):
         ol.add_options([Option(text(label), id=tid) for tid, label in opts])
         if opts:
             ol.highlighted = 0
-        self.query_one("#task-count", Label).update(f"{len(opts)} tasks")
+        self.query_one("#task-count", Label).update(
+            text(f"{len(opts)} tasks" if opts else no_match_note(query)))
 
     def on_input_changed(self, event: Input.Changed) -> None:
         self._fill(event.value)

@@ -184,6 +184,51 @@ def _config(s: Session) -> dict[str, Any]:
     return cfg if isinstance(cfg, dict) else {}
 
 
+def _config_defaults() -> dict[str, Any]:
+    """What a configuration field is when a header leaves it out (``EpisodeConfig``'s
+    defaults: an older header lacks the fields added since)."""
+    from dataclasses import MISSING, fields
+
+    from hecg.episodes.episode import EpisodeConfig
+
+    out = {}
+    for f in fields(EpisodeConfig):
+        if f.name in ("task_id", "policy", "world"):
+            continue
+        out[f.name] = f.default_factory() if f.default_factory is not MISSING else f.default
+    return out
+
+
+def effective_settings(s: Session) -> tuple[dict[str, Any], Any]:
+    """The configuration and policy parameters a session ran with: its header's, with what
+    an older header leaves out filled in as replay fills it (the configuration's defaults;
+    no ``policy``: the default parameters at the configured temperature; no ``world``: the
+    ideal world).
+
+    Examples
+    --------
+    >>> from hecg.records.session import Session
+    >>> old = Session(path="old.jsonl", header={"config": {"task_id": "27_2", "seed": 3}})
+    >>> cfg, policy = effective_settings(old)
+    >>> cfg["env"], cfg["world"], cfg["seed"], policy["alpha"]
+    ('virtualhome', 'ideal', 3, 2.0)
+    """
+    from hecg.core.params import PolicyParams
+    from hecg.exceptions import HECGError
+
+    cfg = {**_config_defaults(), **_config(s)}
+    world = s.header.get("world")
+    cfg["world"] = (world.get("world", {}).get("name", "?") if isinstance(world, dict)
+                    else "ideal")
+    policy = s.header.get("policy")
+    try:
+        params = (PolicyParams.from_json(policy) if isinstance(policy, dict)
+                  else PolicyParams(temperature=float(cfg.get("temperature", 1.0))))
+    except (HECGError, TypeError, ValueError):
+        return cfg, policy          # as logged: unreadable parameters are shown as they are
+    return cfg, params.to_json()
+
+
 def check_alignable(a: Session, b: Session) -> None:
     """Refuse two sessions that cannot be aligned (other tasks, other environments).
 
@@ -236,11 +281,10 @@ def diff_sessions(a: Session, b: Session) -> dict[str, Any]:
     """
     check_alignable(a, b)
     ea, eb = events(a), events(b)
-    ca, cb = _config(a), _config(b)
+    (ca, pa), (cb, pb) = effective_settings(a), effective_settings(b)
     ma, mb = session_meta(a.header, a.path), session_meta(b.header, b.path)
     config_differs = {k: [ca.get(k), cb.get(k)] for k in CONFIG_FIELDS if ca.get(k) != cb.get(k)}
-    if a.header.get("policy") != b.header.get("policy"):
-        pa, pb = a.header.get("policy"), b.header.get("policy")
+    if pa != pb:
         if isinstance(pa, dict) and isinstance(pb, dict):
             config_differs["policy"] = {k: [pa.get(k), pb.get(k)] for k in sorted({*pa, *pb})
                                         if pa.get(k) != pb.get(k)}
@@ -270,4 +314,4 @@ def diff_sessions(a: Session, b: Session) -> dict[str, Any]:
 
 __all__ = ["ALIGN_FIELDS", "CONFIG_FIELDS", "OUTCOME_FIELDS", "events", "edge_table",
            "step_summary", "differing_fields", "first_divergence", "outcome",
-           "compare_outcomes", "check_alignable", "relation", "diff_sessions"]
+           "compare_outcomes", "check_alignable", "relation", "diff_sessions", "effective_settings"]

@@ -107,7 +107,8 @@ def make_frame(events: list[StepEvent], graph: PlanGraph, current: str | None, s
     return Frame(
         index=ev.index if ev else -1, event=ev, state=state, current=current,
         nodes=nodes,
-        edges=panels.edge_rows(decided, defaults) if decided else [],
+        edges=panels.edge_rows(decided, defaults, panels.overridden(events, decided))
+        if decided else [],
         emc=panels.emc_panel(ev) if ev else None,
         retrieved=panels.retrieval_items(retrieved_ev) if retrieved_ev else [],
         diff=panels.world_diff(ev, names.get) if ev else [],

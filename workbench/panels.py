@@ -135,21 +135,45 @@ def recorded_comparison(header: dict[str, Any]) -> PolicyParams | None:
 
 
 def edge_rows(ev: StepEvent | dict[str, Any],
-              defaults: PolicyParams | None = None) -> list[EdgeRow]:
+              defaults: PolicyParams | None = None, taken: str | None = None) -> list[EdgeRow]:
     """The edge table of a decision: every scored edge, admissible ones first by p.
 
     ``defaults``: parameters to compare with (:func:`default_comparison`); each row's
     ``p_default`` is then its probability under them (:func:`hecg.core.policy.probabilities`).
+    ``taken``: the edge a human override took instead of the policy's choice (the row
+    marked chosen; ``None``: the policy's).
     """
     ev = as_event(ev)
+    chosen = taken or ev.chosen
     other = probabilities(ev.scores, defaults) if defaults is not None else {}
     scores = sorted(ev.scores, key=lambda s: (not s.admissible,
                                                 -(float_or_none(s.p) or 0.0), s.key))
     return [EdgeRow(s.key, s.kind, EDGE_GLYPH.get(s.kind, "?"), EDGE_COLOUR.get(s.kind, "white"),
                     s.target, s.handler, num(s.Q), num(s.C), num(s.R), num(s.Phi), num(s.logit),
-                    num(s.p), bool(s.admissible), s.guard, s.key == ev.chosen,
+                    num(s.p), bool(s.admissible), s.guard, s.key == chosen,
                     num(other[s.key]) if defaults is not None else None)
             for s in scores]
+
+
+def overridden(events: list[StepEvent], decided: StepEvent | None) -> str | None:
+    """The edge a human override took after the decision ``decided`` (the last of
+    ``events`` with scores), or ``None`` when the policy's choice stood."""
+    for ev in reversed(events):
+        if ev is decided:
+            return None
+        if ev.kind == StepKind.OVERRIDE and ev.chosen:
+            return ev.chosen
+    return None
+
+
+def fork_note(parent_step: int, path: object) -> str:
+    """What a front end says of a fork: the parent's steps it kept and the step it goes on
+    from, which is the ``step`` of its header's ``parent``.
+
+    >>> print(fork_note(13, "sessions/x.jsonl"))
+    forked at step 13 (steps 0..12 of the parent kept): sessions/x.jsonl
+    """
+    return f"forked at step {parent_step} (steps 0..{parent_step - 1} of the parent kept): {path}"
 
 
 def override_choices(graph: PlanGraph, node_id: str | None) -> list[tuple[str, str]]:

@@ -202,6 +202,9 @@ def graph_command(args) -> int:
         raise ConfigError("give --task ID (the plan graph of a task) or --session SESSION")
     if args.step is not None and args.session is None:
         raise ConfigError("--step needs --session SESSION")
+    if args.step is not None and args.step < 0:
+        raise ConfigError(f"--step {args.step}: give a step number, 0 or more (the graph "
+                          "after that step)")
     if image and args.out is None:
         raise ConfigError(f"--format {args.format} needs --out FILE")
     if args.out is not None:

@@ -39,6 +39,7 @@ from hecg.error_types import ErrorType
 from hecg.exceptions import AnnotationCorruptError, AnnotationError
 from hecg.io import safeio
 from hecg.io.records import describe, is_kind, short, type_name
+from hecg.records.author import default_author
 
 LABELS = ("emc_correct", "emc_wrong", "transition_good", "transition_bad", "comment")
 EMC_LABELS = ("emc_correct", "emc_wrong")
@@ -69,7 +70,7 @@ class Annotation:
     label: str
     right_class: str | None = None
     comment: str = ""
-    author: str = field(default_factory=lambda: os.environ.get("USER", "") or "anonymous")
+    author: str = field(default_factory=default_author)   # remembered, $USER or anonymous
     created: str = field(default_factory=lambda: datetime.now(UTC).isoformat(
         timespec="milliseconds"))
 

@@ -216,3 +216,12 @@ def test_sessions_columns_stay_inside_80_columns(tmp_path):
             elif not r.startswith("2 session(s)"):
                 assert r[:path_col].strip() == "", r    # a folded path, in its column
     assert "2 session(s) in" in shown
+
+
+# -- 27: hecg graph --session S --step -1 ----------------------------------------------------
+def test_graph_step_minus_one_is_refused(tmp_path):
+    for step in ("-1", "-5"):
+        line = one_error_line(hecg("graph", "--session", EXAMPLE, "--step", step, cwd=tmp_path))
+        assert f"--step {step}: give a step number, 0 or more" in line
+    p = hecg("graph", "--session", EXAMPLE, "--step", "0", cwd=tmp_path)
+    assert p.returncode == 0 and json.loads(p.stdout)["format"] == "hecg-plan-graph"

@@ -45,6 +45,7 @@ from workbench.notebook.panel_view import PanelView
 from workbench.notebook.research_view import ResearchView
 from workbench.notebook.stepper import Stepper
 from workbench.notebook.widget_base import WidgetView
+from workbench.panels import fork_note
 
 EXPORT_FORMATS = ("csv", "jsonl", "parquet")
 
@@ -355,8 +356,9 @@ class ReplayWidget(WidgetView):
             self._say(f"{type(exc).__name__}: {exc}")
             return None
         self.forked = Stepper(driver=live)
+        kept = self.step + 1        # the header's parent step: the first step of its own
         self.fork_box.children = [
-            w.HTML(views.title_html(f"forked at step {self.step}: {live.session_path.name}")),
+            w.HTML(views.title_html(fork_note(kept, live.session_path.name))),
             self.forked.widget]
-        self._say(f"forked at step {self.step} into {live.session_path}")
+        self._say(fork_note(kept, live.session_path))
         return self.forked

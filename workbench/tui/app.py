@@ -175,7 +175,10 @@ def build_replay_parser() -> argparse.ArgumentParser:
                 "and back, annotate, fork, export.")
     p.add_argument("session", type=Path)
     p.add_argument("--sessions", type=Path, default=None,
-                   help="folder for forked sessions (default: beside SESSION)")
+                   help="folder for forked sessions (default sessions/)")
+    p.add_argument("--author", default=None, metavar="NAME",
+                   help="who the annotations are by; remembered for the next sessions (in "
+                        "~/.config/hecg/author; default: the remembered name, else $USER)")
     p.add_argument("--screenshots", type=Path, default=Path("."))
     return p
 
@@ -214,6 +217,10 @@ def make_app(argv: list[str]) -> HecgApp:
         return diff_app(args.a, args.b, args.screenshots)
     if argv[:1] == ["replay"]:
         args = build_replay_parser().parse_args(argv[1:])
+        if args.author is not None:
+            from hecg.records.author import remember_author
+
+            remember_author(args.author)
         return HecgApp(replay=ReplayDriver(args.session), screenshot_dir=args.screenshots,
                        fork_dir=args.sessions)
     from hecg.envs.world import resolve_world

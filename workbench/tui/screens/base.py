@@ -21,7 +21,7 @@ REPLAY_KEYS = [
 
 #: the keys every step screen ends its footer with
 APP_KEYS = [
-    Binding("d", "toggle_drawing", "draw the graph", show=False),
+    Binding("d", "toggle_drawing", "draw the graph"),
     Binding("w", "app.screenshot_svg", "SVG"),
     Binding("question_mark,f1", "app.toggle_help", "help"),
     Binding("q", "app.quit", "quit"),

@@ -8,8 +8,11 @@ from textual.binding import Binding
 from hecg.error_types import ErrorType
 from hecg.exceptions import HECGError
 from hecg.records.annotations import LABELS
+from hecg.records.author import default_author
+from hecg.records.session import DEFAULT_FOLDER
 from workbench.driver import ReplayDriver
 from workbench.jumps import JUMP_KINDS, JUMP_LABELS
+from workbench.panels import fork_note
 from workbench.tui.screens.base import APP_KEYS, REPLAY_KEYS, StepScreen
 from workbench.tui.screens.choice import ChoiceScreen, PromptScreen
 from workbench.tui.text import text, visible
@@ -140,7 +143,7 @@ class ReplayScreen(StepScreen):
             return
         f = self.driver.frame()
         self.app.push_screen(ChoiceScreen(
-            f"Annotate step {f.index} ({f.event.kind} at {f.event.node})",
+            f"Annotate step {f.index} ({f.event.kind} at {f.event.node}) as {default_author()}",
             [(k, LABEL_TEXT[k]) for k in LABELS],
             f"EMC said {f.emc.type if f.emc else '-'}; chosen {f.event.chosen or '-'}"),
             self._label)
@@ -178,11 +181,11 @@ class ReplayScreen(StepScreen):
         from workbench.tui.screens.live import LiveScreen
 
         try:
-            live = self.driver.fork(self.fork_dir)
+            live = self.driver.fork(self.fork_dir or DEFAULT_FOLDER)
         except HECGError as exc:
             self.notify(f"cannot fork: {exc}", severity="error", timeout=10)
             return
-        self.notify(f"forked at step {self.driver.position}: {live.session_path}")
+        self.notify(fork_note(self.driver.position + 1, live.session_path))
         self.app.push_screen(LiveScreen(live))
 
     def action_export(self) -> None:

@@ -21,11 +21,18 @@ REPLAY_KEYS = [
 
 #: the keys every step screen ends its footer with
 APP_KEYS = [
-    Binding("d", "toggle_drawing", "draw the graph"),
+    Binding("d", "toggle_drawing", "draw the graph", show=False),
     Binding("w", "app.screenshot_svg", "SVG"),
     Binding("question_mark,f1", "app.toggle_help", "help"),
     Binding("q", "app.quit", "quit"),
 ]
+
+
+def shown(keys: list[Binding], action: str, description: str) -> list[Binding]:
+    """``keys`` with the key of ``action`` shown in the footer as ``description`` (the
+    replay footer has no room for every key; the live one shows ``d``)."""
+    return [Binding(b.key, b.action, description, show=True, key_display=b.key_display,
+                    priority=b.priority) if b.action == action else b for b in keys]
 
 
 class StepScreen(PlainNotify, KeptLines, Screen):

@@ -13,7 +13,7 @@ from hecg.core.environment import OffersWorkbenchActions
 from hecg.core.events import AWAITING_HUMAN, HumanAnswer
 from hecg.exceptions import HECGError
 from workbench.driver import Frame, LiveDriver
-from workbench.tui.screens.base import APP_KEYS, StepScreen
+from workbench.tui.screens.base import APP_KEYS, StepScreen, shown
 from workbench.tui.screens.choice import ChoiceScreen, PromptScreen
 from workbench.tui.screens.escalation import EscalationScreen
 from workbench.tui.text import line, text, visible
@@ -48,7 +48,7 @@ class LiveScreen(StepScreen):
         Binding("p", "pause", "pause"),
         Binding("b", "breakpoints", "breakpoints"),
         Binding("o", "override", "override"),
-        *APP_KEYS,
+        *shown(APP_KEYS, "toggle_drawing", "draw graph"),
     ]
 
     def __init__(self, driver: LiveDriver):

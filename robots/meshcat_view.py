@@ -210,6 +210,25 @@ class MeshcatView:
                 self._links.append((path, uid, link, local))
 
     @staticmethod
+    def mesh_files(scene, meshes: str = "visual") -> list[Path]:
+        """The mesh files a view of ``scene`` with ``meshes`` draws (each once): what makes
+        an export large (an export holds each file whole)."""
+        c = scene.c
+        uids = [b.uid for b in scene.bodies.values()] + [scene.robot]
+        found: dict[str, Path] = {}
+        for uid in uids:
+            for shape in c.getVisualShapeData(uid):
+                mesh = shape[4].decode() if isinstance(shape[4], bytes) else str(shape[4])
+                if shape[2] != p.GEOM_MESH:
+                    continue
+                if meshes == "collision" and mesh.endswith(".dae"):
+                    light = mesh.replace("/visual/", "/collision/")[:-4] + ".stl"
+                    mesh = light if Path(light).is_file() else mesh
+                if Path(mesh).is_file():
+                    found.setdefault(mesh, Path(mesh))
+        return list(found.values())
+
+    @staticmethod
     def _geometry(g, gtype, dims, mesh):
         if gtype == p.GEOM_BOX:
             return g.Box(list(dims))

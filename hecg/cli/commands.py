@@ -209,6 +209,7 @@ def cmd_bench(args) -> int:
     runner = make_runner(args.workers, args.ray)
     if args.ray is not None:
         runner.connect()   # a missing ray or a silent head fails here, in one line
+        out.print(line(f"ray: {runner.cluster()}"))    # which cluster runs the episodes
     notes: list[str] = []
     try:
         with Progress(TextColumn("bench"), BarColumn(), MofNCompleteColumn(),

@@ -269,6 +269,21 @@ class RayRunner:
     def describe(self) -> str:
         return f"ray ({self.address or 'this process'})"
 
+    def cluster(self) -> str:
+        """Which Ray cluster runs the episodes, in a phrase: its head's address, its CPUs
+        and how it was reached (connects first)."""
+        ray = self.connect()
+        try:
+            head = ray.get_runtime_context().gcs_address
+        except (AttributeError, RuntimeError):
+            head = self.address or "?"
+        cpus = int(ray.cluster_resources().get("CPU", 0))
+        how = ("a local cluster started for this run, shut down afterwards" if self._started
+               else "found on this machine" if self.address == "auto"
+               else "the one this process was connected to" if self.address is None
+               else "as given")
+        return f"the Ray cluster at {head} ({how}), {cpus} CPUs"
+
 
 def _ray_get(ray, ref) -> list[dict[str, Any]]:
     try:

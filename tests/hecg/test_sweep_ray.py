@@ -97,6 +97,8 @@ def test_bench_connects_to_the_running_head(ray_head, tmp_path):
         proc = hecg(*args, "--ray", ray, "--results", f"{name}.jsonl", cwd=tmp_path,
                     timeout=180)
         assert proc.returncode == 0, proc.stderr
+        how = "as given" if name == "address" else "found on this machine"
+        assert f"ray: the Ray cluster at {address} ({how}), 2 CPUs" in proc.stdout
     want = by_key(run_sweep(episode_configs(["27_2", "3_1"], ["flat", "full"], [0, 1, 2, 3],
                                             [0.4]), LocalPool(2)))
     assert len(want) == 16

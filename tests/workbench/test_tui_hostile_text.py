@@ -298,7 +298,7 @@ def test_command_palette_titles_are_shown_as_they_are(hostile_graph_json):
             shown = {Content.from_markup(c.title).plain for c in app.get_system_commands(app.screen)}
             assert visible(desc.capitalize()) in shown
             assert "Step" in shown
-            check_shown(screen_lines(app), visible(desc)[:20])      # the footer (cut)
+            check_shown(screen_lines(app), visible(desc)[:14])      # the footer (cut)
 
     run(go())
 

@@ -48,7 +48,7 @@ class LiveScreen(StepScreen):
         Binding("p", "pause", "pause"),
         Binding("b", "breakpoints", "breakpoints"),
         Binding("o", "override", "override"),
-        *shown(APP_KEYS, "toggle_drawing", "draw graph"),
+        *shown(APP_KEYS, "toggle_drawing", "draw"),
     ]
 
     def __init__(self, driver: LiveDriver):

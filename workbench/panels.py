@@ -29,7 +29,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from hecg.cli.formatting import as_event, num, step_line, verdict
+from hecg.cli.formatting import as_event, handler_gap, num, step_line, verdict
 from hecg.core.events import StepEvent
 from hecg.core.graph import HUMAN_NODE, REPLAN_NODE, PlanGraph
 from hecg.core.params import PolicyParams
@@ -202,12 +202,14 @@ class EmcFields:
     injected: str
     belief: str = ""    # the three most likely types, "Timeout 0.90 · CollisionDetected 0.10"
     belief_rows: tuple[tuple[str, str], ...] = ()   # the same as (type, probability) pairs
+    taken: str = ""     # the edge taken where it carries out another handler, and why
 
     def lines(self) -> list[tuple[str, str]]:
         belief = [("belief", self.belief)] if self.belief else []
         return [("type", self.type), *belief, ("source", self.source),
                 ("severity", self.severity),
-                ("level", self.level), ("handler", self.handler), ("category", self.category),
+                ("level", self.level), ("handler", self.handler),
+                *([("taken", self.taken)] if self.taken else []), ("category", self.category),
                 ("e", f"{self.e}  (eps {self.eps}, eps_max {self.eps_max})"),
                 ("guard", self.verdict), ("injected", self.injected)]
 
@@ -238,10 +240,12 @@ def emc_panel(ev: StepEvent | dict[str, Any]) -> EmcFields:
     r = ev.report
     if ev.kind != StepKind.ACTION and ev.escalation is not None:
         r = ev.escalation.report
+    gap = handler_gap(ev) if ev.kind == StepKind.ACTION else None
+    taken = f"{gap[1]} ({r.handler} {gap[0]})" if gap else ""
     return EmcFields(r.type, r.source, r.severity, r.level, r.handler, r.category, num(ev.e),
                      num(ev.eps), num(ev.eps_max),
                      verdict(ev.e, ev.eps, ev.eps_max) if ev.kind == StepKind.ACTION else "-",
-                     ev.injected or "-", belief_text(r.belief), belief_rows(r.belief))
+                     ev.injected or "-", belief_text(r.belief), belief_rows(r.belief), taken)
 
 
 # -- retrieval panel ------------------------------------------------------------------------

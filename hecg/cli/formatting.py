@@ -116,10 +116,38 @@ def step_line(ev: StepEvent | dict[str, Any]) -> str:
     return f"{head} {ev.note}"
 
 
+def handler_gap(ev: StepEvent | dict[str, Any]) -> tuple[str, str] | None:
+    """``(why, edge)`` where the edge a failed step took carries out another handler than
+    the error matrix named: why the matrix's was not available (``"not available: no edge
+    of n5 carries it"``) and the edge taken (``"corr/retry"``); else ``None``."""
+    ev = as_event(ev)
+    r = ev.report
+    taken = next((s for s in ev.scores if s.key == ev.chosen), None) if ev.chosen else None
+    if taken is None or r.handler in ("", "-") or (ev.handler or taken.handler) == r.handler:
+        return None
+    same = [s for s in ev.scores if s.handler == r.handler]
+    open_ = [s for s in same if s.admissible]
+    if not same:
+        why = f"not available: no edge of {ev.node} carries it"
+    elif not open_:
+        why = f"not available: its edge is not admissible ({same[0].guard or 'guard'})"
+    else:
+        best = max(open_, key=lambda s: s.p)
+        why = f"not chosen: p={num(best.p)} against p={num(taken.p)}"
+    return why, f"{taken.kind}/{taken.handler or '-'}"
+
+
+def handler_note(ev: StepEvent | dict[str, Any]) -> str:
+    """:func:`handler_gap` as the end of the EMC line (``", not available: ...; taken
+    corr/retry"``), or ``""``."""
+    gap = handler_gap(ev)
+    return f", {gap[0]}; taken {gap[1]}" if gap else ""
+
+
 def emc_outcome(ev: StepEvent | dict[str, Any]) -> str:
     """The end of a failed step's EMC line: the correction level and handler the error
     matrix names, then, where the edge taken carries out another handler, why the matrix's
-    was not available and which edge was taken.
+    was not available and which edge was taken (:func:`handler_note`).
 
     >>> from hecg.core.policy import EdgeScore
     >>> retry = EdgeScore("n5>n5:corr/retry", "corr", "n5", "retry", True, "", p=1.0)
@@ -133,25 +161,7 @@ def emc_outcome(ev: StepEvent | dict[str, Any]) -> str:
     'L1 retry'
     """
     ev = as_event(ev)
-    r = ev.report
-    named = f"{r.level} {r.handler}".rstrip()
-    taken = next((s for s in ev.scores if s.key == ev.chosen), None) if ev.chosen else None
-    if taken is None or not r.handler:
-        return named
-    done = ev.handler or taken.handler
-    if done == r.handler:
-        return named
-    edge = f"{taken.kind}/{taken.handler or '-'}"
-    same = [s for s in ev.scores if s.handler == r.handler]
-    open_ = [s for s in same if s.admissible]
-    if not same:
-        why = f"not available: no edge of {ev.node} carries it"
-    elif not open_:
-        why = f"not available: its edge is not admissible ({same[0].guard or 'guard'})"
-    else:
-        best = max(open_, key=lambda s: s.p)
-        why = f"not chosen: p={num(best.p)} against p={num(taken.p)}"
-    return f"{named}, {why}; taken {edge}"
+    return f"{ev.report.level} {ev.report.handler}".rstrip() + handler_note(ev)
 
 
 def step_report(ev: StepEvent | dict[str, Any]) -> list[list[Segment]]:
@@ -196,4 +206,4 @@ def step_report(ev: StepEvent | dict[str, Any]) -> list[list[Segment]]:
     return [[*head, f" {ev.note}"]]
 
 
-__all__ = ["Segment", "answered", "as_event", "emc_outcome", "level_counts", "num", "step_line", "step_report", "verdict"]
+__all__ = ["Segment", "answered", "as_event", "emc_outcome", "handler_gap", "handler_note", "level_counts", "num", "step_line", "step_report", "verdict"]

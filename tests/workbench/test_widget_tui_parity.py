@@ -144,7 +144,15 @@ def test_replayer_widget_and_tui_replay_agree_at_every_step(tmp_path):
                 await settle(pilot)
 
     asyncio.run(go())
-    assert n == 18 and compared["edges"] > 3 * n and compared["emc"] == 9 * n
+    from hecg.cli.formatting import handler_gap
+    from hecg.records.session import read_session
+    from hecg.research.replay import step_events
+
+    # nine rows a step, and a tenth where the edge taken carries out another handler
+    gaps = sum(handler_gap(ev) is not None and ev.kind == "action"
+               for ev in step_events(read_session(path)))
+    assert gaps > 0
+    assert n == 18 and compared["edges"] > 3 * n and compared["emc"] == 9 * n + gaps
     assert compared["diff"] > n
 
 

@@ -152,3 +152,24 @@ def test_bad_author_is_one_error_line(session, config_home):
     assert p.stderr.strip() == ("hecg-tui: error: --author must be one line of printable "
                                 "text, 1 to 64 characters")
     assert not config_home.exists()
+
+
+# -- 15: the EMC panel says which edge was taken when the matrix's handler was not there ----
+def test_emc_panel_names_the_edge_taken_instead_of_the_matrix_handler():
+    from hecg.cli.formatting import handler_gap
+    from tests.workbench.tui_helpers import widget_text
+
+    app = live_app(None, **FAILING)
+
+    async def go():
+        async with app.run_test(size=SIZE) as pilot:
+            await press(pilot, "s", "s", "s", "s")
+            ev = app.driver.ex.events[-1]
+            return ev, widget_text(app.screen.query_one("#emc")), app.screen.last_frame.emc
+
+    ev, shown, emc = asyncio.run(go())
+    gap = handler_gap(ev)
+    assert ev.failed and gap is not None, ev
+    row = next(ln for ln in shown.splitlines() if ln.lstrip("│ ").startswith("taken"))
+    assert f"{gap[1]} ({ev.report.handler}" in row, row     # the panel's width cuts the rest
+    assert emc.taken == f"{gap[1]} ({ev.report.handler} {gap[0]})"

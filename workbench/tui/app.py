@@ -90,7 +90,8 @@ class HecgApp(PlainNotify, App):
             except HECGError as exc:
                 self.notify(str(exc), severity="error")
                 return
-            self.push_screen(ReplayScreen(self.replay, self.fork_dir))
+            # a fork of a recent session goes into the folder the picker lists
+            self.push_screen(ReplayScreen(self.replay, self.fork_dir or self.sessions_dir))
             return
         try:
             self.driver = self.start(task_id)

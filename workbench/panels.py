@@ -29,7 +29,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from hecg.cli.formatting import as_event, num, step_line, verdict
+from hecg.cli.formatting import as_event, handler_gap, num, step_line, verdict
 from hecg.core.events import StepEvent
 from hecg.core.graph import HUMAN_NODE, REPLAN_NODE, PlanGraph
 from hecg.core.params import PolicyParams
@@ -135,21 +135,45 @@ def recorded_comparison(header: dict[str, Any]) -> PolicyParams | None:
 
 
 def edge_rows(ev: StepEvent | dict[str, Any],
-              defaults: PolicyParams | None = None) -> list[EdgeRow]:
+              defaults: PolicyParams | None = None, taken: str | None = None) -> list[EdgeRow]:
     """The edge table of a decision: every scored edge, admissible ones first by p.
 
     ``defaults``: parameters to compare with (:func:`default_comparison`); each row's
     ``p_default`` is then its probability under them (:func:`hecg.core.policy.probabilities`).
+    ``taken``: the edge a human override took instead of the policy's choice (the row
+    marked chosen; ``None``: the policy's).
     """
     ev = as_event(ev)
+    chosen = taken or ev.chosen
     other = probabilities(ev.scores, defaults) if defaults is not None else {}
     scores = sorted(ev.scores, key=lambda s: (not s.admissible,
                                                 -(float_or_none(s.p) or 0.0), s.key))
     return [EdgeRow(s.key, s.kind, EDGE_GLYPH.get(s.kind, "?"), EDGE_COLOUR.get(s.kind, "white"),
                     s.target, s.handler, num(s.Q), num(s.C), num(s.R), num(s.Phi), num(s.logit),
-                    num(s.p), bool(s.admissible), s.guard, s.key == ev.chosen,
+                    num(s.p), bool(s.admissible), s.guard, s.key == chosen,
                     num(other[s.key]) if defaults is not None else None)
             for s in scores]
+
+
+def overridden(events: list[StepEvent], decided: StepEvent | None) -> str | None:
+    """The edge a human override took after the decision ``decided`` (the last of
+    ``events`` with scores), or ``None`` when the policy's choice stood."""
+    for ev in reversed(events):
+        if ev is decided:
+            return None
+        if ev.kind == StepKind.OVERRIDE and ev.chosen:
+            return ev.chosen
+    return None
+
+
+def fork_note(parent_step: int, path: object) -> str:
+    """What a front end says of a fork: the parent's steps it kept and the step it goes on
+    from, which is the ``step`` of its header's ``parent``.
+
+    >>> print(fork_note(13, "sessions/x.jsonl"))
+    forked at step 13 (steps 0..12 of the parent kept): sessions/x.jsonl
+    """
+    return f"forked at step {parent_step} (steps 0..{parent_step - 1} of the parent kept): {path}"
 
 
 def override_choices(graph: PlanGraph, node_id: str | None) -> list[tuple[str, str]]:
@@ -178,12 +202,14 @@ class EmcFields:
     injected: str
     belief: str = ""    # the three most likely types, "Timeout 0.90 · CollisionDetected 0.10"
     belief_rows: tuple[tuple[str, str], ...] = ()   # the same as (type, probability) pairs
+    taken: str = ""     # the edge taken where it carries out another handler, and why
 
     def lines(self) -> list[tuple[str, str]]:
         belief = [("belief", self.belief)] if self.belief else []
         return [("type", self.type), *belief, ("source", self.source),
                 ("severity", self.severity),
-                ("level", self.level), ("handler", self.handler), ("category", self.category),
+                ("level", self.level), ("handler", self.handler),
+                *([("taken", self.taken)] if self.taken else []), ("category", self.category),
                 ("e", f"{self.e}  (eps {self.eps}, eps_max {self.eps_max})"),
                 ("guard", self.verdict), ("injected", self.injected)]
 
@@ -214,10 +240,12 @@ def emc_panel(ev: StepEvent | dict[str, Any]) -> EmcFields:
     r = ev.report
     if ev.kind != StepKind.ACTION and ev.escalation is not None:
         r = ev.escalation.report
+    gap = handler_gap(ev) if ev.kind == StepKind.ACTION else None
+    taken = f"{gap[1]} ({r.handler} {gap[0]})" if gap else ""
     return EmcFields(r.type, r.source, r.severity, r.level, r.handler, r.category, num(ev.e),
                      num(ev.eps), num(ev.eps_max),
                      verdict(ev.e, ev.eps, ev.eps_max) if ev.kind == StepKind.ACTION else "-",
-                     ev.injected or "-", belief_text(r.belief), belief_rows(r.belief))
+                     ev.injected or "-", belief_text(r.belief), belief_rows(r.belief), taken)
 
 
 # -- retrieval panel ------------------------------------------------------------------------

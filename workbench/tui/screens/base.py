@@ -28,6 +28,13 @@ APP_KEYS = [
 ]
 
 
+def shown(keys: list[Binding], action: str, description: str) -> list[Binding]:
+    """``keys`` with the key of ``action`` shown in the footer as ``description`` (the
+    replay footer has no room for every key; the live one shows ``d``)."""
+    return [Binding(b.key, b.action, description, show=True, key_display=b.key_display,
+                    priority=b.priority) if b.action == action else b for b in keys]
+
+
 class StepScreen(PlainNotify, Screen):
     """A status line over the panels of one step (:class:`StepView`); ``painted`` counts the
     repaints (the latency benchmark waits on it)."""

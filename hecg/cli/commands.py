@@ -48,6 +48,10 @@ def print_result(res, console: Console = out) -> None:
     if res.world != "ideal":
         console.print(line(f"  world {res.world}: ended by {res.end_reason}, "
                            f"{res.robot_time:.0f} robot s"))
+    if res.llm_calls or res.phi_missing:
+        extra = f", {res.phi_missing} without a recorded Phi" if res.phi_missing else ""
+        console.print(line(f"  LLM calls: {res.llm_calls} ({res.llm_cached} answered by the "
+                           f"cache, {res.llm_calls - res.llm_cached} by the model){extra}"))
     if res.session:
         console.print(line(f"  session: {res.session}"))
 
@@ -229,6 +233,11 @@ def cmd_bench(args) -> int:
     from hecg.research.bench_tables import print_bench
 
     print_bench(result, out, tasks=len(tasks), seeds=len(args.seeds))
+    from hecg.research.bench import llm_line
+
+    said = llm_line(result.get("llm") or {})
+    if said:
+        out.print(line(said))
     if getattr(args, "tables", True):
         from hecg.research.report import paper_tables, print_reports
 
@@ -335,6 +344,23 @@ def cmd_export(args) -> int:
         from hecg.cli.research_commands import export_results
 
         return export_results(args)
+    if args.export_what == "phi":
+        from hecg.llm.phi_record import phi_records, write_phi_file
+        from hecg.records.export import check_out
+
+        target = check_out(args.out, args.sessions)
+        records, counts = phi_records(args.sessions)
+        n = write_phi_file(target, records)
+        extra = ""
+        if counts["without_context"]:
+            extra += (f"; {counts['without_context']} Phi exchange(s) without a decision "
+                      f"context (recorded by an earlier hecg) left out")
+        if counts["conflicts"]:
+            extra += (f"; {counts['conflicts']} context(s) met again with other ratings "
+                      f"(the first kept)")
+        out.print(line(f"{args.out}: {n} decision context(s) from {counts['exchanges']} Phi "
+                       f"exchange(s) in {counts['sessions']} session(s){extra}"))
+        return 0
     if args.export_what == "annotations":
         n = export_annotations(args.sessions, args.format, args.out)
         out.print(line(f"{args.out}: {n} annotated steps from {len(args.sessions)} session(s)"))

@@ -108,6 +108,17 @@ def episode_options(p: argparse.ArgumentParser) -> None:
                    help="Ollama server (default $OLLAMA_HOST or 127.0.0.1:11434)")
     p.add_argument("--llm-timeout", type=float, default=None, metavar="S",
                    help="seconds each LLM call may take (default: Ollama 60, embedded 600)")
+    p.add_argument("--llm-cache", default=None, metavar="PATH|off",
+                   help="the answer cache of every model call (an SQLite file shared by "
+                        "processes; default $XDG_CACHE_HOME/hecg/llm-answers.sqlite); off: "
+                        "ask the model every time")
+    p.add_argument("--phi", default=None, metavar="PHI.jsonl",
+                   help="score decisions with the Phi ratings of this recorded-Phi file "
+                        "(`hecg export phi`), no model; a context it lacks gets Phi = 0 "
+                        "and is counted (phi_missing)")
+    p.add_argument("--verbose", "-v", action="store_true",
+                   help="show the log lines of the libraries (llama.cpp) and of hecg on "
+                        "stderr")
     p.add_argument("--policy", default=None, metavar="PATH.json",
                    help="policy parameters (weights, temperature, handler costs, value and risk "
                         "constants, budgets, retrieval weights, EMC tables) from this file; "
@@ -221,6 +232,11 @@ def build_parser() -> argparse.ArgumentParser:
     xm = xs.add_parser("mcap", help="a session and its annotations as MCAP (JSON messages)")
     xm.add_argument("session", type=Path, metavar="SESSION")
     xm.add_argument("--out", type=Path, required=True, metavar="PATH")
+    xp = xs.add_parser("phi", help="the Phi ratings sessions hold, by decision context, as "
+                                   "a recorded-Phi file (for --phi)")
+    xp.add_argument("sessions", type=Path, nargs="+", metavar="SESSION",
+                    help="session files or folders of them")
+    xp.add_argument("--out", type=Path, required=True, metavar="PHI.jsonl")
     xr = xs.add_parser("results", help="a results file or bench --json file as a table, one "
                                        "row per episode (needs pandas)")
     xr.add_argument("results", type=Path, metavar="RESULTS")
@@ -262,6 +278,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     from hecg.cli import commands
+    from hecg.cli.logs import setup_logging
+
+    setup_logging(getattr(args, "verbose", False))
 
     try:
         handler = getattr(args, "handler", None) or \

@@ -27,9 +27,14 @@ class LLMExchange:
     latency_s: float = 0.0
     tokens_in: int = 0
     tokens_out: int = 0
+    source: str = "model"   # who answered: the model, or the answer cache ("cache")
+    context: Any = None     # what the caller keys the answer by (Phi: its decision context)
 
     def to_json(self) -> dict[str, Any]:
-        return asdict(self)
+        d = asdict(self)
+        if d["context"] is None:
+            del d["context"]
+        return d
 
 
 @dataclass

@@ -68,6 +68,10 @@ class EpisodeConfig:
     model: str | None = None
     ollama_host: str | None = None
     llm_timeout: float | None = None  # seconds per LLM call (unset: the backend's default)
+    # the answer cache of every model call (hecg.llm.cache): a file, "off", unset the
+    # per-user default; how an episode is run, not what decides it (not in its key)
+    llm_cache: str | None = None
+    phi: str | None = None          # a recorded-Phi file (hecg.llm.phi_record): no model
     env: str = BUILTIN              # an environment family (hecg.episodes.registry)
     # the policy's numbers: PolicyParams, a policy file's path or its JSON object (unset:
     # the defaults with ``temperature``); a PolicyParams once constructed, and
@@ -123,6 +127,9 @@ class EpisodeConfig:
         del d["policy"], d["world"]
         if self.operator is None:
             del d["operator"]
+        for name in ("llm_cache", "phi"):       # absent when unset: earlier keys stay
+            if d[name] is None:
+                del d[name]
         if self.policy != _default_policy(type(self.temperature), self.temperature):
             d["policy"] = self.policy.to_json()
         if not self.world.ideal:
@@ -314,6 +321,8 @@ def episode_result(cfg: EpisodeConfig, ex: Executor, gold: list[Action], wall_s:
         errors_by_category=errors_by_cat, corrections=corrections, replans=ex.replans,
         escalations=ex.escalations, recovery_steps=recovery,
         llm_calls=len(calls), llm_tokens=sum(c.tokens_in + c.tokens_out for c in calls),
+        llm_cached=sum(c.source == "cache" for c in calls),
+        phi_missing=int(getattr(ex.policy.phi, "missing", 0) or 0),
         llm_s=sum(c.latency_s for c in calls), emc_pairs=emc_pairs,
         wall_s=wall_s, unrecoverable=not goal.success and ex.state == Status.FAILED,
         exec_success=exec_success, session=session, transitions=transitions,

@@ -49,7 +49,8 @@ _CHECKED: set[tuple] = set()     # option sets found sound (a batch checks the s
 
 def check_config(cfg) -> None:
     """Option errors, found before anything runs (no server is asked here)."""
-    key = (cfg.plans, cfg.planner, cfg.llm, cfg.llm_timeout)
+    key = (cfg.plans, cfg.planner, cfg.llm, cfg.llm_timeout, getattr(cfg, "llm_cache", None),
+           getattr(cfg, "phi", None))
     if key in _CHECKED:
         return
     from hecg.llm.select import parse_spec
@@ -67,15 +68,26 @@ def check_config(cfg) -> None:
                           "--planner gold for the w/o-LLM runs)")
     if cfg.llm_timeout is not None and not cfg.llm_timeout > 0:
         raise ConfigError("--llm-timeout must be positive")
+    if getattr(cfg, "llm_cache", None) not in (None, "", "off"):
+        from hecg.llm.cache import check_spec
+
+        check_spec(cfg.llm_cache)           # a foreign or damaged file: one line, now
+    if getattr(cfg, "phi", None):
+        from hecg.llm.phi_record import read_phi_file
+
+        read_phi_file(cfg.phi)
     _CHECKED.add(key)
 
 
 def backend_of(cfg):
-    """The episode's backend (``None`` when it uses none)."""
+    """The episode's backend (``None`` when it uses none), behind the answer cache
+    ``cfg.llm_cache`` names (:mod:`hecg.llm.cache`)."""
+    from hecg.llm.cache import with_cache
     from hecg.llm.select import select_backend
 
     spec = llm_spec_of(planner_of(cfg.plans, cfg.planner), cfg.llm)
-    return select_backend(spec, cfg.model, cfg.ollama_host, cfg.llm_timeout)
+    backend = select_backend(spec, cfg.model, cfg.ollama_host, cfg.llm_timeout)
+    return with_cache(backend, getattr(cfg, "llm_cache", None))
 
 
 def llm_plan(cfg, env, task: str) -> tuple[PlanGraph, Any]:
@@ -96,9 +108,14 @@ def llm_plan(cfg, env, task: str) -> tuple[PlanGraph, Any]:
 
 
 def make_phi(cfg, graph: PlanGraph, task: str):
-    """The Phi scorer of an episode, or ``None`` (no model, or a variant without Phi)."""
+    """The Phi scorer of an episode, or ``None`` (no model, or a variant without Phi);
+    with ``cfg.phi`` the ratings of that recorded-Phi file, and no model."""
     if cfg.variant not in PHI_VARIANTS:
         return None
+    if getattr(cfg, "phi", None):
+        from hecg.llm.phi_record import PhiFromFile, read_phi_file
+
+        return PhiFromFile(read_phi_file(cfg.phi), task, graph)
     backend = backend_of(cfg)
     if backend is None:
         return None
@@ -129,7 +146,7 @@ def initial_calls(planner) -> list:
 
 def llm_options(args, resolve: bool = False) -> dict[str, Any]:
     """The episode fields of the CLI's LLM options (``--planner --llm --model --ollama-host
-    --llm-timeout``), for :class:`~hecg.episodes.episode.EpisodeConfig`.
+    --llm-timeout --llm-cache --phi``), for :class:`~hecg.episodes.episode.EpisodeConfig`.
 
     ``resolve``: choose and check the backend now, once (``hecg bench``, ``hecg-tui``): a
     missing server or model fails here, in one line, and an automatic choice is pinned, so
@@ -142,7 +159,8 @@ def llm_options(args, resolve: bool = False) -> dict[str, Any]:
     opts = {"planner": getattr(args, "planner", None), "llm": getattr(args, "llm", None),
             "model": getattr(args, "model", None),
             "ollama_host": getattr(args, "ollama_host", None),
-            "llm_timeout": getattr(args, "llm_timeout", None)}
+            "llm_timeout": getattr(args, "llm_timeout", None),
+            "llm_cache": getattr(args, "llm_cache", None), "phi": getattr(args, "phi", None)}
     if resolve:
         probe = SimpleNamespace(plans=getattr(args, "plans", "gold"), **opts)
         check_config(probe)

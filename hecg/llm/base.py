@@ -12,8 +12,9 @@ record each call as an :class:`~hecg.core.events.LLMExchange`, so replay needs n
 Examples
 --------
 >>> r = ChatResult('{"steps": []}', "m", 0.5, 10, 3)
->>> r.exchange("plan", [{"role": "user", "content": "hi"}]).tokens_out
-3
+>>> x = r.exchange("plan", [{"role": "user", "content": "hi"}])
+>>> x.tokens_out, x.source
+(3, 'model')
 """
 
 from __future__ import annotations
@@ -36,11 +37,14 @@ class ChatResult:
     tokens_in: int = 0
     tokens_out: int = 0
     done_reason: str = ""
+    source: str = "model"       # who answered: "model", or "cache" (hecg.llm.cache)
 
-    def exchange(self, purpose: str, messages: list[Message]) -> LLMExchange:
-        """This answer as the log records it (prompt and raw response, nothing lost)."""
+    def exchange(self, purpose: str, messages: list[Message],
+                 context: Any = None) -> LLMExchange:
+        """This answer as the log records it (prompt and raw response, nothing lost; who
+        answered; ``context``, what the caller keys the answer by, e.g. Phi's decision)."""
         return LLMExchange(purpose, list(messages), self.text, self.model, self.latency_s,
-                           self.tokens_in, self.tokens_out)
+                           self.tokens_in, self.tokens_out, self.source, context)
 
 
 class LLMBackend(Protocol):

@@ -32,8 +32,10 @@ hecg.exceptions.ConfigError: unknown embedded model 'nope'; choose from gemma3, 
 from __future__ import annotations
 
 import atexit
+import ctypes
 import importlib.util
 import json
+import logging
 import os
 import threading
 import time
@@ -97,6 +99,20 @@ def model_path(name: str) -> Path:
     raise LLMUnavailableError(f"package {m.distribution} holds no {m.pattern} file")
 
 
+_DIGESTS: dict[tuple, str] = {}
+
+
+def _digest(path: Path) -> str:
+    """The SHA-256 of a model file, read once per process and change."""
+    st = path.stat()
+    key = (str(path), st.st_size, st.st_mtime_ns)
+    if key not in _DIGESTS:
+        from hecg.llm.cache import sha256_file
+
+        _DIGESTS[key] = sha256_file(path)
+    return _DIGESTS[key]
+
+
 def available(name: str = DEFAULT_MODEL) -> bool:
     """Whether the model and llama-cpp-python are both installed."""
     if importlib.util.find_spec("llama_cpp") is None:
@@ -139,6 +155,39 @@ def _close_all() -> None:
     _LOADED.clear()
 
 
+#: the logger llama.cpp's own lines go to (shown by the CLI's ``--verbose``)
+LLAMA_LOG = logging.getLogger("hecg.llm.llama_cpp")
+# ggml's log levels (ggml.h): 0 none, 1 debug, 2 info, 3 warn, 4 error, 5 continues the last
+_LLAMA_LEVELS = {0: logging.DEBUG, 1: logging.DEBUG, 2: logging.INFO, 3: logging.WARNING,
+                 4: logging.ERROR}
+_log_state = {"callback": None, "level": logging.DEBUG, "line": ""}
+
+
+def route_log(llama_cpp) -> None:
+    """Send llama.cpp's log through its log callback into :data:`LLAMA_LOG`, line by line
+    (llama-cpp-python's own callback prints to stderr what it maps as errors, and maps the
+    levels of this llama.cpp one off: its warnings reached the terminal)."""
+    if _log_state["callback"] is not None:
+        return
+
+    def on_log(level: int, text: bytes, user_data) -> None:
+        try:
+            if level != 5:
+                _log_state["level"] = _LLAMA_LEVELS.get(level, logging.DEBUG)
+            part = _log_state["line"] + (text or b"").decode("utf-8", "replace")
+            *lines, rest = part.split("\n")
+            _log_state["line"] = rest
+            for ln in lines:
+                if ln.strip():
+                    LLAMA_LOG.log(_log_state["level"], "%s", ln)
+        except Exception:  # noqa: BLE001 - a log line must never break generation
+            pass
+
+    cb = llama_cpp.llama_log_callback(on_log)
+    _log_state["callback"] = cb       # kept: llama.cpp holds a pointer to it
+    llama_cpp.llama_log_set(cb, ctypes.c_void_p(0))
+
+
 def load(name: str, n_ctx: int = 4096):
     """The ``llama_cpp.Llama`` of a packaged model, loaded once per process."""
     key = (name, n_ctx)
@@ -149,6 +198,7 @@ def load(name: str, n_ctx: int = 4096):
             except ImportError:
                 raise LLMUnavailableError("llama-cpp-python is not installed: see the README's "
                                           "set-up command (extra 'llm')") from None
+            route_log(llama_cpp)
             m = _model(name)
             llm = llama_cpp.Llama(model_path=str(model_path(name)), n_ctx=n_ctx,
                                   n_threads=threads(), verbose=False, seed=0,
@@ -195,6 +245,19 @@ class EmbeddedBackend:
         if key is not None:
             _MEMO[key] = res
         return replace(res)
+
+    def cache_identity(self, cache=None) -> dict[str, Any]:
+        """What decides this backend's answers besides the call (the answer cache's key,
+        :mod:`hecg.llm.cache`): the model, the digest of its GGUF file, the llama.cpp
+        version and the generation settings."""
+        import llama_cpp
+
+        path = model_path(self.model)
+        digest = cache.file_digest(path) if cache is not None else _digest(path)
+        return {"backend": "embedded", "model": self.model, "digest": digest,
+                "llama_cpp": getattr(llama_cpp, "__version__", ""), "n_ctx": self.n_ctx,
+                "repeat_penalty": REPEAT_PENALTY, "seed": 0,
+                "chat_format": _model(self.model).chat_format}
 
     def _generate(self, messages, schema, max_tokens, temperature,
                   deadline: float) -> ChatResult:

@@ -258,6 +258,19 @@ class OllamaBackend:
         r = self._retrying(lambda: self.client.show(self.model))
         return r.model_dump(mode="json", by_alias=True)
 
+    def cache_identity(self, cache=None) -> dict[str, Any] | None:
+        """What decides this model's answers besides the call (the answer cache's key,
+        :mod:`hecg.llm.cache`): the model and the digest the server lists for it (``None``
+        when it lists none: its answers are then not cached)."""
+        listed = self._retrying(self.client.list)
+        names = {self.model, f"{self.model}:latest"}
+        digest = next((m.digest for m in listed.models
+                       if (m.model in names or getattr(m, "name", None) in names) and m.digest),
+                      None)
+        if not digest:
+            return None
+        return {"backend": "ollama", "model": self.model, "digest": str(digest), "seed": 0}
+
     # -- failures ---------------------------------------------------------------------------
     def _retrying(self, call: Callable[[], T]) -> T:
         """``call()`` under one deadline (``timeout_s`` from now), retried with backoff

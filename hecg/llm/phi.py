@@ -17,6 +17,7 @@ Examples
 
 from __future__ import annotations
 
+import json
 import math
 from typing import Any
 
@@ -77,8 +78,11 @@ class LLMPhi:
         self.calls = 0
 
     def key(self, ctx: Context, edges: list[Edge]) -> tuple:
+        """The decision context: everything the prompt says (the task, the failed action,
+        its error type and source, how often the step failed, each candidate's kind,
+        handler and target action), so that equal keys mean equal prompts."""
         act = ctx.node.action.script() if ctx.node.action is not None else ctx.node.id
-        return (act, ctx.report.type, ctx.report.source,
+        return (self.task, act, ctx.report.type, ctx.report.source, int(ctx.node_failures),
                 tuple((e.kind, e.handler, self._target(e)) for e in edges))
 
     def _target(self, e: Edge) -> str:
@@ -92,11 +96,11 @@ class LLMPhi:
             return {}
         key = self.key(ctx, edges)
         if key not in self.cache:
-            self.cache[key] = self._ask(ctx, edges)
+            self.cache[key] = self._ask(ctx, edges, key)
         ratings = self.cache[key]
         return {e.key: ratings.get(f"option{i}", 0.0) for i, e in enumerate(edges, start=1)}
 
-    def _ask(self, ctx: Context, edges: list[Edge]) -> dict[str, float]:
+    def _ask(self, ctx: Context, edges: list[Edge], key: tuple) -> dict[str, float]:
         act = ctx.node.action.script() if ctx.node.action is not None else ctx.node.id
         lines = [f"Task: {self.task}", f"The robot did: {act}",
                  f"It failed: {ctx.report.type} ({ctx.report.source}), "
@@ -115,8 +119,26 @@ class LLMPhi:
         self.calls += 1
         sink = ctx.extra.get("llm_calls")
         if isinstance(sink, list):
-            sink.append(res.exchange("phi", messages))
+            sink.append(res.exchange("phi", messages, context_json(key)))
         return parse_ratings(res.text, names)
+
+
+def context_json(key: tuple) -> dict[str, Any]:
+    """:meth:`LLMPhi.key` as the JSON object sessions and recorded-Phi files hold.
+
+    >>> context_json(("t", "[WALK] <kitchen> (1)", "E", "S", 1, (("fb", "replan", "n1"),)))
+    ... # doctest: +NORMALIZE_WHITESPACE
+    {'task': 't', 'action': '[WALK] <kitchen> (1)', 'error': 'E', 'source': 'S',
+     'failures': 1, 'options': [['fb', 'replan', 'n1']]}
+    """
+    task, act, error, source, failures, options = key
+    return {"task": task, "action": act, "error": error, "source": source,
+            "failures": failures, "options": [list(o) for o in options]}
+
+
+def context_text(context: dict[str, Any]) -> str:
+    """The canonical text of a decision context (what a recorded-Phi file is keyed by)."""
+    return json.dumps(context, sort_keys=True, ensure_ascii=False, separators=(",", ":"))
 
 
 def parse_ratings(text: str, names: list[str]) -> dict[str, float]:

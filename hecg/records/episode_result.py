@@ -41,7 +41,11 @@ class EpisodeResult:
     replans, escalations : L3 replans and L4 human escalations.
     recovery_steps : steps spent between a failure and getting back onto a main edge.
     llm_calls : LLM requests made during the episode (the initial plan's included).
-    llm_tokens, llm_s : tokens in and out, and seconds, of those requests.
+    llm_tokens, llm_s : tokens in and out, and seconds, of those requests (an answer
+        from the cache counts what it cost when the model gave it).
+    llm_cached : those of ``llm_calls`` the answer cache answered (the rest the model did).
+    phi_missing : decisions scored from a recorded-Phi file that holds no rating for their
+        context (Phi = 0 there).
     emc_pairs : ``(injected ground-truth type, EMC-predicted type)``, one per injected fault.
     wall_s : wall-clock seconds.
     unrecoverable : the episode ended with an unrecoverable failure.
@@ -81,6 +85,8 @@ class EpisodeResult:
     llm_calls: int = 0
     llm_tokens: int = 0
     llm_s: float = 0.0
+    llm_cached: int = 0
+    phi_missing: int = 0
     emc_pairs: list[tuple[str, str]] = field(default_factory=list)
     wall_s: float = 0.0
     unrecoverable: bool = False

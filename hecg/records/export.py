@@ -136,6 +136,9 @@ def _check_out(out: str | os.PathLike[str],
     return out
 
 
+check_out = _check_out     # (for the other exports: ``hecg export phi``)
+
+
 def _write_atomic(out: Path, data: bytes) -> None:
     """Write through a unique temporary file, fsync and rename; never over a session or
     annotation file (:func:`hecg.io.safeio.atomic_write`)."""

@@ -52,6 +52,7 @@ ROW_FIELDS = {
     "errors_by_type": "dict[int]", "errors_by_category": "dict[int]",
     "corrections": "dict[int]", "replans": "int", "escalations": "int",
     "recovery_steps": "int", "llm_calls": "int", "llm_tokens": "int", "llm_s": "num",
+    "llm_cached": "int", "phi_missing": "int",
     "emc_pairs": "list[list[str]]", "wall_s": "num", "unrecoverable": "bool",
     "exec_success": "bool", "session": "str?", "transitions": "dict[int]",
     "plan_source": "str", "end_reason": "str", "emc_confidence": "list[num]", "world": "str",
@@ -63,7 +64,7 @@ GOAL_FIELDS = {"node_total": "int", "node_met": "int", "edge_total": "int", "edg
 HEADER_FIELDS = {"sessions": "str?", "experience": "dict?", "episodes": "int?"}
 
 # fields that say how an episode was run, not what happened in it
-RUN_FIELDS = ("session",)
+RUN_FIELDS = ("session", "llm_cached")
 
 
 def episode_key(cfg) -> str:
@@ -74,6 +75,7 @@ def episode_key(cfg) -> str:
     """
     d = cfg.to_json() if hasattr(cfg, "to_json") else dict(cfg)
     d.pop("experience", None)
+    d.pop("llm_cache", None)     # where answers are kept, not what decides them
     digest = hashlib.sha1(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:12]
     return (f"{d['task_id']}/{d['variant']}/s{d['seed']}/f{float(d['fault_rate']):g}"
             f"/t{float(d.get('threshold_scale', 1.0)):g}/{digest}")

@@ -39,7 +39,8 @@ SCORE_FIELDS = {"key": "str", "kind": "str", "target": "str", "handler": "str",
                 "admissible": "bool", "guard": "str", "Q": "float", "C": "float", "R": "float",
                 "Phi": "float", "logit": "float", "p": "float"}
 LLM_CALL_FIELDS = {"purpose": "str", "prompt": "any", "response": "any", "model": "str",
-                   "latency_s": "float", "tokens_in": "int", "tokens_out": "int"}
+                   "latency_s": "float", "tokens_in": "int", "tokens_out": "int",
+                   "source": "str", "context": "any"}
 ANSWER_FIELDS = {"kind": "str", "edge": "str?", "hint": "str?", "by": "str"}
 ESCALATION_FIELDS = {"node": "str", "action": "str?", "report": "dict", "reason": "str",
                      "history": "list[dict]", "options": "list[str]"}

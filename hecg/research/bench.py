@@ -196,7 +196,37 @@ def bench(tasks: list[str], variants: list[str], seeds: list[int], fault_rates: 
                      "episodes": len(rows), "sessions": str(session_dir) if session_dir else None,
                      "runner": describe(runner),
                      "results": str(results) if results else None}
+    out["llm"] = llm_counts(rows)
     out["episodes"] = rows
+    return out
+
+
+def llm_counts(rows: list[dict]) -> dict[str, int]:
+    """How many model calls the sweep's episodes made, how many of them the answer cache
+    answered and how many the model, and the decisions a ``--phi`` file had no rating for.
+
+    >>> llm_counts([{"llm_calls": 3, "llm_cached": 2}, {"llm_calls": 1, "phi_missing": 1}])
+    {'calls': 4, 'by_cache': 2, 'by_model': 2, 'phi_missing': 1}
+    """
+    calls = sum(int(r.get("llm_calls", 0) or 0) for r in rows)
+    cached = sum(int(r.get("llm_cached", 0) or 0) for r in rows)
+    return {"calls": calls, "by_cache": cached, "by_model": calls - cached,
+            "phi_missing": sum(int(r.get("phi_missing", 0) or 0) for r in rows)}
+
+
+def llm_line(counts: dict[str, int]) -> str | None:
+    """The bench summary's line about model calls (``None`` when there were none and no
+    ``--phi`` context was missing).
+
+    >>> llm_line({"calls": 4, "by_cache": 4, "by_model": 0, "phi_missing": 0})
+    'LLM calls: 4, answered by the cache 4, by the model 0'
+    """
+    if not counts or (not counts.get("calls") and not counts.get("phi_missing")):
+        return None
+    out = (f"LLM calls: {counts['calls']}, answered by the cache {counts['by_cache']}, "
+           f"by the model {counts['by_model']}")
+    if counts.get("phi_missing"):
+        out += f"; decisions without a recorded Phi (Phi = 0): {counts['phi_missing']}"
     return out
 
 

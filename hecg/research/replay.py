@@ -52,7 +52,8 @@ CONFIG_FIELDS = {
     "faults": "dict[num]", "hardware_rate": "num", "plans": "str", "threshold_scale": "num",
     "temperature": "num", "prompts": "str?", "retrieval": "str", "experience": "str?",
     "sample_policy": "bool", "planner": "str?", "llm": "str?", "model": "str?",
-    "ollama_host": "str?", "llm_timeout": "num?", "env": "str", "operator": "str?"}
+    "ollama_host": "str?", "llm_timeout": "num?", "env": "str", "operator": "str?",
+    "llm_cache": "str?", "phi": "str?"}
 
 #: the longest action line a replan step may hold (a recorded action is a few dozen bytes)
 MAX_ACTION_LINE = 2000

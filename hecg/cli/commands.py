@@ -210,6 +210,7 @@ def cmd_bench(args) -> int:
 
         if importlib.util.find_spec("matplotlib") is None:
             raise ConfigError("--plots needs matplotlib (pip install 'hecg-workbench[notebook]')")
+    llm = llm_options(args, resolve=True)   # a bad model, cache or --phi fails here
     runner = make_runner(args.workers, args.ray)
     if args.ray is not None:
         runner.connect()   # a missing ray or a silent head fails here, in one line
@@ -224,7 +225,7 @@ def cmd_bench(args) -> int:
                            prompts=args.prompts, retrieval=args.retrieval,
                            experience=args.experience, runner=runner, results=args.results,
                            resume=args.resume, learn=args.learn, notes=notes,
-                           llm=llm_options(args, resolve=True), env=args.env, policy=policy,
+                           llm=llm, env=args.env, policy=policy,
                            world=world, operator=args.operator)
     finally:
         runner.close()

@@ -141,6 +141,10 @@ class AnswerCache:
         return LLMCacheError(f"--llm-cache {self.path} is not an hecg answer cache ({why}); "
                              f"remove it or name another file")
 
+    def _damaged(self, why: str) -> LLMCacheError:
+        return LLMCacheError(f"--llm-cache {self.path} is a damaged answer cache ({why}); "
+                             f"remove it or name another file")
+
     def _connect(self) -> sqlite3.Connection:
         """This process's connection (a forked worker opens its own)."""
         if self._conn is not None and self._pid == os.getpid():
@@ -170,7 +174,7 @@ class AnswerCache:
             conn.execute("PRAGMA synchronous=NORMAL")
             self._check(conn)
         except sqlite3.DatabaseError as exc:
-            raise self._fail(f"damaged: {_first_line(exc)}") from None
+            raise self._damaged(_first_line(exc)) from None
         self._conn, self._pid = conn, os.getpid()
         return conn
 
@@ -195,9 +199,11 @@ class AnswerCache:
                 if meta.get("version") != str(VERSION):
                     raise self._fail(f"version {meta.get('version')}, this hecg reads "
                                      f"{VERSION}")
-            ok = conn.execute("PRAGMA quick_check").fetchone()
-            if not ok or ok[0] != "ok":
-                raise self._fail(f"damaged: {ok[0] if ok else 'no answer'}")
+            found = [r[0] for r in conn.execute("PRAGMA quick_check(5)")]
+            if found != ["ok"]:
+                lines = [ln for f in found for ln in str(f).splitlines()
+                         if ln.strip() and not ln.startswith("***")]
+                raise self._damaged(lines[0] if lines else "no answer from its check")
             conn.execute("COMMIT")
         except BaseException:
             if conn.in_transaction:
@@ -253,6 +259,8 @@ class AnswerCache:
         it is read once per change, not once per process."""
         st = os.stat(path)
         ident = (str(Path(path).resolve()), st.st_size, st.st_mtime_ns)
+        if ident in _DIGESTS:
+            return _DIGESTS[ident]
         if not self.broken:
             try:
                 with self._lock:
@@ -260,10 +268,11 @@ class AnswerCache:
                         "SELECT sha256 FROM files WHERE path = ? AND size = ? AND mtime_ns = ?",
                         ident).fetchone()
                 if row:
+                    _DIGESTS[ident] = row[0]
                     return row[0]
             except (sqlite3.Error, LLMCacheError) as exc:
                 self._turn_off(exc)
-        sha = sha256_file(path)
+        sha = _DIGESTS[ident] = sha256_file(path)
         if not self.broken:
             try:
                 with self._lock:
@@ -276,6 +285,9 @@ class AnswerCache:
     def __len__(self) -> int:
         with self._lock:
             return int(self._connect().execute("SELECT COUNT(*) FROM answers").fetchone()[0])
+
+
+_DIGESTS: dict[tuple, str] = {}     # file digests this process knows, by path, size, mtime
 
 
 def sha256_file(path: str | os.PathLike[str]) -> str:
@@ -326,6 +338,7 @@ def close_caches() -> None:
             if c is not None and c._conn is not None and c._pid == os.getpid():
                 c._conn.close()
         _OPEN.clear()
+        _WRAPPED.clear()
 
 
 def check_spec(spec: str | None) -> None:

@@ -8,8 +8,8 @@ import json
 import pytest
 
 from hecg.cli.main import main
-from hecg.research.bench import bench
 from hecg.records.results import comparable
+from hecg.research.bench import bench
 from tests.hecg.cli_helpers import hecg, one_error_line
 from tests.hecg.llm_answers import Recorded
 from tests.hecg.ollama_server import OllamaTestServer
@@ -38,8 +38,8 @@ def varied():
 
 
 def _same(rows):
-    return sorted((json.dumps({k: v for k, v in comparable(r).items() if k not in LLM_FIELDS},
-                              sort_keys=True) for r in rows))
+    return sorted(json.dumps({k: v for k, v in comparable(r).items() if k not in LLM_FIELDS},
+                              sort_keys=True) for r in rows)
 
 
 def _chats(srv) -> int:

@@ -157,6 +157,7 @@ def _close_all() -> None:
 
 #: the logger llama.cpp's own lines go to (shown by the CLI's ``--verbose``)
 LLAMA_LOG = logging.getLogger("hecg.llm.llama_cpp")
+LLAMA_LOG.addHandler(logging.NullHandler())   # never Python's last-resort print to stderr
 # ggml's log levels (ggml.h): 0 none, 1 debug, 2 info, 3 warn, 4 error, 5 continues the last
 _LLAMA_LEVELS = {0: logging.DEBUG, 1: logging.DEBUG, 2: logging.INFO, 3: logging.WARNING,
                  4: logging.ERROR}

@@ -221,6 +221,9 @@ def make_app(argv: list[str]) -> HecgApp:
     from hecg.episodes.registry import check_task
 
     args = build_parser().parse_args(argv)
+    from hecg.cli.logs import setup_logging
+
+    setup_logging(getattr(args, "verbose", False))   # llama.cpp's lines only with -v
     record = not args.no_session
     # the LLM options resolved once, as `hecg run` does (a missing server fails here)
     # and the world profile read once (a bad file fails here, before the app starts)

@@ -78,6 +78,31 @@ def decisions(session_dir: Path, tasks: set[str] | None):
     return out, calls
 
 
+#: what a run with the model and one with its recorded Phi may differ in (the model calls)
+LLM_FIELDS = ("key", "llm_calls", "llm_tokens", "llm_cached", "phi_missing")
+
+
+def compare(a: Path, b: Path) -> int:
+    """Episodes of ``b`` against the same (task, seed, variant) of ``a``: the same row
+    (:func:`hecg.records.results.comparable`), and the same but for the model calls."""
+    from hecg.records.results import comparable, episode_rows
+
+    ra = {(r["task_id"], r["seed"], r["variant"]): r for r in episode_rows(a)[0]}
+    rb = {(r["task_id"], r["seed"], r["variant"]): r for r in episode_rows(b)[0]}
+    both = sorted(set(ra) & set(rb))
+    same = sum(comparable(ra[k]) == comparable(rb[k]) for k in both)
+
+    def bare(r):
+        return {k: v for k, v in comparable(r).items() if k not in LLM_FIELDS}
+
+    alike = sum(bare(ra[k]) == bare(rb[k]) for k in both)
+    calls = {n: sum(int(r.get("llm_calls", 0)) - int(r.get("llm_cached", 0))
+                    for r in rows.values()) for n, rows in (("a", ra), ("b", rb))}
+    print(f"{len(both)} episodes in both: {same} the same row, {alike} the same but for "
+          f"the model calls; model calls: {calls['a']} in {a.name}, {calls['b']} in {b.name}")
+    return 0 if alike == len(both) else 1
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("results", type=Path)
@@ -85,7 +110,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--complete-tasks", action="store_true")
     ap.add_argument("--name", default="gold plans, Phi from the embedded default model")
     ap.add_argument("--json", type=Path, default=None, help="write the figures here")
+    ap.add_argument("--compare", type=Path, default=None, metavar="OTHER",
+                    help="another run of the same episodes (a warm cache, or --phi): say "
+                         "how many episodes are the same, episode by episode")
     args = ap.parse_args(argv)
+    if args.compare is not None:
+        return compare(args.results, args.compare)
 
     from benchmarks.world_table import table
     from hecg.records.results import episode_rows

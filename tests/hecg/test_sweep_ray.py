@@ -103,3 +103,27 @@ def test_bench_connects_to_the_running_head(ray_head, tmp_path):
     for name in ("address", "auto"):
         assert by_key(read_results(tmp_path / f"{name}.jsonl").rows.values()) == want
     assert ray_head.cluster_resources()["CPU"] == 2     # the head is left running
+
+
+def test_ray_workers_fill_and_serve_one_answer_cache(ray_head, tmp_path, server):
+    """The answer cache across Ray's workers: every answer kept, each served for its own
+    key, so a second sweep asks the model nothing and gives the same rows."""
+    from hecg.llm.cache import AnswerCache
+    from hecg.llm.select import clear_cache
+    from hecg.research.bench import bench
+
+    clear_cache()
+    llm = {"llm": "ollama:m", "ollama_host": server.host,
+           "llm_cache": str(tmp_path / "answers.sqlite")}
+    cold = bench(["27_2", "3_1"], ["full"], [0, 1, 2], [0.4], runner=RayRunner(), llm=llm)
+    chats = len(server.chat_requests())
+    assert cold["llm"]["by_model"] > 0
+    import json
+
+    asked = {json.dumps([b["messages"], b.get("format"), b.get("options")], sort_keys=True)
+             for b in server.chat_requests()}
+    assert len(AnswerCache(tmp_path / "answers.sqlite")) == len(asked)   # every answer kept
+    warm = bench(["27_2", "3_1"], ["full"], [0, 1, 2], [0.4], runner=RayRunner(), llm=llm)
+    assert warm["llm"]["by_model"] == 0 and len(server.chat_requests()) == chats
+    assert by_key(warm["episodes"]) == by_key(cold["episodes"])
+    clear_cache()

@@ -106,7 +106,8 @@ def compare(a: Path, b: Path) -> int:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("results", type=Path)
-    ap.add_argument("--sessions", type=Path, required=True)
+    ap.add_argument("--sessions", type=Path, default=None,
+                    help="the run's session folder (needed but with --compare)")
     ap.add_argument("--complete-tasks", action="store_true")
     ap.add_argument("--name", default="gold plans, Phi from the embedded default model")
     ap.add_argument("--json", type=Path, default=None, help="write the figures here")
@@ -116,6 +117,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.compare is not None:
         return compare(args.results, args.compare)
+    if args.sessions is None:
+        ap.error("--sessions is needed (the run's session folder)")
 
     from benchmarks.world_table import table
     from hecg.records.results import episode_rows

@@ -51,7 +51,6 @@ def setup_logging(verbose: bool = False) -> None:
         h = _Stderr()
         h.setFormatter(_Format())
         root.addHandler(h)
-    root.propagate = False
     root.setLevel(logging.DEBUG if verbose else logging.WARNING)
     for name in LIBRARY_LOGGERS:
         logging.getLogger(name).setLevel(logging.DEBUG if verbose else logging.CRITICAL + 1)

@@ -147,8 +147,9 @@ class TableValue:
     ``params.value_table`` holds ``(error type, handler, failures bucket, q)`` rows
     (:mod:`hecg.learning.outcomes`); a correction, option or fallback edge whose
     ``(report type, handler, bucket)`` has a row gets its ``q``, the bucket being
-    ``min(failures at the node before this one, max bucket in the table)``. Main edges and
-    edges without a row keep :class:`ProgressValue`'s value.
+    ``min(failures at the node before this one, max bucket in the table)``; a row of type
+    ``"*"`` holds for every error type without a row of its own (a value pooled over the
+    types). Main edges and edges without a row keep :class:`ProgressValue`'s value.
 
     >>> from hecg.core.graph import CORR, Node
     >>> table = TableValue(PolicyParams(value_table=(("Timeout", "retry", 0, 0.42),)))
@@ -169,6 +170,8 @@ class TableValue:
         if edge.kind != MAIN:
             bucket = min(max(ctx.node_failures - 1, 0), self.top_bucket)
             hit = self.table.get((ctx.report.type, edge.handler, bucket))
+            if hit is None:
+                hit = self.table.get(("*", edge.handler, bucket))
             if hit is not None:
                 return hit
         return self.fallback.q(edge, ctx)

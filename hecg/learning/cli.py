@@ -258,11 +258,32 @@ def _print(report: dict[str, Any], out: Path) -> None:
     if isinstance(more, dict):
         lines.append(f"outcomes: {more.get('cases', '-')} recovery cases, a value table of "
                      f"{more.get('table_size', '-')} rows")
+        if more.get("improved") is False:
+            lines.append(not_improved_line(more))
     fitted = report.get("params", {})
     lines.append("fitted: " + ", ".join(f"{k} {v:.4g}" for k, v in fitted.items()
                                         if isinstance(v, float)))
     lines.append(f"policy: {out}")
     sys.stdout.write("".join(visible(line) + "\n" for line in lines))
+
+
+def not_improved_line(more: dict[str, Any]) -> str:
+    """The one line saying that learning from outcomes kept the sessions' policy.
+
+    >>> print(not_improved_line({"evidence": "fewer than two training tasks",
+    ...                          "cross_validated": None}))
+    not improved: the policy file holds the sessions' own parameters (fewer than two training tasks)
+    """
+    cv = more.get("cross_validated") or {}
+    e = cv.get("effect") or {}
+    figs = ""
+    if e.get("delta_recovery_steps") is not None:
+        ci_r, ci_t = e.get("ci_recovery_steps") or ["-", "-"], e.get("ci_tsr") or ["-", "-"]
+        figs = (f"; cross-validated recovery steps {e['delta_recovery_steps']:+.3f} "
+                f"[{ci_r[0]}, {ci_r[1]}] p {e['p_recovery_steps']:.3g}, TSR "
+                f"{e['delta_tsr']:+.4f} [{ci_t[0]}, {ci_t[1]}] p {e['p_tsr']:.3g}")
+    return ("not improved: the policy file holds the sessions' own parameters "
+            f"({more.get('evidence', '')}{figs})")
 
 
 def _write_report(args, report: dict[str, Any]) -> None:
@@ -282,4 +303,4 @@ def _json_text(data: Any) -> str:
     return json.dumps(to_jsonable(data), indent=2, sort_keys=True) + "\n"
 
 
-__all__ = ["add_parser", "learn_command", "learn_human", "FROM"]
+__all__ = ["add_parser", "learn_command", "learn_human", "not_improved_line", "FROM"]

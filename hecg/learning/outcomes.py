@@ -74,10 +74,14 @@ WINDOW = 6
 #: the highest failures bucket (two or more failures before)
 TOP_BUCKET = 2
 #: the weights tried by default
-GRID = {"alpha": (1.0, 2.0, 4.0), "beta": (0.5, 1.0), "gamma": (0.5, 1.0),
+GRID = {"alpha": (2.0, 4.0), "beta": (0.5, 1.0), "gamma": (1.0,),
         "prior_strength": (PRIOR_STRENGTH, 50.0)}
+#: which keys of the value table: per error type (shrunk toward the pooled row), or pooled
+KEYS = ("type", "pooled")
+#: folds of the cross-validation over tasks
+FOLDS = 3
 WEIGHTS = ("alpha", "beta", "gamma", "temperature")
-OPTIONS = ("prior_strength", "window", "grid", "refit", "workers")
+OPTIONS = ("prior_strength", "window", "grid", "refit", "workers", "keys", "folds")
 
 
 @dataclass
@@ -149,27 +153,52 @@ def cases(paths: list[Path], window: int = WINDOW) -> list[Case]:
     return out
 
 
-def value_table(found: list[Case], k: float = PRIOR_STRENGTH) \
+def value_table(found: list[Case], k: float = PRIOR_STRENGTH, keys: str = "type") \
         -> tuple[tuple[tuple[str, str, int, float], ...], list[dict[str, Any]]]:
     """The beta-binomial value table of these cases, and its rows with their counts.
 
+    ``keys="pooled"``: one row per ``(handler, failures bucket)`` over every error type
+    (type ``"*"``), ``q = (k q0 + s) / (k + n)``. ``keys="type"``: one row per
+    ``(error type, handler, bucket)``, shrunk (empirical Bayes) toward today's value of the
+    key moved by what the pooled row learned, ``m = q0 + (q_pooled - q0_pooled)``:
+    ``q = (k m + s) / (k + n)``, so that a type seen twice borrows the evidence of the
+    handler's other types.
+
     >>> c = [Case("Timeout", "wait_retry", 0, True, 15.0, 1.0, "WALK", "sofa", "realistic"),
     ...      Case("Timeout", "wait_retry", 0, False, 20.0, 1.0, "WALK", "sofa", "realistic")]
+    >>> value_table(c, k=2.0, keys="pooled")[0]
+    (('*', 'wait_retry', 0, 0.75),)
     >>> table, rows = value_table(c, k=2.0)
     >>> table
-    (('Timeout', 'wait_retry', 0, 0.75),)
+    (('Timeout', 'wait_retry', 0, 0.625),)
     >>> rows[0]["n"], rows[0]["successes"], rows[0]["mean_time"]
     (2, 1, 17.5)
     """
-    groups: dict[tuple[str, str, int], list[Case]] = defaultdict(list)
+    if keys not in KEYS:
+        raise ConfigError(f"learn from outcomes: keys must be one of {', '.join(KEYS)}, "
+                          f"got {keys!r}")
+    pooled: dict[tuple[str, str, int], list[Case]] = defaultdict(list)
     for c in found:
-        groups[(c.type, c.handler, c.bucket)].append(c)
+        pooled[("*", c.handler, c.bucket)].append(c)
+    shift = {}
+    for key, members in pooled.items():
+        n, s = len(members), sum(c.success for c in members)
+        q0 = math.fsum(c.q0 for c in members) / n
+        shift[key[1:]] = (k * q0 + s) / (k + n) - q0
+    groups: dict[tuple[str, str, int], list[Case]] = defaultdict(list)
+    if keys == "pooled":
+        groups = pooled
+    else:
+        for c in found:
+            groups[(c.type, c.handler, c.bucket)].append(c)
     table, rows = [], []
     for key in sorted(groups):
         members = groups[key]
         n, s = len(members), sum(c.success for c in members)
         q0 = math.fsum(c.q0 for c in members) / n
-        q = round((k * q0 + s) / (k + n), 4)
+        m = q0 + shift[key[1:]] if keys == "type" else q0
+        m = min(max(m, 0.0), 1.0)
+        q = round((k * m + s) / (k + n), 4)
         times = [c.robot_time for c in members if c.robot_time is not None]
         table.append((*key, q))
         rows.append({"type": key[0], "handler": key[1], "bucket": key[2], "n": n,
@@ -230,14 +259,20 @@ def _options(options: dict | None) -> dict[str, Any]:
     k = options.get("prior_strength", PRIOR_STRENGTH)
     window = options.get("window", WINDOW)
     workers = options.get("workers", 1)
+    folds = options.get("folds", FOLDS)
     grid = options.get("grid", GRID)
+    keys = options.get("keys", KEYS)
     if not isinstance(k, int | float) or isinstance(k, bool) or not k > 0:
         raise ConfigError(f"learn from outcomes: prior_strength must be a number above 0, "
                           f"got {k!r}")
-    for name, v in (("window", window), ("workers", workers)):
-        if not isinstance(v, int) or isinstance(v, bool) or v < 1:
-            raise ConfigError(f"learn from outcomes: {name} must be an integer at least 1, "
-                              f"got {v!r}")
+    for name, v, low in (("window", window, 1), ("workers", workers, 1), ("folds", folds, 2)):
+        if not isinstance(v, int) or isinstance(v, bool) or v < low:
+            raise ConfigError(f"learn from outcomes: {name} must be an integer at least "
+                              f"{low}, got {v!r}")
+    if isinstance(keys, str):
+        keys = [keys]
+    if not isinstance(keys, list | tuple) or not keys or any(x not in KEYS for x in keys):
+        raise ConfigError(f"learn from outcomes: keys must name {' or '.join(KEYS)}")
     if not isinstance(grid, dict) or not grid or any(
             w not in (*WEIGHTS, "prior_strength") or not isinstance(vs, list | tuple)
             or not vs or any(not isinstance(x, int | float) or isinstance(x, bool) or x < 0
@@ -249,53 +284,102 @@ def _options(options: dict | None) -> dict[str, Any]:
     if "prior_strength" in options:
         grid = {**grid, "prior_strength": [k]}
     return {"k": float(k), "window": window, "workers": workers, "grid": grid,
+            "folds": folds, "keys": tuple(dict.fromkeys(keys)),
             "refit": bool(options.get("refit", True))}
 
 
-def _pick(trials: list[dict[str, Any]], base: dict[str, float]) -> dict[str, Any]:
-    """The trial with the fewest recovery steps at no loss of TSR (see the module notes)."""
+def task_folds(tasks: list[str], n_folds: int) -> dict[str, int]:
+    """Each task's fold of a group k-fold split: the tasks in the order of a stable hash
+    of their ids, dealt out in turn (``min(n_folds, tasks)`` folds).
+
+    >>> f = task_folds(["a", "b", "c", "d"], 2)
+    >>> sorted(f.values())
+    [0, 0, 1, 1]
+    """
+    import hashlib
+
+    order = sorted(set(tasks), key=lambda t: hashlib.sha256(t.encode()).hexdigest())
+    n = max(1, min(n_folds, len(order)))
+    return {t: i % n for i, t in enumerate(order)}
+
+
+def _distance(c: dict[str, Any]) -> float:
     default = PolicyParams()
+    return sum(abs(v - getattr(default, w)) for w, v in c["weights"].items()) \
+        - c["prior_strength"] / 1e6     # ties: the stronger prior (nearer today's values)
 
-    def distance(t):
-        return sum(abs(v - getattr(default, w)) for w, v in t["weights"].items()) \
-            - t["prior_strength"] / 1e6     # ties: the stronger prior (nearer today's)
 
-    keep = [t for t in trials if t["train"]["tsr"] >= base["tsr"]]
-    if keep:
-        return min(keep, key=lambda t: (t["train"]["recovery_steps"], distance(t)))
-    return min(trials, key=lambda t: (-t["train"]["tsr"], t["train"]["recovery_steps"],
-                                      distance(t)))
+def _effect(base: list[dict[str, Any]], other: list[dict[str, Any]]) -> dict[str, Any]:
+    """The paired effect of ``other`` against ``base`` (same episodes, same order): the
+    :func:`~hecg.research.stats.paired` test with the 95 % task-level bootstrap interval
+    (:func:`~hecg.research.stats.ci95`) of the mean difference of TSR and recovery steps."""
+    from hecg.research.stats import ci95, episode_values
+
+    rb = [EpisodeResult.from_json(r) for r in base]
+    ro = [EpisodeResult.from_json(r) for r in other]
+    out = paired(rb, ro)
+    for m in ("tsr", "recovery_steps"):
+        by_task: dict[str, list[float]] = defaultdict(list)
+        for b, o in zip(rb, ro, strict=True):
+            by_task[b.task_id].append(episode_values(o)[m] - episode_values(b)[m])
+        out[f"ci_{m}"] = [round(x, 4) for x in ci95(by_task)] if by_task else None
+    return out
+
+
+def improves(effect: dict[str, Any], tried: int = 1, level: float = 0.05) -> bool:
+    """Whether a paired effect is an improvement at no TSR loss: fewer recovery steps with
+    a task-level p below ``level`` after Bonferroni's correction over the ``tried``
+    settings it was chosen from, and a mean TSR difference of at least 0.
+
+    >>> improves({"delta_recovery_steps": -0.5, "p_recovery_steps": 0.001, "delta_tsr": 0.0})
+    True
+    >>> improves({"delta_recovery_steps": -0.5, "p_recovery_steps": 0.01, "delta_tsr": 0.0},
+    ...          tried=10)
+    False
+    """
+    d, p, t = (effect.get(k) for k in ("delta_recovery_steps", "p_recovery_steps",
+                                        "delta_tsr"))
+    return d is not None and p is not None and t is not None and d < 0 \
+        and min(1.0, p * tried) < level and t >= 0
 
 
 def learn_outcomes(train_paths: list[Path], heldout_paths: list[Path],
                    options: dict) -> tuple[PolicyParams, dict]:
-    """Learn a value table and refit the weights from the training sessions' outcomes.
+    """Learn a value table and refit the weights from the training sessions' outcomes,
+    choosing by cross-validation over tasks, and keep the sessions' policy unless the
+    choice is an improvement.
 
-    ``options``: ``prior_strength`` (``k``, :data:`PRIOR_STRENGTH`), ``window``
-    (:data:`WINDOW`), ``grid`` (weight name to the values tried, :data:`GRID`), ``refit``
-    (false: keep the weights, learn the table only), ``workers`` (processes re-running
-    episodes). Returns the learned parameters (the first training session's policy with
-    ``value_table`` and the chosen weights) and the report: ``cases``, ``table_size``,
-    ``table`` (rows with their counts), ``estimator``, ``weights``, ``train`` (figures of
-    the sessions' policy, of the table alone and of the learned policy on the training
-    episodes), ``grid`` (every setting tried), ``kept_tsr`` and, with held-out sessions,
-    ``heldout`` (the same figures and a paired test, learned against the sessions' policy).
+    Every setting (prior strength ``k``, which keys: ``type`` or ``pooled``, the weights of
+    the grid) is scored by a group k-fold over the training tasks: the table is learned on
+    the cases of the other folds' tasks and the fold's episodes are re-run with it (same
+    task, seed, world and faults). Of the settings whose cross-validated TSR is at least the
+    sessions' policy's, the one with the fewest recovery steps is chosen (ties: nearest
+    the default weights). Its cross-validated paired effect against the sessions' policy
+    decides (:func:`improves`, corrected for the number of settings tried): when it
+    improves, the table is learned on every case and returned with the weights; otherwise
+    the sessions' own policy (the defaults where they ran with them) is returned and the
+    report says ``"improved": false`` with the evidence.
+
+    ``options``: ``prior_strength`` (one ``k`` only), ``window`` (:data:`WINDOW`),
+    ``grid`` (:data:`GRID`), ``keys`` (:data:`KEYS`), ``folds`` (:data:`FOLDS`),
+    ``refit`` (false: the weights stay, the table alone is learned), ``workers``.
     Damaged or unreadable sessions are a one-line :class:`ConfigError`.
     """
     opts = _options(options)
     train_paths, heldout_paths = [Path(p) for p in train_paths], [Path(p) for p in heldout_paths]
     if not train_paths:
         raise ConfigError("learning from outcomes needs at least one training session")
-    found = cases(train_paths, opts["window"])
+    per_session = [cases([p], opts["window"]) for p in train_paths]
+    found = [c for cs in per_session for c in cs]
     if not found:
         raise ConfigError("no recovery in the training sessions: no failed step took a "
                           "correction, option or fallback edge")
-    strengths = [float(x) for x in opts["grid"].get("prior_strength", [opts["k"]])]
-    tables = {k: value_table(found, k) for k in strengths}
-    base_params = session_configs(train_paths[:1])[0][1]
     configs = session_configs(train_paths)
+    base_params = configs[0][1]
     w = opts["workers"]
-    base = figures(evaluate(configs, None, w))
+    base_runs = evaluate(configs, None, w)
+    base = figures(base_runs)
+    strengths = [float(x) for x in opts["grid"].get("prior_strength", [opts["k"]])]
     names = [n for n in opts["grid"] if n != "prior_strength"]
     current = {n: float(getattr(base_params, n)) for n in names} if opts["refit"] else {}
     settings = [{n: float(v) for n, v in zip(names, vs, strict=True)}
@@ -303,28 +387,71 @@ def learn_outcomes(train_paths: list[Path], heldout_paths: list[Path],
         if opts["refit"] else []
     if current not in settings:
         settings.insert(0, current)
-    trials = []
-    for k in strengths:
-        for s in settings:
-            trials.append({"prior_strength": k, "weights": s, "train": figures(
-                evaluate(configs, {"value_table": tables[k][0], **s}, w))})
-    best = _pick(trials, base)
-    table, rows = tables[best["prior_strength"]]
-    learned = base_params.replace(value_table=table, **best["weights"])
-    table_only = next(t for t in trials if t["weights"] == current
-                      and t["prior_strength"] == strengths[0])
-    report: dict[str, Any] = {
-        "cases": len(found), "table_size": len(table), "table": rows,
-        "prior_strength": best["prior_strength"],
-        "estimator": f"beta-binomial posterior mean per (error type, handler, failures "
-                     f"bucket), prior strength k = {best['prior_strength']:g} toward "
-                     f"today's value",
+    candidates = [{"prior_strength": k, "keys": keys, "weights": s}
+                  for k in strengths for keys in opts["keys"] for s in settings]
+    tasks = [str(c.get("task_id", "")) for c, _ in configs]
+    fold = task_folds(tasks, opts["folds"])
+    n_folds = len(set(fold.values()))
+    report: dict[str, Any] = {"cases": len(found), "folds": n_folds,
+                              "tasks": len(fold), "candidates": len(candidates)}
+    runs: list[list[dict[str, Any] | None]] = [[None] * len(configs) for _ in candidates]
+    if n_folds >= 2:
+        for f in range(n_folds):
+            inside = [i for i, t in enumerate(tasks) if fold[t] == f]
+            learn_from = [c for i, cs in enumerate(per_session) if fold[tasks[i]] != f
+                          for c in cs]
+            tables = {(k, keys): value_table(learn_from, k, keys)[0]
+                      for k in strengths for keys in opts["keys"]}
+            sub = [configs[i] for i in inside]
+            for j, cand in enumerate(candidates):
+                got = evaluate(sub, {"value_table": tables[(cand["prior_strength"],
+                                                            cand["keys"])],
+                                     **cand["weights"]}, w)
+                for i, r in zip(inside, got, strict=True):
+                    runs[j][i] = r
+        trials = []
+        for cand, rs in zip(candidates, runs, strict=True):
+            trials.append({**cand, "cv": figures(rs), "effect": _effect(base_runs, rs)})
+        keep = [t for t in trials if t["cv"]["tsr"] >= base["tsr"]]
+        best = min(keep or trials, key=lambda t: (t["cv"]["recovery_steps"], _distance(t))
+                   if keep else (-t["cv"]["tsr"], t["cv"]["recovery_steps"], _distance(t)))
+        improved = improves(best["effect"], len(candidates))
+        why = ("the chosen setting's cross-validated recovery steps are fewer (Bonferroni "
+               f"over {len(candidates)} settings) at no TSR loss" if improved else
+               "the chosen setting's cross-validated effect is not fewer recovery steps "
+               f"beyond noise (Bonferroni over {len(candidates)} settings) at no TSR loss")
+    else:
+        trials, best, improved = [], None, False
+        why = "fewer than two training tasks: nothing to cross-validate over"
+    table: tuple = ()
+    rows: list[dict[str, Any]] = []
+    if best is not None:
+        table, rows = value_table(found, best["prior_strength"], best["keys"])
+    learned = base_params.replace(value_table=table, **best["weights"]) \
+        if improved else base_params
+    report.update({
+        "improved": improved, "evidence": why,
+        "chosen": ({k: best[k] for k in ("prior_strength", "keys", "weights")}
+                   if best else None),
+        "cross_validated": ({"recorded_policy": base, "chosen": best["cv"],
+                             "effect": best["effect"]} if best else None),
+        "table_size": len(learned.value_table), "table": rows if improved else [],
+        "candidate_table": rows,
+        "prior_strength": best["prior_strength"] if best else None,
+        "estimator": ("beta-binomial posterior mean per "
+                      + ("(error type, handler, failures bucket) shrunk toward the pooled "
+                         "(handler, bucket)" if best and best["keys"] == "type" else
+                         "(handler, failures bucket) pooled over the error types")
+                      + (f", prior strength k = {best['prior_strength']:g} toward today's "
+                         "value, chosen by cross-validation over tasks" if best else "")),
         "weights": {n: getattr(learned, n) for n in WEIGHTS},
-        "train": {"sessions": len(train_paths), "recorded_policy": base,
-                  "table_only": table_only["train"], "learned": best["train"]},
-        "kept_tsr": best["train"]["tsr"] >= base["tsr"],
-        "grid": trials,
-    }
+        "train": {"sessions": len(train_paths), "recorded_policy": base},
+        "kept_tsr": bool(best) and best["cv"]["tsr"] >= base["tsr"],
+        "grid": [{k: t[k] for k in ("prior_strength", "keys", "weights", "cv")} |
+                 {"effect": {m: t["effect"].get(m) for m in (
+                     "delta_tsr", "p_tsr", "ci_tsr", "delta_recovery_steps",
+                     "p_recovery_steps", "ci_recovery_steps")}} for t in trials],
+    })
     if heldout_paths:
         report["heldout"] = compare(session_configs(heldout_paths), learned, w)
     return learned, report
@@ -345,4 +472,5 @@ def compare(configs: list[tuple[dict[str, Any], PolicyParams]], learned: PolicyP
 
 
 __all__ = ["learn_outcomes", "cases", "value_table", "evaluate", "figures", "compare",
-           "session_configs", "Case", "PRIOR_STRENGTH", "WINDOW", "GRID"]
+           "session_configs", "task_folds", "improves", "Case", "PRIOR_STRENGTH", "WINDOW",
+           "GRID", "KEYS", "FOLDS"]

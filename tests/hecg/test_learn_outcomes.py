@@ -48,29 +48,53 @@ def test_cases_from_the_logs(learned):
 def test_report_keys_and_figures(learned):
     train, held, params, report = learned
     for key in ("cases", "table_size", "table", "weights", "train", "estimator", "grid",
-                "kept_tsr", "heldout"):
+                "kept_tsr", "heldout", "improved", "evidence", "chosen", "cross_validated",
+                "folds"):
         assert key in report
-    assert report["table_size"] == len(params.value_table) > 0
-    assert sum(r["n"] for r in report["table"]) == report["cases"]
+    assert report["folds"] == 3 and report["tasks"] == len(TRAIN)
+    assert report["table_size"] == len(params.value_table)
+    assert sum(r["n"] for r in report["candidate_table"]) == report["cases"]
     assert report["weights"] == {"alpha": params.alpha, "beta": params.beta,
                                  "gamma": params.gamma, "temperature": params.temperature}
     assert report["weights"]["beta"] in (1.0, 2.0)
-    for fig in ("recorded_policy", "table_only", "learned"):
-        f = report["train"][fig]
-        assert f["episodes"] == len(train)
-        assert set(f) >= {"tsr", "goal_sr", "recovery_steps", "robot_time"}
-    assert len(report["grid"]) == 2
+    f = report["train"]["recorded_policy"]
+    assert f["episodes"] == len(train)
+    assert set(f) >= {"tsr", "goal_sr", "recovery_steps", "robot_time"}
+    # 1 prior strength x 2 kinds of keys x 2 weight settings, each cross-validated
+    assert len(report["grid"]) == 4
+    assert all(t["cv"]["episodes"] == len(train) for t in report["grid"])
+    effect = report["cross_validated"]["effect"]
+    assert effect["n_pairs"] == len(train) and len(effect["ci_recovery_steps"]) == 2
+    # the file holds learned parameters only when the cross-validated effect improves
+    if report["improved"]:
+        assert params.value_table and effect["delta_recovery_steps"] < 0
+        assert effect["delta_tsr"] >= 0
+    else:
+        assert params == PolicyParams() and report["table"] == []
     assert report["heldout"]["paired"]["n_pairs"] == len(held)
     json.dumps(report)
 
 
 def test_learned_policy_file_round_trip(learned, tmp_path):
-    _, _, params, _ = learned
-    path = tmp_path / "learned.json"
-    path.write_text(json.dumps(params.dump()))
+    train, _, params, report = learned
+    for keys in ("type", "pooled"):
+        table, _ = value_table(cases(train), 5.0, keys)
+        params = params.replace(value_table=table)
+        path = tmp_path / "learned.json"
+        path.write_text(json.dumps(params.dump()))
+        back = PolicyParams.load(path)
+        assert back == params
+        assert isinstance(TransitionPolicy(params=back).value, TableValue)
+
+
+def test_old_policy_file_still_loads(tmp_path):
+    """A file written before the cross-validation (a typed table, no pooled rows) loads."""
+    path = tmp_path / "old.json"
+    old = PolicyParams(alpha=4.0).dump()
+    old["params"]["value_table"] = [["Timeout", "wait_retry", 0, 0.5]]
+    path.write_text(json.dumps(old))
     back = PolicyParams.load(path)
-    assert back == params
-    assert isinstance(TransitionPolicy(params=back).value, TableValue)
+    assert back.alpha == 4.0 and back.value_table == (("Timeout", "wait_retry", 0, 0.5),)
 
 
 def test_default_params_unchanged():
@@ -95,6 +119,12 @@ def test_table_value_looks_the_edge_up():
     first, third = (Context(Node("n0"), 1.0, rep, 0.0, {}, n) for n in (1, 3))
     assert value.q(retry, first) == 0.25 and value.q(retry, third) == 0.1
     assert value.q(human, first) == ProgressValue().q(human, first)
+    pooled = TableValue(PolicyParams(value_table=(("*", "retry", 0, 0.3),
+                                                  ("Timeout", "retry", 0, 0.25))))
+    assert pooled.q(retry, first) == 0.25
+    other = Context(Node("n0"), 1.0, ErrorReport("SensorFailure", level="L1",
+                                                 handler="reinit_sensors"), 0.0, {}, 1)
+    assert pooled.q(retry, other) == 0.3
 
 
 def test_value_table_shrinks_toward_todays_value(learned):
@@ -113,6 +143,32 @@ def test_bad_value_table_is_one_line(value_table):
     with pytest.raises(ConfigError, match="value_table") as err:
         PolicyParams.from_json({"value_table": value_table})
     assert "\n" not in str(err.value)
+
+
+def test_no_help_gives_the_defaults(learned):
+    """A table held at today's values (an overwhelming prior) and today's weights cannot
+    change a choice: the cross-validated effect is nil and the defaults come out."""
+    train, _, _, _ = learned
+    params, report = learn_outcomes(train, [], {
+        "grid": {"alpha": [2.0], "beta": [1.0], "gamma": [1.0]}, "prior_strength": 1e9})
+    assert report["improved"] is False and params == PolicyParams()
+    effect = report["cross_validated"]["effect"]
+    assert effect["delta_recovery_steps"] == 0 and effect["delta_tsr"] == 0
+    assert "not fewer recovery steps" in report["evidence"]
+
+
+def test_cli_one_task_writes_the_defaults(learned, tmp_path):
+    from tests.hecg.cli_helpers import hecg
+
+    train, held, _, _ = learned
+    one = train[:2]          # the first training task's first two seeds
+    out = tmp_path / "p.json"
+    proc = hecg("learn", *one, "--heldout", held[0], "--from", "outcomes", "--out", out,
+                cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert PolicyParams.load(out) == PolicyParams()
+    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("not improved")]
+    assert len(lines) == 1 and "fewer than two training tasks" in lines[0]
 
 
 def test_bad_options_and_damaged_input(learned, tmp_path):

@@ -53,9 +53,10 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--base", type=Path, default=None, metavar="PATH.json",
                    help="the parameters to start from and to keep where not fitted "
                         "(default: the defaults; --from human and both)")
-    p.add_argument("--prior", type=float, default=1.0, metavar="S",
+    p.add_argument("--prior", type=float, default=None, metavar="S",
                    help="scale of the Gaussian prior toward the base on each weight "
-                        "(half of it on log T; default 1; --from human and both)")
+                        "(half of it on log T; default: chosen by cross-validation over "
+                        "the training tasks; --from human and both)")
     p.add_argument("--costs", action="store_true",
                    help="fit a cost offset for each handler too (--from human and both)")
     p.add_argument("--emc", action="store_true",
@@ -176,7 +177,16 @@ def learn_human(train_paths: list[Path], held_paths: list[Path], base: PolicyPar
         raise ConfigError(f"no training decisions: all {len(held)} fall in the held-out "
                           "tasks; give more tasks or --heldout")
     tr, ho = fitting.pack(train), fitting.pack(held) if held else None
-    result = fitting.fit(tr, base, prior=options["prior"], costs=options["costs"])
+    if options["prior"] is None:
+        chosen = fitting.choose_prior(train, base, costs=options["costs"])
+        prior = chosen["prior"] if chosen["prior"] is not None else 1.0
+        chosen = {**chosen, "prior": prior, "by": "cross-validation" if chosen["prior"]
+                  is not None else "default (" + chosen["why"] + ")"}
+    else:
+        prior = options["prior"]
+        chosen = {"prior": prior, "by": "--prior"}
+    options["prior_chosen"] = prior
+    result = fitting.fit(tr, base, prior=prior, costs=options["costs"])
     costs = base if options["costs"] else None
     before_h = fitting.evaluate(ho, base) if ho else _none()
     after_h = fitting.evaluate(ho, result.params, costs) if ho else _none()
@@ -193,6 +203,14 @@ def learn_human(train_paths: list[Path], held_paths: list[Path], base: PolicyPar
         "train_agreement_after": after_t["agreement"],
         "train_loglik_before": before_t["loglik"], "train_loglik_after": after_t["loglik"],
         "params": _fitted(result.params, options["costs"]),
+        "prior": chosen,
+        "heldout_breakdown": fitting.breakdown(held, ho, result.params, costs) if ho
+        else None,
+        "heldout_breakdown_before": fitting.breakdown(held, ho, base) if ho else None,
+        "train_breakdown": fitting.breakdown(train, tr, result.params, costs),
+        "ceiling": {"train": fitting.ceiling(train, tr, result.params, costs),
+                    "heldout": fitting.ceiling(held, ho, result.params, costs) if ho
+                    else None},
         "fit": {"converged": result.converged, "iterations": result.iterations,
                 "objective": result.nll, "message": result.message},
     }
@@ -254,6 +272,19 @@ def _print(report: dict[str, Any], out: Path) -> None:
             "held-out log likelihood: "
             + (f"{report['loglik_before']:.2f} before, {report['loglik_after']:.2f} after"
                if report["loglik_before"] is not None else "-")]
+        pr = report.get("prior") or {}
+        if pr:
+            lines.append(f"prior scale {pr['prior']:g} (by {pr['by']})")
+        ceil = (report.get("ceiling") or {}).get("heldout") or (report.get("ceiling")
+                                                                 or {}).get("train")
+        if ceil:
+            lines.append(f"ceiling under the softmax: {_show(ceil['ceiling'])} "
+                         f"({ceil['unreproducible']} decisions no weights reproduce)")
+        bd = report.get("heldout_breakdown") or {}
+        for part, name in (("by_type", "error type"), ("by_handler", "handler")):
+            if bd.get(part):
+                lines.append(f"held-out agreement by {name}: " + ", ".join(
+                    f"{k} {_show(v['agreement'])} ({v['n']})" for k, v in bd[part].items()))
     more = report.get("outcomes")
     if isinstance(more, dict):
         lines.append(f"outcomes: {more.get('cases', '-')} recovery cases, a value table of "

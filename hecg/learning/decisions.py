@@ -69,6 +69,7 @@ class Decision:
     label : the index of the chosen edge in :attr:`keys`.
     keys, kinds, handlers : the admissible edges, in the logged order.
     terms : ``(Q, C, R, Phi)`` of each admissible edge, as logged.
+    error_type : the report's error type at the decision.
     """
 
     session: str
@@ -82,6 +83,8 @@ class Decision:
     kinds: tuple[str, ...]
     handlers: tuple[str, ...]
     terms: tuple[tuple[float, float, float, float], ...]
+    #: the error matrix's most likely type at the decision (``""`` where not known)
+    error_type: str = ""
 
     @property
     def chosen(self) -> str:
@@ -318,7 +321,21 @@ def _decision(src: SessionSource, ev: StepEvent, step: int, source: str, key: st
         return None
     return Decision(src.path, src.task_id, src.seed if src.seed is not None else 0, step,
                     ev.node, source, keys.index(key), keys, tuple(s.kind for s in cands),
-                    tuple(s.handler for s in cands), terms)
+                    tuple(s.handler for s in cands), terms,
+                    str(getattr(ev.report, "type", "") or ""))
+
+
+def task_folds(tasks: list[str], n_folds: int) -> dict[str, int]:
+    """Each task's fold of a group k-fold split: the tasks in the order of a stable hash
+    of their ids, dealt out in turn (``min(n_folds, tasks)`` folds).
+
+    >>> f = task_folds(["a", "b", "c", "d"], 2)
+    >>> sorted(f.values())
+    [0, 0, 1, 1]
+    """
+    order = sorted(set(tasks), key=lambda t: hashlib.sha256(t.encode()).hexdigest())
+    n = max(1, min(n_folds, len(order)))
+    return {t: i % n for i, t in enumerate(order)}
 
 
 def split_by_task(decisions: list[Decision], share: float = HELDOUT_SHARE
@@ -331,4 +348,4 @@ def split_by_task(decisions: list[Decision], share: float = HELDOUT_SHARE
 
 
 __all__ = ["Decision", "Harvest", "SessionSource", "harvest", "session_paths",
-           "session_decisions", "split_by_task", "heldout_task", "HELDOUT_SHARE", "SOURCES"]
+           "session_decisions", "split_by_task", "task_folds", "heldout_task", "HELDOUT_SHARE", "SOURCES"]

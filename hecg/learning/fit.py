@@ -255,5 +255,139 @@ def argmax_rows(data: Packed, score: np.ndarray) -> np.ndarray:
     return best % m
 
 
+# -- choosing the prior's scale by cross-validation over tasks -------------------------------
+#: the prior scales tried
+PRIORS = (0.1, 0.3, 1.0, 3.0, 10.0)
+#: folds of the cross-validation over tasks
+FOLDS = 3
+#: at most this many training decisions per fold's fit (every n-th one, in order)
+CV_CAP = 2000
+
+
+def choose_prior(decisions: list[Decision], base: PolicyParams | None = None,
+                 priors: tuple[float, ...] = PRIORS, folds: int = FOLDS, costs: bool = False,
+                 cap: int = CV_CAP) -> dict[str, Any]:
+    """The prior scale of :func:`fit` chosen by a group k-fold over the decisions' tasks
+    (:func:`~hecg.learning.decisions.task_folds`): each fold's tasks are predicted by a fit
+    on the other folds' (thinned to ``cap`` decisions, every n-th in order: with more the
+    prior barely moves the fit), and the scale with the highest held-out agreement wins
+    (ties: the higher held-out log likelihood, then the larger scale, the weaker prior).
+
+    Returns ``{"prior": chosen or None, "folds", "by_prior": [...], "why"}``; ``None``
+    with fewer than two tasks (nothing to cross-validate over).
+    """
+    from hecg.learning.decisions import task_folds
+
+    fold = task_folds([d.task_id for d in decisions], folds)
+    n = len(set(fold.values()))
+    if n < 2:
+        return {"prior": None, "folds": n, "by_prior": [],
+                "why": "fewer than two tasks: nothing to cross-validate over"}
+    score = {p: [0, 0.0] for p in priors}
+    for f in range(n):
+        tr = [d for d in decisions if fold[d.task_id] != f]
+        te = [d for d in decisions if fold[d.task_id] == f]
+        if len(tr) > cap:
+            tr = tr[::math.ceil(len(tr) / cap)]
+        ptr, pte = pack(tr), pack(te)
+        for p in priors:
+            r = fit(ptr, base, prior=p, costs=costs)
+            e = evaluate(pte, r.params, (base or PolicyParams()) if costs else None)
+            score[p][0] += round(e["agreement"] * pte.n)
+            score[p][1] += e["loglik"]
+    best = max(priors, key=lambda p: (score[p][0], score[p][1], p))
+    total = len(decisions)
+    return {"prior": best, "folds": n,
+            "by_prior": [{"prior": p, "agreement": round(score[p][0] / total, 4),
+                          "loglik": round(score[p][1], 3)} for p in priors],
+            "why": f"highest held-out agreement over {n} folds of tasks"}
+
+
+# -- what the decisions say, piece by piece ---------------------------------------------------
+def breakdown(decisions: list[Decision], data: Packed, params: PolicyParams,
+              costs: PolicyParams | None = None) -> dict[str, dict[str, dict[str, Any]]]:
+    """Agreement of ``params`` per error type (the report's at the decision) and per
+    handler (of the chosen edge): ``{"by_type": {type: {"n", "agreement"}}, "by_handler":
+    ...}``."""
+    if data.n == 0:
+        return {"by_type": {}, "by_handler": {}}
+    ok = agreed(data, params, costs)
+    out: dict[str, dict[str, dict[str, Any]]] = {"by_type": {}, "by_handler": {}}
+    for d, hit in zip(decisions, ok, strict=True):
+        for part, key in (("by_type", d.error_type or "-"),
+                          ("by_handler", d.handlers[d.label] or "-")):
+            row = out[part].setdefault(key, {"n": 0, "agreed": 0})
+            row["n"] += 1
+            row["agreed"] += int(hit)
+    for part in out.values():
+        for row in part.values():
+            row["agreement"] = round(row.pop("agreed") / row["n"], 4)
+    return {k: dict(sorted(v.items())) for k, v in out.items()}
+
+
+def agreed(data: Packed, params: PolicyParams, costs: PolicyParams | None = None) -> np.ndarray:
+    """Whether each decision's argmax under ``params`` is its label."""
+    w = np.array([params.alpha, params.beta, params.gamma, params.lam])
+    offsets = None
+    if costs is not None:
+        offsets = np.array([params.cost(h) - costs.cost(h) for h in data.handlers])
+    t = params.temperature if params.temperature > 0 else 1e-9
+    logp, _ = _log_softmax(data, _logits(data, w, offsets) / t)
+    return argmax_rows(data, logp) == data.label
+
+
+def reproducible(terms: np.ndarray, label: int, priority: np.ndarray | None = None) -> bool:
+    """Whether some setting of the four weights (each at least 0, summing to 1) makes the
+    chosen edge the policy's pick: the linear programme that maximises the chosen edge's
+    smallest margin over the others has an optimum above 0, or of 0 with the chosen edge
+    first in the tie-break (lower fixed priority of the kind, then the first logged).
+
+    >>> reproducible(np.array([[1.0, 0.5, 0.0, 0.0], [0.5, 0.1, 0.0, 0.0]]), 0)
+    True
+    >>> reproducible(np.array([[0.5, 0.5, 0.2, -0.1], [1.0, 0.1, 0.0, 0.0]]), 0)
+    False
+    """
+    from scipy.optimize import linprog
+
+    sign = np.array([1.0, -1.0, -1.0, 1.0])
+    diff = (terms[label] - np.delete(terms, label, axis=0)) * sign     # margins per weight
+    if len(diff) == 0:
+        return True
+    # variables: w (4, >= 0, summing to 1) and the margin m; maximise m, m <= diff @ w
+    a_ub = np.hstack([-diff, np.ones((len(diff), 1))])
+    res = linprog(np.array([0, 0, 0, 0, -1.0]), A_ub=a_ub, b_ub=np.zeros(len(diff)),
+                  A_eq=np.array([[1.0, 1, 1, 1, 0]]), b_eq=np.array([1.0]),
+                  bounds=[(0, None)] * 4 + [(None, None)], method="highs")
+    if not res.success or -res.fun < -1e-9:
+        return False
+    if -res.fun > 1e-9:
+        return True
+    pr = np.zeros(len(terms)) if priority is None else np.asarray(priority)
+    return all((pr[label], label) <= (pr[j], j) for j in range(len(terms)))
+
+
+def ceiling(decisions: list[Decision], data: Packed, params: PolicyParams,
+            costs: PolicyParams | None = None, limit: int = 20) -> dict[str, Any]:
+    """The decisions no setting of the softmax's weights can reproduce (of those ``params``
+    gets wrong, each checked by :func:`reproducible`), the ceiling they put on agreement
+    (``1 -`` their share: no single setting does better, and it may do worse, as one
+    setting must serve every decision at once), and the first ``limit`` of them named."""
+    if data.n == 0:
+        return {"ceiling": None, "unreproducible": 0, "examples": []}
+    ok = agreed(data, params, costs)
+    bad = []
+    for i in np.flatnonzero(~ok):
+        a, b = data.starts[i], data.starts[i + 1]
+        if not reproducible(data.terms[a:b], int(data.label[i] - a), data.priority[a:b]):
+            bad.append(int(i))
+    return {"ceiling": round(1 - len(bad) / data.n, 4), "unreproducible": len(bad),
+            "examples": [{"session": decisions[i].session, "step": decisions[i].step,
+                          "node": decisions[i].node, "type": decisions[i].error_type,
+                          "chosen": decisions[i].chosen,
+                          "handler": decisions[i].handlers[decisions[i].label]}
+                         for i in bad[:limit]]}
+
+
 __all__ = ["Packed", "FitResult", "pack", "packed_arrays", "fit", "evaluate", "nll",
-           "argmax_rows", "WEIGHTS"]
+           "argmax_rows", "choose_prior", "breakdown", "agreed", "reproducible", "ceiling",
+           "WEIGHTS", "PRIORS", "FOLDS", "CV_CAP"]

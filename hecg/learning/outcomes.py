@@ -62,6 +62,7 @@ from hecg.core.params import PolicyParams
 from hecg.envs.world import resolve_world
 from hecg.episodes.episode import EpisodeConfig, run_episode
 from hecg.exceptions import ConfigError, HECGError
+from hecg.learning.decisions import task_folds
 from hecg.learning.emc_learn import _events, _read, session_params
 from hecg.records.episode_result import EpisodeResult
 from hecg.research.stats import paired
@@ -286,21 +287,6 @@ def _options(options: dict | None) -> dict[str, Any]:
     return {"k": float(k), "window": window, "workers": workers, "grid": grid,
             "folds": folds, "keys": tuple(dict.fromkeys(keys)),
             "refit": bool(options.get("refit", True))}
-
-
-def task_folds(tasks: list[str], n_folds: int) -> dict[str, int]:
-    """Each task's fold of a group k-fold split: the tasks in the order of a stable hash
-    of their ids, dealt out in turn (``min(n_folds, tasks)`` folds).
-
-    >>> f = task_folds(["a", "b", "c", "d"], 2)
-    >>> sorted(f.values())
-    [0, 0, 1, 1]
-    """
-    import hashlib
-
-    order = sorted(set(tasks), key=lambda t: hashlib.sha256(t.encode()).hexdigest())
-    n = max(1, min(n_folds, len(order)))
-    return {t: i % n for i, t in enumerate(order)}
 
 
 def _distance(c: dict[str, Any]) -> float:

@@ -216,7 +216,18 @@ def test_learn_on_the_operators_sessions(operator_sessions, tmp_path):
     doc = json.loads(out.read_text())
     assert doc["format"] == "hecg-policy" and doc["version"] == 1
     prov = doc["provenance"]
-    assert prov["learned_from"] == "human" and prov["options"]["prior"] == 1.0
+    assert prov["learned_from"] == "human" and prov["options"]["prior"] is None
+    # the prior's scale chosen by cross-validation over the training tasks, and said so
+    assert rep["prior"]["by"] == "cross-validation" and rep["prior"]["folds"] >= 2
+    assert prov["options"]["prior_chosen"] == rep["prior"]["prior"] in fitting.PRIORS
+    assert f"prior scale {rep['prior']['prior']:g} (by cross-validation)" in proc.stdout
+    # agreement per error type and per handler, and the ceiling under the softmax
+    bd = rep["heldout_breakdown"]
+    assert sum(v["n"] for v in bd["by_type"].values()) == rep["heldout"]
+    assert sum(v["n"] for v in bd["by_handler"].values()) == rep["heldout"]
+    ceil = rep["ceiling"]["heldout"]
+    assert rep["agreement_after"] <= ceil["ceiling"] <= 1.0
+    assert ceil["unreproducible"] == len(ceil["examples"]) or len(ceil["examples"]) == 20
     for s in prov["sessions"]:
         assert s["sha256"] == hashlib.sha256(Path(s["path"]).read_bytes()).hexdigest()
     assert {s["role"] for s in prov["sessions"]} == {"train", "heldout"}
@@ -239,6 +250,27 @@ def test_heldout_inputs_and_costs(human_sessions, operator_sessions, tmp_path):
     assert "handler_cost" in rep["params"]
     p = PolicyParams.load(out)
     assert p.cost("retry") == rep["params"]["handler_cost"]["retry"]
+
+
+def test_a_given_prior_is_used_as_given(operator_sessions, tmp_path):
+    out, report = tmp_path / "p.json", tmp_path / "r.json"
+    proc = hecg("learn", operator_sessions, "--prior", "2.5", "--out", out, "--json", report,
+                cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(report.read_text())["prior"] == {"prior": 2.5, "by": "--prior"}
+
+
+def test_ceiling_names_a_decision_no_weights_reproduce():
+    # the chosen edge is worse on every term: higher cost and risk, lower value, same Phi
+    terms = [[0.2, 1.0, 0.5, 0.0], [0.9, 0.1, 0.0, 0.0]] * 1 + [[0.9, 0.1, 0.0, 0.0],
+                                                               [0.2, 1.0, 0.5, 0.0]]
+    data = fitting.packed_arrays(terms, [2, 2], [0, 0], priority=[1, 0, 1, 0])
+    ds = [dec.Decision("s", "t", 0, i, "n", "operator", 0, ("a", "b"), ("corr", "corr"),
+                       ("retry", "refind"), tuple(map(tuple, terms[2 * i:2 * i + 2])),
+                       "Timeout") for i in range(2)]
+    got = fitting.ceiling(ds, data, PolicyParams())
+    assert got["ceiling"] == 0.5 and got["unreproducible"] == 1
+    assert got["examples"][0]["step"] == 0 and got["examples"][0]["type"] == "Timeout"
 
 
 def test_base_parameters_are_kept_where_not_fitted(human_sessions, tmp_path):

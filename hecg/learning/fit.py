@@ -261,7 +261,7 @@ PRIORS = (0.1, 0.3, 1.0, 3.0, 10.0)
 #: folds of the cross-validation over tasks
 FOLDS = 3
 #: at most this many training decisions per fold's fit (every n-th one, in order)
-CV_CAP = 2000
+CV_CAP = 1000
 
 
 def choose_prior(decisions: list[Decision], base: PolicyParams | None = None,

@@ -17,33 +17,33 @@ per escalation.
 Estimator
 ---------
 Per ``(error type, handler, failures bucket)`` the value is the posterior mean of a
-beta-binomial model, ``q = (k q0 + s) / (k + n)``, with ``s`` successes out of ``n`` cases
-and a ``Beta(k q0, k (1 - q0))`` prior: ``q0`` is today's value of those edges (the mean
-logged ``Q`` of the chosen edges, from :class:`~hecg.core.policy.ProgressValue`, clipped to
-0..1), ``k`` (:data:`PRIOR_STRENGTH`) its weight in cases. It was chosen over the raw
-success rate because most keys have a handful of cases: the posterior shrinks a key seen
-twice toward today's value and lets one seen fifty times speak for itself, it is never 0 or
-1 on little evidence, and it needs no tuning beyond ``k``. Over a logistic model of success
-on the context it has the merit that each entry can be read, checked and overridden by hand,
-and that ``Q`` stays on today's scale (a probability of recovering). The risk side (1 - q)
-and the mean robot time of each key are in the report's table; the time enters the policy
-through the refit of ``beta`` (the cost weight).
+beta-binomial model, ``q = (k m + s) / (k + n)``, with ``s`` successes out of ``n`` cases:
+``m`` is today's value of those edges (the mean logged ``Q`` of the chosen edges, from
+:class:`~hecg.core.policy.ProgressValue`, clipped to 0..1) moved by what the pooled
+``(handler, bucket)`` row learned over every error type (empirical Bayes shrinkage across
+related keys), ``k`` its weight in cases. With ``keys="pooled"`` the table holds the pooled
+rows only (type ``"*"``, read by :class:`~hecg.core.policy.TableValue` for every type).
+Each entry can be read, checked and overridden by hand, and ``Q`` stays on today's scale
+(a probability of recovering). The risk side (1 - q) and the mean robot time of each key are
+in the report's table; the time enters the policy through the weights (``beta``).
 
-The table becomes ``PolicyParams.value_table`` (:class:`~hecg.core.policy.TableValue`). Then
-``alpha``, ``beta`` and ``gamma`` are refit by re-running the training sessions' episodes
-(same task, seed, world and faults, not recorded) with each setting of a small grid and the
-table: the setting with the fewest recovery steps whose goal ratio (TSR) is at least that of
-the sessions' own policy wins (ties: nearest the default weights); when none keeps TSR, the
-one with the best TSR. The grid also tries the prior strength (``k`` 5 and 50 by default):
-with few cases per key and Q values today that are preferences rather than probabilities
-(a fitting correction is worth 1, a replan at L3 too), a table far from today's values can
-tip choices toward edges it has no row for; the refit decides from the outcomes how far the
-table may move.
+Choosing by cross-validation
+----------------------------
+What cannot be known in advance, the prior strength ``k``, which keys to trust (per type
+or pooled) and the weights ``alpha``, ``beta``, ``gamma`` (:data:`GRID`), is chosen by a
+group k-fold over the training tasks (:data:`FOLDS`): each fold's episodes are re-run (same
+task, seed, world and faults, not recorded) with the table learned from the other folds'
+cases. The setting with the fewest cross-validated recovery steps at no loss of TSR is
+chosen; it is written only when its cross-validated paired effect against the sessions'
+policy is fewer recovery steps with a task-level sign-flip p below 0.05 after Bonferroni's
+correction over the settings tried, at a mean TSR difference of at least 0 (:func:`improves`).
+Otherwise the sessions' own policy (the defaults where they ran with them) is returned and
+the report says ``"improved": false`` with the evidence.
 
-Under the realistic world on half the dev tasks x seeds 1-5 (``benchmarks/learn_outcomes.py``)
-the learned policy kept the training TSR with fewer recovery steps, but on the other tasks x
-seeds 6-10 it took more recovery steps than the defaults (not significantly): learning from
-outcomes does not, on that evidence, beat the defaults.
+Under the realistic world, 26 dev tasks x seeds 1-3 for training and the 25 others x seeds
+6-8 to judge (``benchmarks/learn_outcomes.py``), no setting improved beyond noise in
+cross-validation, so the defaults were written; the setting chosen, applied anyway, took
++0.11 recovery steps on the other tasks (p 0.32): no lesson from outcomes carried over.
 """
 
 from __future__ import annotations

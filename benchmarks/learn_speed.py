@@ -68,9 +68,9 @@ def main(argv: list[str] | None = None) -> int:
         c0 = time.process_time()
         t0 = time.perf_counter()
         data = pack(decisions)
-        chosen = choose_prior(decisions)
+        chosen = choose_prior(decisions, costs=None)      # as hecg learn does
         t1 = time.perf_counter()
-        result = fit(data, prior=chosen["prior"])
+        result = fit(data, prior=chosen["prior"], costs=chosen["costs"])
         times.append(time.perf_counter() - t0)
         cpu.append(time.process_time() - c0)
         cv_times.append(t1 - t0)

@@ -178,13 +178,15 @@ def learn_human(train_paths: list[Path], held_paths: list[Path], base: PolicyPar
                           "tasks; give more tasks or --heldout")
     tr, ho = fitting.pack(train), fitting.pack(held) if held else None
     if options["prior"] is None:
-        chosen = fitting.choose_prior(train, base, costs=options["costs"])
+        # the scale, and without --costs whether to fit cost offsets, by cross-validation
+        chosen = fitting.choose_prior(train, base, costs=True if options["costs"] else None)
         prior = chosen["prior"] if chosen["prior"] is not None else 1.0
         chosen = {**chosen, "prior": prior, "by": "cross-validation" if chosen["prior"]
                   is not None else "default (" + chosen["why"] + ")"}
+        options["costs"] = bool(chosen["costs"])
     else:
         prior = options["prior"]
-        chosen = {"prior": prior, "by": "--prior"}
+        chosen = {"prior": prior, "costs": bool(options["costs"]), "by": "--prior"}
     options["prior_chosen"] = prior
     result = fitting.fit(tr, base, prior=prior, costs=options["costs"])
     costs = base if options["costs"] else None
@@ -274,7 +276,9 @@ def _print(report: dict[str, Any], out: Path) -> None:
                if report["loglik_before"] is not None else "-")]
         pr = report.get("prior") or {}
         if pr:
-            lines.append(f"prior scale {pr['prior']:g} (by {pr['by']})")
+            lines.append(f"prior scale {pr['prior']:g}, "
+                         f"{'with' if pr.get('costs') else 'no'} cost offsets per handler "
+                         f"(by {pr['by']})")
         ceil = (report.get("ceiling") or {}).get("heldout") or (report.get("ceiling")
                                                                  or {}).get("train")
         if ceil:

@@ -265,41 +265,47 @@ CV_CAP = 1000
 
 
 def choose_prior(decisions: list[Decision], base: PolicyParams | None = None,
-                 priors: tuple[float, ...] = PRIORS, folds: int = FOLDS, costs: bool = False,
-                 cap: int = CV_CAP) -> dict[str, Any]:
+                 priors: tuple[float, ...] = PRIORS, folds: int = FOLDS,
+                 costs: bool | None = False, cap: int = CV_CAP) -> dict[str, Any]:
     """The prior scale of :func:`fit` chosen by a group k-fold over the decisions' tasks
     (:func:`~hecg.learning.decisions.task_folds`): each fold's tasks are predicted by a fit
     on the other folds' (thinned to ``cap`` decisions, every n-th in order: with more the
     prior barely moves the fit), and the scale with the highest held-out agreement wins
     (ties: the higher held-out log likelihood, then the larger scale, the weaker prior).
 
-    Returns ``{"prior": chosen or None, "folds", "by_prior": [...], "why"}``; ``None``
-    with fewer than two tasks (nothing to cross-validate over).
+    ``costs=None`` tries every scale with and without per-handler cost offsets and
+    chooses that too (``"costs"`` in the result).
+
+    Returns ``{"prior": chosen or None, "costs", "folds", "by_prior": [...], "why"}``;
+    ``None`` with fewer than two tasks (nothing to cross-validate over).
     """
     from hecg.learning.decisions import task_folds
 
     fold = task_folds([d.task_id for d in decisions], folds)
     n = len(set(fold.values()))
+    choices = (False, True) if costs is None else (bool(costs),)
     if n < 2:
-        return {"prior": None, "folds": n, "by_prior": [],
+        return {"prior": None, "costs": bool(costs), "folds": n, "by_prior": [],
                 "why": "fewer than two tasks: nothing to cross-validate over"}
-    score = {p: [0, 0.0] for p in priors}
+    grid = [(c, p) for c in choices for p in priors]
+    score = {g: [0, 0.0] for g in grid}
     for f in range(n):
         tr = [d for d in decisions if fold[d.task_id] != f]
         te = [d for d in decisions if fold[d.task_id] == f]
         if len(tr) > cap:
             tr = tr[::math.ceil(len(tr) / cap)]
         ptr, pte = pack(tr), pack(te)
-        for p in priors:
-            r = fit(ptr, base, prior=p, costs=costs)
-            e = evaluate(pte, r.params, (base or PolicyParams()) if costs else None)
-            score[p][0] += round(e["agreement"] * pte.n)
-            score[p][1] += e["loglik"]
-    best = max(priors, key=lambda p: (score[p][0], score[p][1], p))
+        for c, p in grid:
+            r = fit(ptr, base, prior=p, costs=c)
+            e = evaluate(pte, r.params, (base or PolicyParams()) if c else None)
+            score[(c, p)][0] += round(e["agreement"] * pte.n)
+            score[(c, p)][1] += e["loglik"]
+    # ties: the higher log likelihood, then without cost offsets, then the weaker prior
+    best = max(grid, key=lambda g: (score[g][0], score[g][1], not g[0], g[1]))
     total = len(decisions)
-    return {"prior": best, "folds": n,
-            "by_prior": [{"prior": p, "agreement": round(score[p][0] / total, 4),
-                          "loglik": round(score[p][1], 3)} for p in priors],
+    return {"prior": best[1], "costs": best[0], "folds": n,
+            "by_prior": [{"prior": p, "costs": c, "agreement": round(score[(c, p)][0] / total, 4),
+                          "loglik": round(score[(c, p)][1], 3)} for c, p in grid],
             "why": f"highest held-out agreement over {n} folds of tasks"}
 
 

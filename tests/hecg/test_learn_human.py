@@ -220,7 +220,9 @@ def test_learn_on_the_operators_sessions(operator_sessions, tmp_path):
     # the prior's scale chosen by cross-validation over the training tasks, and said so
     assert rep["prior"]["by"] == "cross-validation" and rep["prior"]["folds"] >= 2
     assert prov["options"]["prior_chosen"] == rep["prior"]["prior"] in fitting.PRIORS
-    assert f"prior scale {rep['prior']['prior']:g} (by cross-validation)" in proc.stdout
+    assert f"prior scale {rep['prior']['prior']:g}, " in proc.stdout
+    assert "(by cross-validation)" in proc.stdout
+    assert ("handler_cost" in rep["params"]) == rep["prior"]["costs"]
     # agreement per error type and per handler, and the ceiling under the softmax
     bd = rep["heldout_breakdown"]
     assert sum(v["n"] for v in bd["by_type"].values()) == rep["heldout"]
@@ -257,7 +259,8 @@ def test_a_given_prior_is_used_as_given(operator_sessions, tmp_path):
     proc = hecg("learn", operator_sessions, "--prior", "2.5", "--out", out, "--json", report,
                 cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
-    assert json.loads(report.read_text())["prior"] == {"prior": 2.5, "by": "--prior"}
+    assert json.loads(report.read_text())["prior"] == {"prior": 2.5, "costs": False,
+                                                       "by": "--prior"}
 
 
 def test_ceiling_names_a_decision_no_weights_reproduce():
@@ -341,12 +344,15 @@ def test_both_takes_the_weights_from_the_decisions_and_the_table_from_outcomes(
         return
     human, both = tmp_path / "human.json", tmp_path / "both.json"
     for source, out in (("human", human), ("both", both)):
-        proc = hecg("learn", human_sessions, "--from", source, "--out", out, cwd=tmp_path,
-                    timeout=600)
+        proc = hecg("learn", human_sessions, "--from", source, "--out", out, "--json",
+                    tmp_path / f"{source}-report.json", cwd=tmp_path, timeout=600)
         assert proc.returncode == 0, proc.stderr
     a, b = PolicyParams.load(human), PolicyParams.load(both)
     assert (a.alpha, a.beta, a.temperature) == (b.alpha, b.beta, b.temperature)
-    assert b.value_table and not a.value_table
+    # the table from outcomes only where its cross-validated effect is an improvement
+    improved = json.loads((tmp_path / "both-report.json").read_text())["outcomes"]["improved"]
+    assert bool(b.value_table) == improved and not a.value_table
+    assert improved or ("not improved" in proc.stdout)
     assert json.loads(both.read_text())["provenance"]["learned_from"] == "both"
 
 

@@ -394,3 +394,24 @@ def test_the_careful_operator_is_learned_on_heldout_tasks_and_seeds(tmp_path):
     assert rep["heldout"] >= 100
     assert rep["agreement_after"] >= 0.85 and rep["agreement_after"] > rep["agreement_before"]
     assert rep["loglik_after"] > rep["loglik_before"]
+
+
+def test_choose_prior_cross_validates_over_tasks():
+    # a cost-driven chooser on synthetic decisions of 12 tasks: the cheapest edge always
+    import numpy as np
+
+    rng = np.random.default_rng(3)
+    ds = []
+    for i in range(240):
+        terms = tuple((float(rng.uniform()), float(rng.uniform(0, 2)), 0.0, 0.0)
+                      for _ in range(3))
+        label = min(range(3), key=lambda j: terms[j][1])
+        ds.append(dec.Decision("s", f"t{i % 12}", 0, i, "n", "operator", label,
+                               ("a", "b", "c"), ("corr",) * 3, ("retry", "refind", "replan"),
+                               terms, "Timeout"))
+    got = fitting.choose_prior(ds, costs=None)
+    assert got["folds"] == 3 and got["prior"] in fitting.PRIORS
+    assert len(got["by_prior"]) == 2 * len(fitting.PRIORS)
+    assert max(r["agreement"] for r in got["by_prior"]) >= 0.95
+    one = fitting.choose_prior(ds[:1])
+    assert one["prior"] is None and "fewer than two tasks" in one["why"]

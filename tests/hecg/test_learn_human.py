@@ -216,7 +216,20 @@ def test_learn_on_the_operators_sessions(operator_sessions, tmp_path):
     doc = json.loads(out.read_text())
     assert doc["format"] == "hecg-policy" and doc["version"] == 1
     prov = doc["provenance"]
-    assert prov["learned_from"] == "human" and prov["options"]["prior"] == 1.0
+    assert prov["learned_from"] == "human" and prov["options"]["prior"] is None
+    # the prior's scale chosen by cross-validation over the training tasks, and said so
+    assert rep["prior"]["by"] == "cross-validation" and rep["prior"]["folds"] >= 2
+    assert prov["options"]["prior_chosen"] == rep["prior"]["prior"] in fitting.PRIORS
+    assert f"prior scale {rep['prior']['prior']:g}, " in proc.stdout
+    assert "(by cross-validation)" in proc.stdout
+    assert ("handler_cost" in rep["params"]) == rep["prior"]["costs"]
+    # agreement per error type and per handler, and the ceiling under the softmax
+    bd = rep["heldout_breakdown"]
+    assert sum(v["n"] for v in bd["by_type"].values()) == rep["heldout"]
+    assert sum(v["n"] for v in bd["by_handler"].values()) == rep["heldout"]
+    ceil = rep["ceiling"]["heldout"]
+    assert rep["agreement_after"] <= ceil["ceiling"] <= 1.0
+    assert ceil["unreproducible"] == len(ceil["examples"]) or len(ceil["examples"]) == 20
     for s in prov["sessions"]:
         assert s["sha256"] == hashlib.sha256(Path(s["path"]).read_bytes()).hexdigest()
     assert {s["role"] for s in prov["sessions"]} == {"train", "heldout"}
@@ -239,6 +252,28 @@ def test_heldout_inputs_and_costs(human_sessions, operator_sessions, tmp_path):
     assert "handler_cost" in rep["params"]
     p = PolicyParams.load(out)
     assert p.cost("retry") == rep["params"]["handler_cost"]["retry"]
+
+
+def test_a_given_prior_is_used_as_given(operator_sessions, tmp_path):
+    out, report = tmp_path / "p.json", tmp_path / "r.json"
+    proc = hecg("learn", operator_sessions, "--prior", "2.5", "--out", out, "--json", report,
+                cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(report.read_text())["prior"] == {"prior": 2.5, "costs": False,
+                                                       "by": "--prior"}
+
+
+def test_ceiling_names_a_decision_no_weights_reproduce():
+    # the chosen edge is worse on every term: higher cost and risk, lower value, same Phi
+    terms = [[0.2, 1.0, 0.5, 0.0], [0.9, 0.1, 0.0, 0.0]] * 1 + [[0.9, 0.1, 0.0, 0.0],
+                                                               [0.2, 1.0, 0.5, 0.0]]
+    data = fitting.packed_arrays(terms, [2, 2], [0, 0], priority=[1, 0, 1, 0])
+    ds = [dec.Decision("s", "t", 0, i, "n", "operator", 0, ("a", "b"), ("corr", "corr"),
+                       ("retry", "refind"), tuple(map(tuple, terms[2 * i:2 * i + 2])),
+                       "Timeout") for i in range(2)]
+    got = fitting.ceiling(ds, data, PolicyParams())
+    assert got["ceiling"] == 0.5 and got["unreproducible"] == 1
+    assert got["examples"][0]["step"] == 0 and got["examples"][0]["type"] == "Timeout"
 
 
 def test_base_parameters_are_kept_where_not_fitted(human_sessions, tmp_path):
@@ -309,12 +344,15 @@ def test_both_takes_the_weights_from_the_decisions_and_the_table_from_outcomes(
         return
     human, both = tmp_path / "human.json", tmp_path / "both.json"
     for source, out in (("human", human), ("both", both)):
-        proc = hecg("learn", human_sessions, "--from", source, "--out", out, cwd=tmp_path,
-                    timeout=600)
+        proc = hecg("learn", human_sessions, "--from", source, "--out", out, "--json",
+                    tmp_path / f"{source}-report.json", cwd=tmp_path, timeout=600)
         assert proc.returncode == 0, proc.stderr
     a, b = PolicyParams.load(human), PolicyParams.load(both)
     assert (a.alpha, a.beta, a.temperature) == (b.alpha, b.beta, b.temperature)
-    assert b.value_table and not a.value_table
+    # the table from outcomes only where its cross-validated effect is an improvement
+    improved = json.loads((tmp_path / "both-report.json").read_text())["outcomes"]["improved"]
+    assert bool(b.value_table) == improved and not a.value_table
+    assert improved or ("not improved" in proc.stdout)
     assert json.loads(both.read_text())["provenance"]["learned_from"] == "both"
 
 
@@ -356,3 +394,24 @@ def test_the_careful_operator_is_learned_on_heldout_tasks_and_seeds(tmp_path):
     assert rep["heldout"] >= 100
     assert rep["agreement_after"] >= 0.85 and rep["agreement_after"] > rep["agreement_before"]
     assert rep["loglik_after"] > rep["loglik_before"]
+
+
+def test_choose_prior_cross_validates_over_tasks():
+    # a cost-driven chooser on synthetic decisions of 12 tasks: the cheapest edge always
+    import numpy as np
+
+    rng = np.random.default_rng(3)
+    ds = []
+    for i in range(240):
+        terms = tuple((float(rng.uniform()), float(rng.uniform(0, 2)), 0.0, 0.0)
+                      for _ in range(3))
+        label = min(range(3), key=lambda j: terms[j][1])
+        ds.append(dec.Decision("s", f"t{i % 12}", 0, i, "n", "operator", label,
+                               ("a", "b", "c"), ("corr",) * 3, ("retry", "refind", "replan"),
+                               terms, "Timeout"))
+    got = fitting.choose_prior(ds, costs=None)
+    assert got["folds"] == 3 and got["prior"] in fitting.PRIORS
+    assert len(got["by_prior"]) == 2 * len(fitting.PRIORS)
+    assert max(r["agreement"] for r in got["by_prior"]) >= 0.95
+    one = fitting.choose_prior(ds[:1])
+    assert one["prior"] is None and "fewer than two tasks" in one["why"]

@@ -94,6 +94,7 @@ class StepKind(Term):
     ESCALATE = "escalate"    # the executor waits for a human (L4)
     HUMAN = "human"          # the human's answer to an escalation
     OVERRIDE = "override"    # a human chose the edge instead of the policy
+    ASSERT = "assert"        # an assertion before an action failed: its recovery comes first
 
 
 class Status(Term):
@@ -126,6 +127,7 @@ class EndReason(Term):
     ABORTED = "aborted"              # a human aborted it
     MAX_STEPS = "max_steps"          # the decision budget is spent
     AWAITING_HUMAN = "awaiting_human"  # stopped at an escalation nobody answered
+    METHOD_ERROR = "method_error"    # the recovery method raised an error
 
 
 __all__ = ["Term", "EdgeKind", "Level", "LEVELS", "Handler", "StepKind", "Status", "AnswerKind",

@@ -189,6 +189,30 @@ class TabletopEnv(TabletopSkills):
             "PUSH": [Condition("CLEAR", IDS["mug"])],
         }.get(action.name, [])
 
+    def preconditions(self, action: Action) -> list[tuple[Condition, Action]]:
+        """What ``action`` needs of the measured state, each with the action that establishes
+        it (an assertion-style method's assertions): a grasp the gripper at its object (a
+        move to it), a lift or a place the object between the pads (a grasp again), a place
+        the object lifted (a lift).
+
+        >>> env = TabletopEnv("noisy_mug", seed=3)
+        >>> [(c.describe(), a.name) for c, a in env.preconditions(env.plan_actions()[2])]
+        [('HOLDS(1, 10)', 'GRASP_OFFSET')]
+        >>> env.close()
+        """
+        g, ids = GRIPPER[1], action.object_ids
+        if not ids or ids[0] not in self.names:
+            return []
+        obj = action.args[0]
+        if action.name in ("GRASP", "GRASP_OFFSET"):
+            return [(Condition("CLOSE", g, obj[1]), Action("MOVE_TO", (obj,)))]
+        out = []
+        if action.name in ("LIFT", "PLACE"):
+            out.append((Condition("HOLDS", g, obj[1]), Action("GRASP_OFFSET", (obj,))))
+        if action.name == "PLACE":
+            out.append((Condition("LIFTED", obj[1]), Action("LIFT", (obj,))))
+        return out
+
     def holds(self, cond: Condition) -> bool | None:
         if not self.st.sensors_ok:
             return None

@@ -150,9 +150,24 @@ def tabletop_plan(env) -> PlanGraph:
 
 
 class TabletopPlanner:
-    """The plan source of the tabletop: its task's nominal program; no task-level replanner.
+    """The plan source of the tabletop: its task's nominal program, and a task-level
+    replanner for L3.
 
-    ``replan`` returns no plan, so an L3 fallback goes on to a human (the executor's rule).
+    ``replan`` re-approaches the object the failed step was about, then goes on with the
+    rest of the nominal program from that step: after a failed move, a path over the
+    obstacle (``MOVE_OVER``) in its place; after a failed grasp, a look from above
+    (``REPOSITION_GRIPPER``) and a move to the object again; after a lift or a place that
+    lost the object, the look, the move and a grasp again. Actions the request rejects are
+    left out; nothing left is no plan (the executor goes on to a human).
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace
+    >>> mug = ("mug", 10)
+    >>> program = [Action("MOVE_TO", (mug,)), Action("GRASP", (mug,)), Action("LIFT", (mug,))]
+    >>> request = SimpleNamespace(remaining=lambda: program[2:], rejected=[])
+    >>> [a.name for a in TabletopPlanner(program).replan(request)[0]]
+    ['REPOSITION_GRIPPER', 'MOVE_TO', 'GRASP_OFFSET', 'LIFT']
     """
 
     def __init__(self, program: list[Action]):
@@ -162,4 +177,19 @@ class TabletopPlanner:
         return list(self.program)
 
     def replan(self, request):
-        return [], []
+        rejected = set(request.rejected)
+        rest = [a for a in request.remaining() if a.script() not in rejected]
+        if not rest:
+            return [], []
+        first = rest[0]
+        obj = first.args[0]
+        if first.name in ("MOVE_TO", "MOVE_OVER"):
+            prefix, rest = [Action("MOVE_OVER", (obj,))], rest[1:]
+        elif first.name in ("GRASP", "GRASP_OFFSET"):
+            prefix, rest = [Action("REPOSITION_GRIPPER", (obj,)), Action("MOVE_TO", (obj,))], \
+                [Action("GRASP_OFFSET", (obj,)), *rest[1:]]
+        else:   # the object was lost on the way: find it, grasp it again
+            prefix = [Action("REPOSITION_GRIPPER", (obj,)), Action("MOVE_TO", (obj,)),
+                      Action("GRASP_OFFSET", (obj,))]
+        plan = [a for a in prefix if a.script() not in rejected] + rest
+        return plan, []

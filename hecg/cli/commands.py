@@ -98,7 +98,8 @@ def cmd_run(args) -> int:
                         args.hardware_rate, args.plans, args.threshold_scale,
                         prompts=args.prompts, retrieval=args.retrieval,
                         experience=args.experience, **llm_options(args), env=args.env,
-                        policy=args.policy, world=args.world, operator=args.operator)
+                        policy=args.policy, world=args.world, operator=args.operator,
+                        method_params=dict(getattr(args, "method_params", None) or {}))
     if args.learn and not args.experience:
         raise ConfigError("--learn needs --experience PATH (the file to add the episode to)")
     check_task(args.env, args.task)
@@ -179,6 +180,15 @@ def cmd_bench(args) -> int:
                         else get_env(args.env).task_ids())
     tasks = tasks[: args.limit] if args.limit else tasks
     variants = parse_variants(args.variants)
+    method_params = dict(getattr(args, "method_params", None) or {})
+    if method_params:
+        from hecg.methods.registry import factory
+
+        declared = {k for v in variants for k in (getattr(factory(v), "OPTIONS", None) or {})}
+        unknown = sorted(set(method_params) - declared)
+        if unknown:
+            raise ConfigError(f"--method-param {unknown[0]}: no method of --variants "
+                              f"({', '.join(variants)}) has that parameter")
     rates = args.fault_rates or [args.fault_rate if args.fault_rate is not None else 0.0]
     policy = PolicyParams.load(args.policy) if args.policy else None   # read once
     from hecg.envs.world import resolve_world
@@ -221,7 +231,7 @@ def cmd_bench(args) -> int:
                            experience=args.experience, runner=runner, results=args.results,
                            resume=args.resume, learn=args.learn, notes=notes,
                            llm=llm_options(args, resolve=True), env=args.env, policy=policy,
-                           world=world, operator=args.operator)
+                           world=world, operator=args.operator, method_params=method_params)
     finally:
         runner.close()
     for note in notes:
@@ -229,6 +239,12 @@ def cmd_bench(args) -> int:
     from hecg.research.bench_tables import print_bench
 
     print_bench(result, out, tasks=len(tasks), seeds=len(args.seeds))
+    raised = [r for r in result["episodes"] if r.get("method_error")]
+    if raised:
+        first = raised[0]
+        out.print(line(f"method errors: {len(raised)} episode(s) ended FAILED because their "
+                       f"method raised; first {first['variant']} {first['task_id']} seed "
+                       f"{first['seed']}: {first['method_error']}"))
     if getattr(args, "tables", True):
         from hecg.research.report import paper_tables, print_reports
 

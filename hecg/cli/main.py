@@ -75,8 +75,43 @@ def _faults(text: str) -> dict[str, float]:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
+def method_name(text: str) -> str:
+    """A recovery method's name (``--variant``), or one error line naming the methods."""
+    from hecg.methods.registry import check_method
+
+    try:
+        check_method(text)
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def method_names_arg(text: str) -> str:
+    """A comma list of method names (``--variants``), each checked."""
+    for name in (t.strip() for t in text.split(",")):
+        if name:
+            method_name(name)
+    return text
+
+
+class MethodParam(argparse.Action):
+    """``--method-param KEY=VALUE``, repeatable: the recovery method's own parameters."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        key, sep, value = str(values).partition("=")
+        if not sep or not key.strip():
+            parser.error(f"argument {option_string}: expected KEY=VALUE, got {values!r}")
+        params = dict(getattr(namespace, self.dest, None) or {})
+        params[key.strip()] = value.strip()
+        setattr(namespace, self.dest, params)
+
+
 def episode_options(p: argparse.ArgumentParser) -> None:
     """Add the options that configure an episode (``hecg run``, ``hecg bench``, ``hecg-tui``)."""
+    p.add_argument("--method-param", action=MethodParam, dest="method_params", default={},
+                   metavar="KEY=VALUE",
+                   help="a parameter of the recovery method (--variant), e.g. k=3 for "
+                        "retry_replan; repeatable (see docs/methods.md)")
     p.add_argument("--env", default="virtualhome", metavar="NAME",
                    help="environment: virtualhome (default) or a registered one, e.g. tabletop "
                         "(see `hecg tasks --env NAME`)")
@@ -123,7 +158,8 @@ def episode_options(p: argparse.ArgumentParser) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     from hecg import __version__
-    from hecg.core.policy import VARIANTS
+    from hecg.core.policy import VARIANTS as VARIANTS_DEFAULT
+    from hecg.methods.registry import method_names
 
     p = _Parser(prog="hecg", description="Hierarchical Error-Corrective Graph execution")
     p.add_argument("--version", action="version", version=f"hecg {__version__}")
@@ -133,7 +169,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--task", required=True, help="task id (see `hecg tasks`)")
     episode_options(r)
     r.add_argument("--seed", type=int, default=0)
-    r.add_argument("--variant", default="full", choices=VARIANTS)
+    r.add_argument("--variant", default="full", type=method_name, metavar="METHOD",
+                   help="the recovery method: one of HECG's variants or a peer ("
+                        + ", ".join(method_names()) + ")")
     r.add_argument("--threshold-scale", type=float, default=1.0)
     r.add_argument("--graph", type=Path, help="run this plan graph JSON instead of building one")
     r.add_argument("--sessions", type=Path, default=None, help="session folder (default sessions/)")
@@ -151,8 +189,9 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="variants x tasks x seeds x fault rates")
     b.add_argument("--tasks", type=Path, help="file with one task id per line (default: all)")
     b.add_argument("--limit", type=int, default=None, help="use only the first N tasks")
-    b.add_argument("--variants", default=",".join(VARIANTS),
-                   help=f"comma list from {', '.join(VARIANTS)}")
+    b.add_argument("--variants", default=",".join(VARIANTS_DEFAULT), type=method_names_arg,
+                   help=f"comma list of recovery methods from {', '.join(method_names())} "
+                        f"(default HECG's variants)")
     b.add_argument("--seeds", type=seed_list, default=[0], help="comma list or range, e.g. 1-5")
     episode_options(b)
     b.set_defaults(fault_rate=None)

@@ -83,7 +83,10 @@ class StepEvent:
 
     ``kind`` is ``action`` (a node's action was executed and an edge chosen), ``replan``
     (L3: a new plan was spliced in), ``escalate`` (L4: waiting for a human), ``human``
-    (the answer to an escalation) or ``override`` (a human chose another edge).
+    (the answer to an escalation), ``override`` (a human chose another edge) or ``assert``
+    (an assertion-style method found a precondition failing before the action: its
+    recovery actions were put in front of it). ``rule`` is the recovery method's rule that
+    chose the edge; ``explanation`` a method's explanation of a failure.
 
     ``observation`` is the step's observation as JSON. The executor hands over the
     :class:`~hecg.core.environment.Observation` itself (anything with a ``to_json``); it is
@@ -125,6 +128,8 @@ class StepEvent:
     goal: dict[str, Any] | None = None
     note: str = ""
     wall_s: float = 0.0
+    rule: str = ""                     # the recovery method's rule that chose the edge
+    explanation: dict[str, Any] | None = None  # the method's explanation of a failure
 
     @property
     def failed(self) -> bool:
@@ -141,6 +146,10 @@ class StepEvent:
         d["llm_calls"] = [c.to_json() for c in self.llm_calls]
         d["answer"] = self.answer.to_json() if self.answer else None
         d["escalation"] = self.escalation.to_json() if self.escalation else None
+        if not self.rule:
+            del d["rule"]
+        if self.explanation is None:
+            del d["explanation"]
         return d
 
     @classmethod

@@ -74,7 +74,7 @@ from hecg.core.measure import PARSE_ERROR_STATUS, measure
 from hecg.core.policy import Context, TransitionPolicy
 from hecg.core.repair import repair_actions
 from hecg.core.replanning import Planner, ReplanRequest
-from hecg.exceptions import ExecutorStateError
+from hecg.exceptions import ExecutorStateError, HECGError
 from hecg.vocab import AnswerKind, EndReason, Handler, Level, StepKind
 
 LEVEL_OF_KIND = {CORR: Level.L1, OPT: Level.L2}
@@ -99,7 +99,10 @@ class Executor:
     graph : the plan graph; the executor splices replans and object substitutions into it
         (pass ``graph.copy()`` to keep the original).
     env : the environment.
-    policy : the transition policy (its variant decides flat / fixed priority / softmax).
+    policy : the recovery method (:class:`~hecg.core.method.RecoveryMethod`): HECG's
+        transition policy (its variant decides flat / fixed priority / softmax), a peer of
+        :mod:`hecg.methods` or a plugin's. A method that raises ends the episode ``FAILED``
+        (``end_reason`` ``method_error``, the error in the step's note).
     emc : the error matrix (default: the one the policy's parameters name).
     retriever : experience retrieval, called at decision points only.
     planner : the replanner for L3 (without one, L3 escalates to a human).
@@ -162,6 +165,11 @@ class Executor:
         self.clock: Clocked | None = env if hasattr(env, "time_left") and isinstance(
             env, Clocked) else None     # (a protocol check is slow: most worlds have no clock)
         self._measures = (env, measures_error(env))     # asked once, not per step
+        # the recovery method's optional hooks, asked once (a plugin may leave them out)
+        self._local_rules = getattr(policy, "local_rules", True)
+        self._asserts = getattr(policy, "asserts", False) and hasattr(policy, "check")
+        self._explain = getattr(policy, "explain", None)
+        self._replan_request = getattr(policy, "replan_request", None)
         self.memory = ExecutorState(graph, current=graph.root,
                                     status=RUNNING if graph.root else DONE)
 
@@ -296,6 +304,10 @@ class Executor:
     def _action_step(self, node) -> StepEvent:
         action = node.action
         m = self.memory
+        if self._asserts and node.parse_error is None:
+            ev = self._assert_step(node)
+            if ev is not None:
+                return ev
         rule = m.pending_rule.pop(node.id, None)
         if rule in LOCAL_RULE_ACTIONS:
             self.env.reinit_sensors()
@@ -358,19 +370,27 @@ class Executor:
                       extra={"retrieved": ev.retrieved, "llm_calls": ev.llm_calls})
         edges = m.graph.out_edges(node.id)
         force_fb = failed and m.node_failures[node.id] >= self.max_node_attempts
-        decision = self.policy.decide(ctx, edges, force_fallback=force_fb)
-        ev.scores = decision.scores
+        method = self.policy
         m.last_decided = node.id
-        if decision.chosen is None:
+        try:
+            if failed and self._explain is not None:
+                ev.explanation = self._explain(ev, self)
+                m.explanation = ev.explanation
+            decision = method.decide(ctx, edges, force_fallback=force_fb)
+            edge = None if decision.chosen is None else next(
+                x for x in edges if x.key == decision.chosen)
+        except HECGError:
+            raise
+        except Exception as exc:     # a method that raises ends the episode, recorded
+            return self._method_failed(ev, exc)
+        ev.scores, ev.rule = decision.scores, decision.reason
+        if edge is None:
             self.state = FAILED
             self.memory.end_reason = EndReason.UNRECOVERABLE
-            ev.note = "no admissible edge: " + ("stopped at the first failure"
-                                                if self.policy.variant == "flat" else
-                                                "nothing left to try")
+            ev.note = "no admissible edge: " + getattr(method, "no_edge_note",
+                                                       "nothing left to try")
             return ev
-        edge = next(x for x in edges if x.key == decision.chosen)
-        ev.chosen, ev.chosen_by = edge.key, ("priority" if self.policy.variant == "no_transition"
-                                             else "policy")
+        ev.chosen, ev.chosen_by = edge.key, getattr(method, "chosen_by", "policy")
         if failed:
             ev.correction, ev.handler = self._level_of(edge), edge.handler
         self._take(node.id, edge, report if failed else None)
@@ -387,6 +407,13 @@ class Executor:
             self.current = HUMAN_NODE
             return ev
         request = ReplanRequest(self, failed, m.hint)
+        try:
+            if self._replan_request is not None:
+                request = self._replan_request(request, self)
+        except HECGError:
+            raise
+        except Exception as exc:
+            return self._method_failed(ev, exc)
         actions, calls = self.planner.replan(request)
         if self.clock is not None:
             self.clock.charge("replan")
@@ -469,6 +496,47 @@ class Executor:
         ev.next_node = self.current if self.state == RUNNING else None
         return ev
 
+    def _assert_step(self, node) -> StepEvent | None:
+        """An assertion-style method's check before ``node``'s action: the recovery actions
+        of its failed assertions go in front of the node (then the action runs, once, without
+        asserting again); ``None`` when every assertion holds (the action runs now)."""
+        m = self.memory
+        if node.id in m.asserted:
+            m.asserted.discard(node.id)     # asserted on this visit: the action runs now
+            return None
+        try:
+            failed = list(self.policy.check(node, self.env))
+        except HECGError:
+            raise
+        except Exception as exc:
+            ev = StepEvent(len(m.events), StepKind.ASSERT, node.id, node.action.script())
+            return self._method_failed(ev, exc)
+        if not failed:
+            return None
+        actions: list[Action] = []
+        for _, act in failed:
+            if act not in actions:
+                actions.append(act)
+        ids = self._insert_before(node, actions, "assert")
+        m.asserted.add(node.id)
+        text = "; ".join(f"{c.describe()} -> {a.script()}" for c, a in failed)
+        ev = StepEvent(len(m.events), StepKind.ASSERT, node.id, node.action.script(),
+                       correction=Level.L1, handler=Handler.REPAIR_PRECONDITION,
+                       new_nodes=ids, chosen=f"{node.id}>{ids[0]}:corr/assert",
+                       note=f"assertion failed: {text}", rule="a failed assertion runs "
+                       "its recovery action, then the action")
+        m.last_decided = node.id
+        m.current = ids[0]
+        return ev
+
+    def _method_failed(self, ev: StepEvent, exc: Exception) -> StepEvent:
+        """The recovery method raised: the episode ends FAILED, the error in its step."""
+        self.state = FAILED
+        self.memory.end_reason = EndReason.METHOD_ERROR
+        self.memory.method_error = f"{type(exc).__name__}: {exc}"[:500]
+        ev.note = f"method {self.policy.name!r} raised {self.memory.method_error}"
+        return ev
+
     # -- helpers ----------------------------------------------------------------------------
     def _take(self, src: str, edge, report: ErrorReport | None) -> None:
         m = self.memory
@@ -477,7 +545,7 @@ class Executor:
             m.via.pop(src, None)
         elif edge.kind in (CORR, OPT):
             m.via[src] = edge.key
-            if edge.target == src and report is not None:
+            if edge.target == src and report is not None and self._local_rules:
                 m.pending_rule[src] = report.handler
             if edge.substitute:
                 self._substitute(edge.target, dict(edge.substitute))
@@ -497,7 +565,19 @@ class Executor:
         if not actions or key in done:
             return []
         done.add(key)
-        prefix = f"{node.id}.repair{len(done)}."
+        ids = self._insert_before(node, actions, f"repair{len(done)}")
+        self.graph.add_edge(node.id, ids[0], CORR, Handler.REPAIR_PRECONDITION)
+        return ids
+
+    def _insert_before(self, node, actions: list[Action], tag: str) -> list[str]:
+        """Correction nodes for ``actions`` in a chain in front of ``node`` (main edges on
+        to it, a retry and the fallbacks at each); their ids."""
+        n = 1
+        while tag == "assert" and self.graph.has_node(f"{node.id}.assert{n}.0"):
+            n += 1
+        if tag == "assert":
+            tag = f"assert{n}"
+        prefix = f"{node.id}.{tag}."
         ids = [f"{prefix}{j}" for j in range(len(actions))]
         for j, act in enumerate(actions):
             self.graph.add_node(make_node(ids[j], act, self.env, origin="correction",
@@ -506,7 +586,6 @@ class Executor:
             self.graph.add_edge(ids[j], ids[j + 1] if j + 1 < len(ids) else node.id, MAIN)
             self.graph.add_edge(ids[j], ids[j], CORR, Handler.RETRY)
             add_fallbacks(self.graph, ids[j])
-        self.graph.add_edge(node.id, ids[0], CORR, Handler.REPAIR_PRECONDITION)
         return ids
 
     def _substitute(self, start: str, mapping: dict[int, int]) -> None:

@@ -106,6 +106,14 @@ class ExecutorState:
         Whether the episode ended by executing its terminal node.
     stop_reason : str
         Why the last :meth:`~hecg.core.executor.Executor.run` returned (``""`` before any).
+    asserted : set of str
+        Nodes whose preconditions an assertion-style method found failing on this visit:
+        their recovery actions run first, then the action, without asserting again.
+    explanation : dict or None
+        The recovery method's explanation of the last failure (what a replan request may
+        start from).
+    method_error : str or None
+        The error a recovery method raised (the episode ended ``FAILED``).
     end_reason : str
         Why the episode ended (a :class:`~hecg.vocab.EndReason`; ``""`` while it runs).
     """
@@ -138,6 +146,9 @@ class ExecutorState:
     reached_terminal: bool = False
     stop_reason: str = ""
     end_reason: str = ""
+    asserted: set[str] = field(default_factory=set)
+    explanation: dict[str, Any] | None = None
+    method_error: str | None = None
 
 
 class Snapshot(NamedTuple):

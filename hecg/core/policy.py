@@ -276,7 +276,13 @@ PhiScorer = Callable[[Context, list[Edge]], dict[str, float]]
 
 
 class TransitionPolicy:
-    """Scores a node's outgoing edges and picks one.
+    """HECG's recovery method: scores a node's outgoing edges and picks one by the softmax.
+
+    The paper's policy (a :class:`~hecg.core.method.RecoveryMethod`): the guards of the edge
+    kinds, then ``softmax((alpha Q - beta C - gamma R + lambda Phi) / T)`` over the admissible
+    edges. Its two ablations of the correction machinery are methods of their own that keep
+    its guards and terms (:class:`FlatExecution`, :class:`FixedPriority`): ``TransitionPolicy("flat")`` and
+    ``TransitionPolicy("no_transition")`` make them.
 
     Parameters
     ----------
@@ -293,7 +299,33 @@ class TransitionPolicy:
         for exploration when experience is being collected.
     rng, rng_seed : the random numbers of ``sample``, or the seed they are made from.
     phi : an LLM scorer returning ``{edge key: Phi}``; without one Phi = 0.
+
+    Examples
+    --------
+    >>> type(TransitionPolicy("flat")).__name__, TransitionPolicy("flat").name
+    ('FlatExecution', 'flat')
+    >>> TransitionPolicy("no_risk").softmax, TransitionPolicy("no_transition").softmax
+    (True, False)
     """
+
+    #: its edge scores carry the softmax's terms (Q, C, R, Phi, logit, p)
+    softmax = True
+    #: who chose an edge, in the step's event
+    chosen_by = "policy"
+    #: the step's note when no edge is admissible
+    no_edge_note = "nothing left to try"
+    #: whether Q and R are expectations over the error matrix's belief
+    expected_terms = True
+    #: an assertion before each action (:meth:`check`): none
+    asserts = False
+    #: a retry edge applies the error matrix's local rule (re-initialise the sensors,
+    #: recalibrate, repair the action's name) before re-executing
+    local_rules = True
+
+    def __new__(cls, variant: str = "full", *args, **kwargs):
+        if cls is TransitionPolicy and variant in ("flat", "no_transition"):
+            cls = FlatExecution if variant == "flat" else FixedPriority
+        return super().__new__(cls)
 
     def __init__(self, variant: str = "full", params: PolicyParams | None = None,
                  value: ValueModel | None = None, risk: RiskModel | None = None,
@@ -304,22 +336,39 @@ class TransitionPolicy:
             raise ConfigError(f"unknown variant {variant!r}; choose from {', '.join(VARIANTS)}")
         if threshold_scale <= 0:
             raise ConfigError("threshold scale must be positive")
-        self.variant = variant
+        self.variant = self.name = variant
         self.params = self.weights = (params or PolicyParams()).for_variant(variant)
         self.value = value or (TableValue(self.params) if self.params.value_table
                                else ProgressValue(self.params))
         self.risk = risk or FailureRisk(params=self.params)
-        self.phi = None if variant in ("no_llm", "flat", "no_transition") else phi
+        self.phi = None if variant == "no_llm" or not self.uses_phi else phi
         self.threshold_scale = threshold_scale
         self.sample = sample
         self._rng, self._rng_seed = rng, rng_seed
+
+    #: whether the LLM's Phi term is scored at all
+    uses_phi = True
 
     #: the random numbers of a sampled choice: ``rng``, else seeded by ``rng_seed`` (made on
     #: first use: a policy that does not sample draws none)
     rng = LazyRandom()
 
+    def to_json(self) -> dict[str, Any]:
+        """The method's own parameters beyond the policy's numbers (the header's ``"policy"``
+        holds those): none."""
+        return {}
+
     def thresholds(self, node: Node) -> tuple[float, float]:
         return node.eps * self.threshold_scale, node.eps_max * self.threshold_scale
+
+    def admit(self, kind: str, e: float, eps: float, eps_max: float, force_fallback: bool,
+              ctx: Context) -> tuple[bool, str]:
+        """Whether an edge kind is admissible at this node, and why: the kinds' guards
+        (:func:`guard`), then the attempt budget (only fallbacks once it is spent)."""
+        ok, why = guard(kind, e, eps, eps_max)
+        if ok and force_fallback and kind != FB:
+            return False, "attempt budget at this node is spent"
+        return ok, why
 
     def decide(self, ctx: Context, edges: list[Edge], force_fallback: bool = False) -> Decision:
         """Score ``edges`` (the node's out-edges) and choose one (``None`` if none admissible).
@@ -329,23 +378,14 @@ class TransitionPolicy:
         eps, eps_max = self.thresholds(ctx.node)
         scores: list[EdgeScore] = []
         admissible: list[tuple[EdgeScore, Edge]] = []
-        e, flat = ctx.e, self.variant == "flat"
-        # fixed priority: a fallback only at L3/L4 (decided once for all the node's edges)
-        late_fb = self.variant == "no_transition" and eps < e <= eps_max and \
-            not force_fallback and ctx.report.level not in (Level.L3, Level.L4)
+        e = ctx.e
         verdicts: dict[str, tuple[bool, str]] = {}     # the guards depend on the kind alone
         for edge in edges:
             kind = edge.kind
             verdict = verdicts.get(kind)
             if verdict is None:
-                ok, why = guard(kind, e, eps, eps_max)
-                if flat and kind != MAIN:
-                    ok, why = False, "flat execution takes main edges only"
-                if ok and force_fallback and kind != FB:
-                    ok, why = False, "attempt budget at this node is spent"
-                if ok and kind == FB and late_fb:
-                    ok, why = False, "fixed priority: fallback only at L3/L4"
-                verdict = verdicts[kind] = (ok, why)
+                verdict = verdicts[kind] = self.admit(kind, e, eps, eps_max, force_fallback,
+                                                      ctx)
             ok, why = verdict
             score = EdgeScore(edge.key, kind, edge.target, edge.handler, ok, why)
             scores.append(score)
@@ -355,15 +395,19 @@ class TransitionPolicy:
             return Decision(scores, None, "no admissible edge")
         phi = self.phi(ctx, [e for _, e in admissible]) if self.phi else {}
         w = self.weights
-        top = self.variant == "no_transition"   # fixed priority: the most likely type only
+        top = not self.expected_terms   # the most likely type only
         for s, e in admissible:
             s.Q = self.value.q(e, ctx) if top else expected(self.value.q, e, ctx)
             s.C = e.cost if e.cost is not None else w.cost(e.handler)
             s.R = self.risk.r(e, ctx) if top else expected(self.risk.r, e, ctx)
             s.Phi = float(phi.get(e.key, 0.0))
             s.logit = w.alpha * s.Q - w.beta * s.C - w.gamma * s.R + w.lam * s.Phi
-        if self.variant == "no_transition":
-            return self._fixed_priority(ctx, scores, admissible)
+        return self.choose(ctx, scores, admissible)
+
+    def choose(self, ctx: Context, scores: list[EdgeScore],
+               admissible: list[tuple[EdgeScore, Edge]]) -> Decision:
+        """Pick among the scored admissible edges: the softmax's argmax (or a draw)."""
+        w = self.weights
         if len(admissible) == 1 and not self.sample and math.isfinite(admissible[0][0].logit):
             only = admissible[0][0]     # what the softmax gives one finite logit
             only.p = 1.0
@@ -378,7 +422,76 @@ class TransitionPolicy:
         best = max((s for s, _ in admissible), key=lambda s: (s.p, -FIXED_PRIORITY[s.kind]))
         return Decision(scores, best.key, "argmax of the softmax policy")
 
-    def _fixed_priority(self, ctx: Context, scores, admissible) -> Decision:
+    # the hooks of a recovery method the softmax policy leaves as they are
+    def check(self, node: Node, env: Any) -> list:
+        """Failed assertions before ``node``'s action: none (see
+        :class:`~hecg.core.method.RecoveryMethod`)."""
+        return []
+
+    def explain(self, event: Any, executor: Any) -> dict[str, Any] | None:
+        """An explanation of a failure: none."""
+        return None
+
+    def replan_request(self, request: Any, executor: Any) -> Any:
+        """What goes to the replanner: the request as the executor made it."""
+        return request
+
+
+# -- HECG's two ablations of the correction machinery, recovery methods of their own: both
+# keep the softmax policy's guards and terms and replace one part of it
+
+
+class FlatExecution(TransitionPolicy):
+    """``flat``: main edges only; a failure has no admissible edge and ends the episode
+    (the plan executed open loop, the paper's baseline).
+
+    >>> from hecg.core.graph import Node
+    >>> edges = [Edge("n", "m", MAIN), Edge("n", "n", CORR, "retry"),
+    ...          Edge("n", "fb.replan", FB, "replan")]
+    >>> ctx = Context(Node("n", eps=0.1, eps_max=1.0), 0.5, ErrorReport("Timeout",
+    ...               level="L1", handler="wait_retry"), 0.0, {}, 1)
+    >>> d = TransitionPolicy("flat").decide(ctx, edges)
+    >>> d.chosen, d.score("n>n:corr/retry").guard
+    (None, 'flat execution takes main edges only')
+    """
+
+    uses_phi = False
+    no_edge_note = "stopped at the first failure"
+
+    def admit(self, kind, e, eps, eps_max, force_fallback, ctx):
+        if kind != MAIN:
+            return False, "flat execution takes main edges only"
+        return super().admit(kind, e, eps, eps_max, force_fallback, ctx)
+
+
+class FixedPriority(TransitionPolicy):
+    """``no_transition`` ("w/o transition policy"): the guards of the softmax policy, the
+    softmax replaced by a fixed edge priority (corr before opt before fb, the error matrix's
+    handler first; a fallback only at L3/L4 while a correction is still admissible).
+
+    >>> from hecg.core.graph import Node
+    >>> edges = [Edge("n", "m", MAIN), Edge("n", "n", CORR, "retry"),
+    ...          Edge("n", "fb.replan", FB, "replan")]
+    >>> ctx = Context(Node("n", eps=0.1, eps_max=1.0), 0.5, ErrorReport("Timeout",
+    ...               level="L1", handler="wait_retry"), 0.0, {}, 1)
+    >>> d = TransitionPolicy("no_transition").decide(ctx, edges)
+    >>> d.chosen, d.reason, d.score("n>fb.replan:fb/replan").guard
+    ('n>n:corr/retry', 'fixed edge priority', 'fixed priority: fallback only at L3/L4')
+    """
+
+    uses_phi = False
+    softmax = False
+    chosen_by = "priority"
+    expected_terms = False      # the most likely error type only
+
+    def admit(self, kind, e, eps, eps_max, force_fallback, ctx: Context):
+        ok, why = super().admit(kind, e, eps, eps_max, force_fallback, ctx)
+        if ok and kind == FB and eps < e <= eps_max and not force_fallback and \
+                ctx.report.level not in (Level.L3, Level.L4):
+            return False, "fixed priority: fallback only at L3/L4"
+        return ok, why
+
+    def choose(self, ctx: Context, scores, admissible) -> Decision:
         wanted = ctx.report.handler
 
         def rank(item):

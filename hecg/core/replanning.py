@@ -25,6 +25,8 @@ class ReplanRequest:
         self.rejected = sorted(executor.rejected)
         self.executed = [a.script() for a in executor.executed]
         self.hint = hint
+        # a recovery method's explanation of the failure (REFLECT-style methods), if any
+        self.explanation: str | None = None
         self.task = executor.graph.task
         # what experience retrieval returned at the last failure (candidate actions, known
         # failure modes, recovery patterns), for planners that use it

@@ -393,6 +393,56 @@ class VirtualHomeEnv:
             return simple[name]()
         return []
 
+    def preconditions(self, action: Action) -> list[tuple[Condition, Action]]:
+        """What ``action`` needs of the state, each with the action that establishes it (the
+        assertions of an assertion-style method, checked with :meth:`holds`): standing up
+        before a walk, holding the object it puts or pours, being close to its object (the
+        target of a put), the target of a ``PUTIN`` open, the closed containers of a grabbed
+        object open.
+
+        Examples
+        --------
+        >>> env = VirtualHomeEnv("11_1")
+        >>> [(c.describe(), a.script()) for c, a in env.preconditions(
+        ...     Action("SWITCHON", (("light", 245),)))]
+        [('CLOSE(65, 245)', '[WALK] <light> (245)')]
+        >>> env.preconditions(Action("WALK", (("bedroom", 67),)))[0][1].script()
+        '[STANDUP]'
+        """
+        ch, name, ids = CHARACTER_ID, action.name, action.object_ids
+        state = self._state
+
+        def named(i: int) -> tuple[str, int] | None:
+            node = state.get_node(i)
+            return (node.class_name, i) if node is not None else None
+
+        out: list[tuple[Condition, Action]] = []
+        if name in ("WALK", "RUN", "FIND"):
+            out += [(Condition("SITTING", ch, None, True), Action("STANDUP")),
+                    (Condition("LYING", ch, None, True), Action("STANDUP"))]
+            return out[:1] if self.holds(out[0][0]) is False else out[1:]
+        x = named(ids[0]) if ids else None
+        y = named(ids[1]) if len(ids) > 1 else None
+        if x is None:
+            return out
+        if name in ("PUTBACK", "PUTIN", "POUR", "PUTOBJBACK", "DROP", "RELEASE", "PUTON"):
+            out.append((Condition(HOLDS, ch, x[1]), Action("GRAB", (x,))))
+        near = y if name in ("PUTBACK", "PUTIN", "POUR") and y is not None else x
+        room = state.get_node(near[1])
+        if name not in ("DROP", "RELEASE", "PUTON", "PUTOFF", "STANDUP") and \
+                room is not None and room.category != "Rooms":
+            out.append((Condition("CLOSE", ch, near[1]), Action("WALK", (near,))))
+        if name == "PUTIN" and y is not None:
+            target = state.get_node(y[1])
+            if target is not None and Property.CAN_OPEN in target.properties:
+                out.append((Condition("CLOSED", y[1], None, True), Action("OPEN", (y,))))
+        if name == "GRAB":
+            for c in self._closed_containers(x[1]):
+                box = named(c)
+                if box is not None:
+                    out.append((Condition("CLOSED", c, None, True), Action("OPEN", (box,))))
+        return out
+
     # the scene -------------------------------------------------------------
 
     def action_vocabulary(self) -> dict[str, int]:

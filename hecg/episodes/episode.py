@@ -32,15 +32,16 @@ from hecg.core.events import StepEvent
 from hecg.core.executor import Executor
 from hecg.core.graph import PlanGraph
 from hecg.core.human import AutoHuman, Human, run_answered
+from hecg.core.method import MethodSpec, RecoveryMethod
 from hecg.core.operator import Operator, load_rules
 from hecg.core.params import PolicyParams, resolve
-from hecg.core.policy import VARIANTS, TransitionPolicy
 from hecg.envs.faults import FAULT_TO_ERROR_TYPE
 from hecg.envs.realistic import FALSE_ALARM, LASTING_KINDS
 from hecg.envs.world import IDEAL, WorldProfile, resolve_world
 from hecg.episodes.llm_setup import check_config, initial_calls, make_phi
 from hecg.episodes.registry import BUILTIN, get_env
 from hecg.exceptions import ConfigError
+from hecg.methods.registry import check_method, make_method
 from hecg.records.episode_result import EpisodeResult
 from hecg.records.session import SessionWriter, new_session_path
 from hecg.vocab import LEVELS, EndReason, Status, StepKind
@@ -78,6 +79,8 @@ class EpisodeConfig:
     world: WorldProfile | str | dict | None = None
     # a simulated operator (hecg.core.operator): a shipped name or a TOML file; unset: none
     operator: str | None = None
+    # the recovery method's own parameters (``variant`` names the method), e.g. {"k": 3}
+    method_params: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self):
         self.world = resolve_world(self.world)
@@ -88,8 +91,7 @@ class EpisodeConfig:
         else:
             self.policy = resolve(self.policy)
             self.temperature = self.policy.temperature
-        if self.variant not in VARIANTS:
-            raise ConfigError(f"unknown variant {self.variant!r}; choose from {', '.join(VARIANTS)}")
+        check_method(self.variant)
         for name, rate in [("fault rate", self.fault_rate), ("hardware rate", self.hardware_rate),
                            *self.faults.items()]:
             if not 0.0 <= float(rate) <= 1.0:
@@ -123,6 +125,8 @@ class EpisodeConfig:
         del d["policy"], d["world"]
         if self.operator is None:
             del d["operator"]
+        if not self.method_params:
+            del d["method_params"]
         if self.policy != _default_policy(type(self.temperature), self.temperature):
             d["policy"] = self.policy.to_json()
         if not self.world.ideal:
@@ -152,15 +156,18 @@ def build_plan(cfg: EpisodeConfig, env) -> tuple[PlanGraph, Any]:
     return get_env(cfg.env).build_plan(cfg, env)
 
 
-def make_policy(cfg: EpisodeConfig, phi=None) -> TransitionPolicy:
-    """The variant's policy over ``cfg.policy``; with retrieval, Q and R also use the
-    retrieved experience."""
+def make_policy(cfg: EpisodeConfig, phi=None) -> RecoveryMethod:
+    """The episode's recovery method (``cfg.variant``, :mod:`hecg.methods.registry`) over
+    ``cfg.policy`` and ``cfg.method_params``; with retrieval, the softmax policy's Q and R
+    also use the retrieved experience."""
     value = risk = None
     if cfg.retrieval != "none":
         value, risk = experience_models(cfg.policy)
-    return TransitionPolicy(cfg.variant, cfg.policy, value=value, risk=risk,
-                            threshold_scale=cfg.threshold_scale, sample=cfg.sample_policy,
-                            phi=phi, rng_seed=f"policy:{cfg.seed}:{cfg.task_id}")
+    return make_method(MethodSpec(cfg.variant, cfg.policy, dict(cfg.method_params),
+                                  cfg.threshold_scale, cfg.sample_policy, phi, value, risk,
+                                  rng_seed=f"policy:{cfg.seed}:{cfg.task_id}"))
+
+
 
 
 class SessionRecorder:
@@ -182,9 +189,12 @@ def session_header(cfg: EpisodeConfig, graph: PlanGraph, env, **extra) -> dict[s
     config = cfg.to_json()
     config.pop("policy", None)
     config.pop("world", None)
+    config.pop("method_params", None)
     world = {} if cfg.world.ideal else {"world": cfg.world.to_json()}
+    method = {"name": cfg.variant, "params": dict(cfg.method_params)}
     return {"config": config, "task_id": cfg.task_id, "task_name": env.task_name,
-            "seed": cfg.seed, "variant": cfg.variant, "policy": cfg.policy.to_json(), **world,
+            "seed": cfg.seed, "variant": cfg.variant, "policy": cfg.policy.to_json(),
+            "method": method, **world,
             "plan_graph": graph.to_json(), "initial_state_hash": env.state_hash(), **extra}
 
 
@@ -319,7 +329,7 @@ def episode_result(cfg: EpisodeConfig, ex: Executor, gold: list[Action], wall_s:
         exec_success=exec_success, session=session, transitions=transitions,
         plan_source=cfg.plan_source, end_reason=end, emc_confidence=confidence,
         world=cfg.world.name, robot_time=round(clock.clock_s(), 3) if clock else 0.0,
-        retries=retry_outcomes(ex.events))
+        retries=retry_outcomes(ex.events), method_error=ex.memory.method_error)
 
 
 def retry_outcomes(events: list[StepEvent]) -> dict[str, list[int]]:

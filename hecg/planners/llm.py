@@ -304,6 +304,8 @@ class LLMPlanner:
             lines.append("The old plan from the failed step: " + "; ".join(rest[:10]))
         if request.hint:
             lines.append(f"A human says: {request.hint}")
+        if getattr(request, "explanation", None):
+            lines.append(f"Explanation of the failure: {request.explanation}")
         known = _retrieved_lines(request.retrieved)
         if known:
             lines += ["Experience:", *known]

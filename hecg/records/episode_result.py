@@ -57,6 +57,8 @@ class EpisodeResult:
         entry (1.0 where it gives no belief).
     world : the world profile's name (``ideal`` unless ``--world`` said otherwise).
     robot_time : robot seconds the episode took (0 in a world without durations).
+    method_error : the error the recovery method raised (the episode ended ``FAILED``,
+        ``end_reason`` ``method_error``); ``None`` when it raised none.
     retries : retries of a node that failed under a fault, along its own retry edge:
         ``{"lasting": [tries, successes], "transient": [tries, successes]}``.
     """
@@ -93,6 +95,7 @@ class EpisodeResult:
     world: str = "ideal"
     robot_time: float = 0.0
     retries: dict[str, list[int]] = field(default_factory=dict)
+    method_error: str | None = None
 
     # -- derived ------------------------------------------------------------------------------
     @property
@@ -124,6 +127,8 @@ class EpisodeResult:
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
         d["emc_pairs"] = [[label(t), label(p)] for t, p in self.emc_pairs]
+        if d["method_error"] is None:
+            del d["method_error"]       # (the rows of a method that did not raise stay as they were)
         return d
 
     @classmethod

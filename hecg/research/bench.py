@@ -16,7 +16,6 @@ from pathlib import Path
 from typing import Any
 
 from hecg.core.params import PolicyParams, resolve
-from hecg.core.policy import VARIANTS
 from hecg.episodes.episode import EpisodeConfig
 from hecg.episodes.registry import check_tasks as check_env_tasks
 from hecg.exceptions import ConfigError
@@ -43,12 +42,24 @@ def check_tasks(ids: Iterable[str], env: str = "virtualhome") -> list[str]:
 
 
 def parse_variants(text: str) -> list[str]:
+    """The recovery methods of a comma list (HECG's variants, peers, plugins); an unknown
+    name is one :class:`ConfigError` line with the methods and a did-you-mean."""
+    from hecg.methods.registry import check_method
+
     vs = [v.strip() for v in text.split(",") if v.strip()]
-    bad = [v for v in vs if v not in VARIANTS]
-    if bad or not vs:
-        raise ConfigError(f"unknown variant(s) {', '.join(bad) or '(none)'}; "
-                          f"choose from {', '.join(VARIANTS)}")
+    if not vs:
+        raise ConfigError("no method given; choose from "
+                          + ", ".join(method_order()))
+    for v in vs:
+        check_method(v)
     return vs
+
+
+def method_order() -> list[str]:
+    """The order the summaries list methods in: HECG's variants, the peers, the plugins."""
+    from hecg.methods.registry import method_names
+
+    return method_names()
 
 
 def episode_configs(tasks, variants, seeds, fault_rates, threshold_scales=(1.0,), faults=None,
@@ -56,22 +67,33 @@ def episode_configs(tasks, variants, seeds, fault_rates, threshold_scales=(1.0,)
                     experience=None, llm: dict | None = None,
                     env: str = "virtualhome",
                     policy: PolicyParams | str | None = None,
-                    world=None, operator: str | None = None) -> list[EpisodeConfig]:
+                    world=None, operator: str | None = None,
+                    method_params: dict | None = None) -> list[EpisodeConfig]:
     """The sweep's episodes; ``policy`` (parameters or a policy file, read once) is each
     episode's base parameters, which every variant derives its own from; ``world`` the
     world profile of every episode (read once); ``operator`` the simulated operator of
-    every episode (:mod:`hecg.core.operator`; ``None``: none)."""
+    every episode (:mod:`hecg.core.operator`; ``None``: none); ``method_params`` the
+    parameters of the recovery methods that take them (the others ignore them)."""
     from hecg.envs.world import resolve_world
+    from hecg.methods.registry import factory
 
     policy = resolve(policy) if policy is not None else None
     world = resolve_world(world)
     # a task's episodes stay together: its scene is loaded once per worker
+    own = {v: _own_params(factory(v), method_params or {}) for v in variants}
     return [EpisodeConfig(t, v, s, fr, dict(faults or {}), hardware_rate, plans, ts,
                           prompts=prompts, retrieval=retrieval, experience=experience,
                           **(llm or {}), env=env, policy=policy, world=world,
-                          operator=operator)
+                          operator=operator, method_params=dict(own[v]))
             for t in tasks for fr in fault_rates for ts in threshold_scales for v in variants
             for s in seeds]
+
+
+def _own_params(make, params: dict) -> dict:
+    """Those of ``params`` a method declares (its ``OPTIONS``); a parameter no method of the
+    sweep declares is an error (checked by the caller)."""
+    options = getattr(make, "OPTIONS", None) or {}
+    return {k: v for k, v in params.items() if k in options}
 
 
 def default_session_dir() -> Path:
@@ -140,7 +162,8 @@ def aggregate(rows: list[dict]) -> dict[str, Any]:
         by_scale.setdefault(f"{d.get('threshold_scale', 1.0):g}", {}).setdefault(
             r.variant, []).append(r)
         rows_by_rate.setdefault(f"{r.fault_rate:g}", {}).setdefault(r.variant, []).append(d)
-    order = [v for v in VARIANTS if v in by_variant]
+    known = method_order()
+    order = [v for v in known if v in by_variant] + sorted(set(by_variant) - set(known))
     out = {
         "variants": {v: summary(by_variant[v]) for v in order},
         "by_fault_rate": {k: {v: summary(rs[v]) for v in order if v in rs}
@@ -165,7 +188,8 @@ def bench(tasks: list[str], variants: list[str], seeds: list[int], fault_rates: 
           resume: bool = False, learn: bool = False,
           notes: list[str] | None = None, llm: dict | None = None,
           env: str = "virtualhome", policy: PolicyParams | str | None = None,
-          world=None, operator: str | None = None) -> dict[str, Any]:
+          world=None, operator: str | None = None,
+          method_params: dict | None = None) -> dict[str, Any]:
     """Run the sweep and summarise it.
 
     ``runner`` (:mod:`hecg.research.pool`; default a local pool of ``workers``), ``results``,
@@ -182,7 +206,7 @@ def bench(tasks: list[str], variants: list[str], seeds: list[int], fault_rates: 
     configs = episode_configs(tasks, variants, seeds, fault_rates, threshold_scales, faults,
                               hardware_rate, plans, prompts, retrieval, experience, llm=llm,
                               env=env, policy=None if policy.default else policy, world=world,
-                              operator=operator)
+                              operator=operator, method_params=method_params)
     runner = runner or LocalPool(workers)
     rows = run_sweep(configs, runner, results=results, resume=resume, session_dir=session_dir,
                      learn=learn, on_result=on_result, notes=notes)
@@ -193,6 +217,7 @@ def bench(tasks: list[str], variants: list[str], seeds: list[int], fault_rates: 
                      "plans": plans, "prompts": prompts, "retrieval": retrieval,
                      "policy": policy.to_json(), "world": world.name,
                      **({"operator": operator} if operator is not None else {}),
+                     **({"method_params": method_params} if method_params else {}),
                      "episodes": len(rows), "sessions": str(session_dir) if session_dir else None,
                      "runner": describe(runner),
                      "results": str(results) if results else None}

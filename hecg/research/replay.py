@@ -252,8 +252,9 @@ def session_config(s: Session) -> EpisodeConfig:
     SessionCorruptError
         No ``config`` in the header, a field of the wrong kind or out of its range.
     """
-    from hecg.core.policy import VARIANTS
     from hecg.envs.faults import FAULT_KINDS
+    from hecg.exceptions import ConfigError
+    from hecg.methods.registry import check_method, method_names
 
     where = f"{s.path}: line 1"
     if "config" not in s.header:
@@ -264,8 +265,10 @@ def session_config(s: Session) -> EpisodeConfig:
     def bad(name: str, why: str) -> SessionCorruptError:
         return SessionCorruptError(f"{where}: field 'config.{name}' {why}")
 
-    if d.get("variant", "full") not in VARIANTS:
-        raise bad("variant", f"is not one of {', '.join(VARIANTS)}")
+    try:
+        check_method(d.get("variant", "full"))
+    except ConfigError:
+        raise bad("variant", f"is not one of {', '.join(method_names())}") from None
     if d.get("retrieval", "none") not in ("none", "ccgr", "flat"):
         raise bad("retrieval", "is not one of none, ccgr, flat")
     if d.get("planner") not in (None, "gold", "recorded", "llm"):
@@ -283,6 +286,13 @@ def session_config(s: Session) -> EpisodeConfig:
 
         d["policy"] = PolicyParams.from_json(s.header["policy"], where=f"{where}: policy",
                                              error=SessionCorruptError)
+    method = s.header.get("method")     # the method's name and parameters (none before them)
+    if method is not None:
+        if not isinstance(method, dict) or not isinstance(method.get("params", {}), dict) \
+                or method.get("name", d.get("variant", "full")) != d.get("variant", "full"):
+            raise SessionCorruptError(f"{where}: field 'method' is not the method of "
+                                      f"'config.variant' with its parameters")
+        d["method_params"] = dict(method.get("params") or {})
     if s.header.get("world") is not None:     # the profile as it was, not as a file is now
         from hecg.envs.world import WorldProfile
         from hecg.exceptions import ConfigError

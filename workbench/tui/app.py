@@ -153,8 +153,7 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     """The live parser: the episode options of ``hecg run`` (built by the same function)."""
-    from hecg.cli.main import episode_options
-    from hecg.core.policy import VARIANTS
+    from hecg.cli.main import episode_options, method_name
 
     p = _Parser(prog="hecg-tui", description="The HECG workbench: step a plan graph, inspect "
                 "each decision, answer L4 escalations; `hecg-tui replay SESSION` replays one.")
@@ -162,7 +161,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "picker opens")
     episode_options(p)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--variant", default="full", choices=VARIANTS)
+    p.add_argument("--variant", default="full", type=method_name, metavar="METHOD",
+                   help="the recovery method (HECG's variants, a peer, a plugin's)")
     p.add_argument("--threshold-scale", type=float, default=1.0)
     p.add_argument("--sessions", type=Path, default=None, help="session folder (default sessions/)")
     p.add_argument("--no-session", action="store_true", help="do not record a session")

@@ -1,0 +1,53 @@
+"""What the peers share: a rule's decision over a node's edges, each edge with its reason.
+
+A peer's decision is a rule, not a score: :func:`decide_by` takes the first edge of the
+wanted kind and gives every edge the reason the edge table shows (why the rule takes it or
+leaves it). There are no softmax terms (``Q``, ``C``, ``R``, ``Phi`` stay 0).
+
+Examples
+--------
+>>> from hecg.core.graph import CORR, FB, MAIN, Edge
+>>> edges = [Edge("n", "m", MAIN), Edge("n", "n", CORR, "retry"),
+...          Edge("n", "fb.replan", FB, "replan")]
+>>> d = decide_by(edges, [(is_retry("n"), "retry 1 of 2")], {"main": "the action failed"})
+>>> d.chosen, d.reason, [s.guard for s in d.scores]
+('n>n:corr/retry', 'retry 1 of 2', ['the action failed', 'chosen: retry 1 of 2', 'not the rule'])
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+from hecg.core.graph import CORR, Edge
+from hecg.core.method import is_human, is_main, is_replan
+from hecg.core.policy import Decision, EdgeScore
+
+Rule = tuple[Callable[[Edge], bool], str]
+
+
+def is_retry(node_id: str) -> Callable[[Edge], bool]:
+    """A correction edge back to ``node_id`` itself: re-executing its action."""
+    return lambda e: e.kind == CORR and e.target == node_id
+
+
+def decide_by(edges: Sequence[Edge], rules: Sequence[Rule],
+              why_not: dict[str, str] | None = None) -> Decision:
+    """The first edge of the first rule that has one; every edge's reason (``why_not`` by
+    edge kind for the edges left, else ``not the rule``)."""
+    why_not = why_not or {}
+    chosen, rule = None, "no edge the rule can take"
+    for wanted, text in rules:
+        chosen = next((e for e in edges if wanted(e)), None)
+        if chosen is not None:
+            rule = text
+            break
+    scores = []
+    for e in edges:
+        mine = e is chosen
+        scores.append(EdgeScore(e.key, e.kind, e.target, e.handler, mine,
+                                f"chosen: {rule}" if mine else why_not.get(e.kind, "not the rule"),
+                                p=1.0 if mine else 0.0))
+    return Decision(scores, chosen.key if chosen is not None else None, rule)
+
+
+__all__ = ["decide_by", "is_retry", "is_main", "is_replan", "is_human", "Rule"]

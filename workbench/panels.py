@@ -26,6 +26,7 @@ Examples
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -49,6 +50,8 @@ STATUS_GLYPH = {"pending": "·", "current": "▶", "ok": "✓", "failed": "✗",
                 "recovered": "+", "skipped": "»", "awaiting": "?"}
 
 EDGE_COLUMNS = ("", "kind", "target", "handler", "Q", "C", "R", "Phi", "logit", "p", "guard")
+#: the edge table of a method without softmax terms (a peer's rule): each edge's reason
+RULE_COLUMNS = ("", "kind", "target", "handler", "reason")
 #: the two probability columns of an episode whose policy parameters are not the defaults
 P_POLICY, P_DEFAULTS = "p (policy)", "p (defaults)"
 
@@ -74,9 +77,14 @@ class EdgeRow:
     guard: str          # why it is admissible, or why it was guarded out
     chosen: bool
     p_default: str | None = None   # p under the default parameters (None: not compared)
+    softmax: bool = True    # the method scored softmax terms (else a rule chose the edge)
+    rule: str = ""          # the method's rule that chose the edge
 
     def cells(self) -> tuple[str, ...]:
         """The row's cells in :func:`edge_columns` order (first cell: the chosen mark)."""
+        if not self.softmax:
+            return ("*" if self.chosen else "", f"{self.glyph} {self.kind}", self.target,
+                    self.handler or "-", self.guard)
         p = (self.p,) if self.p_default is None else (self.p, self.p_default)
         return ("*" if self.chosen else "", f"{self.glyph} {self.kind}", self.target,
                 self.handler or "-", self.Q, self.C, self.R, self.Phi, self.logit, *p,
@@ -90,6 +98,8 @@ def edge_columns(rows: list[EdgeRow]) -> tuple[str, ...]:
     >>> edge_columns([])[-2:]
     ('p', 'guard')
     """
+    if rows and not rows[0].softmax:
+        return RULE_COLUMNS
     if not any(r.p_default is not None for r in rows):
         return EDGE_COLUMNS
     k = EDGE_COLUMNS.index("p")
@@ -142,14 +152,32 @@ def edge_rows(ev: StepEvent | dict[str, Any],
     ``p_default`` is then its probability under them (:func:`hecg.core.policy.probabilities`).
     """
     ev = as_event(ev)
-    other = probabilities(ev.scores, defaults) if defaults is not None else {}
+    softmax = has_softmax_terms(ev.scores)
+    other = probabilities(ev.scores, defaults) if defaults is not None and softmax else {}
     scores = sorted(ev.scores, key=lambda s: (not s.admissible,
                                                 -(float_or_none(s.p) or 0.0), s.key))
     return [EdgeRow(s.key, s.kind, EDGE_GLYPH.get(s.kind, "?"), EDGE_COLOUR.get(s.kind, "white"),
                     s.target, s.handler, num(s.Q), num(s.C), num(s.R), num(s.Phi), num(s.logit),
                     num(s.p), bool(s.admissible), s.guard, s.key == ev.chosen,
-                    num(other[s.key]) if defaults is not None else None)
+                    num(other[s.key]) if other else None, softmax, ev.rule)
             for s in scores]
+
+
+def has_softmax_terms(scores: list) -> bool:
+    """Whether a decision's edge scores carry the softmax's terms: some edge has a finite
+    logit (a rule-based method, a peer, leaves every logit at ``-inf``).
+
+    >>> from hecg.core.policy import EdgeScore
+    >>> has_softmax_terms([EdgeScore("a", "main", "n1", "", True, "chosen", p=1.0)])
+    False
+    >>> has_softmax_terms([EdgeScore("a", "main", "n1", "", True, "e <= eps", logit=2.0)])
+    True
+    """
+    for s in scores:
+        x = float_or_none(s.logit)
+        if x is not None and math.isfinite(x):
+            return True
+    return False
 
 
 def override_choices(graph: PlanGraph, node_id: str | None) -> list[tuple[str, str]]:
@@ -178,14 +206,18 @@ class EmcFields:
     injected: str
     belief: str = ""    # the three most likely types, "Timeout 0.90 · CollisionDetected 0.10"
     belief_rows: tuple[tuple[str, str], ...] = ()   # the same as (type, probability) pairs
+    explanation: str = ""   # a recovery method's explanation of the failure (``reflect``)
+    rule: str = ""          # the recovery method's rule that chose the edge
 
     def lines(self) -> list[tuple[str, str]]:
         belief = [("belief", self.belief)] if self.belief else []
+        method = ([("rule", self.rule)] if self.rule else []) + \
+            ([("explained", self.explanation)] if self.explanation else [])
         return [("type", self.type), *belief, ("source", self.source),
                 ("severity", self.severity),
                 ("level", self.level), ("handler", self.handler), ("category", self.category),
                 ("e", f"{self.e}  (eps {self.eps}, eps_max {self.eps_max})"),
-                ("guard", self.verdict), ("injected", self.injected)]
+                ("guard", self.verdict), ("injected", self.injected), *method]
 
 
 def belief_text(belief: dict[str, float], n: int = 3) -> str:
@@ -217,7 +249,8 @@ def emc_panel(ev: StepEvent | dict[str, Any]) -> EmcFields:
     return EmcFields(r.type, r.source, r.severity, r.level, r.handler, r.category, num(ev.e),
                      num(ev.eps), num(ev.eps_max),
                      verdict(ev.e, ev.eps, ev.eps_max) if ev.kind == StepKind.ACTION else "-",
-                     ev.injected or "-", belief_text(r.belief), belief_rows(r.belief))
+                     ev.injected or "-", belief_text(r.belief), belief_rows(r.belief),
+                     str((ev.explanation or {}).get("text", "")), ev.rule)
 
 
 # -- retrieval panel ------------------------------------------------------------------------

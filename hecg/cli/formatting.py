@@ -135,6 +135,11 @@ def step_report(ev: StepEvent | dict[str, Any]) -> list[list[Segment]]:
             edges = [f"{'*' if s.key == ev.chosen else ' '}{s.kind}/{s.handler or '-'}"
                      f"->{s.target} p={num(s.p)}" for s in sorted(shown, key=lambda s: -s.p)]
             lines.append(["      edges: " + "  ".join(edges)])
+        if ev.failed and ev.rule and not any(math.isfinite(s.logit) for s in shown
+                                             if isinstance(s.logit, float)):
+            lines.append([f"      rule: {ev.rule}"])     # a method that chose by a rule
+        if ev.explanation:
+            lines.append([f"      explained: {ev.explanation.get('text', '')}"])
         return lines
     if ev.kind == StepKind.REPLAN:
         return [[*head, " ", (Level.L3, "yellow"), f" {ev.note}"]]
@@ -144,6 +149,8 @@ def step_report(ev: StepEvent | dict[str, Any]) -> list[list[Segment]]:
     if ev.kind in (StepKind.HUMAN, StepKind.OVERRIDE):
         what = ev.answer.kind if ev.answer else ev.chosen
         return [[*head, f" human: {what} {ev.note}"]]
+    if ev.kind == StepKind.ASSERT:
+        return [[*head, f" {ev.action}  ", (Level.L1, "cyan"), f" {ev.note}"]]
     return [[*head, f" {ev.note}"]]
 
 

@@ -211,13 +211,12 @@ class EmcFields:
 
     def lines(self) -> list[tuple[str, str]]:
         belief = [("belief", self.belief)] if self.belief else []
-        method = ([("rule", self.rule)] if self.rule else []) + \
-            ([("explained", self.explanation)] if self.explanation else [])
-        return [("type", self.type), *belief, ("source", self.source),
+        explained = [("why", self.explanation)] if self.explanation else []
+        return [("type", self.type), *explained, *belief, ("source", self.source),
                 ("severity", self.severity),
                 ("level", self.level), ("handler", self.handler), ("category", self.category),
                 ("e", f"{self.e}  (eps {self.eps}, eps_max {self.eps_max})"),
-                ("guard", self.verdict), ("injected", self.injected), *method]
+                ("guard", self.verdict), ("injected", self.injected)]
 
 
 def belief_text(belief: dict[str, float], n: int = 3) -> str:

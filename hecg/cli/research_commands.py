@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -65,7 +66,20 @@ def _step_line(side: str, s: dict[str, Any] | None):
     return line(*parts)
 
 
+def _finite(x: Any) -> bool:
+    try:
+        return math.isfinite(float(x))
+    except (TypeError, ValueError):
+        return False
+
+
 def _edge_lines(edges: list[dict[str, Any]]):
+    if edges and not any(_finite(e.get("logit")) for e in edges):
+        for e in edges:     # a method that chose by a rule: each edge's reason, no terms
+            kind = e["kind"] + (f"/{e['handler']}" if e.get("handler") else "")
+            yield line("      ", ("*" if e["chosen"] else " ", "bold"),
+                       f" {pad(kind, 18)} -> {pad(e['target'], 14)} {e.get('guard') or ''}")
+        return
     for e in edges:
         kind = e["kind"] + (f"/{e['handler']}" if e.get("handler") else "")
         yield line("      ", ("*" if e["chosen"] else " ", "bold"),

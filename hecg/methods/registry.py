@@ -48,9 +48,42 @@ _PEER_CLASS = {"retry_replan": "RetryReplan", "replan_always": "ReplanAlways",
 BUILTIN = (*VARIANTS, *PEERS)
 
 
+#: methods registered in this process (:func:`register`), beside the entry points
+_REGISTERED: dict[str, Any] = {}
+
+
 @cache
-def _plugins() -> dict[str, Any]:
+def _entry_points() -> dict[str, Any]:
     return {ep.name: ep for ep in entry_points(group=GROUP) if ep.name not in BUILTIN}
+
+
+def _plugins() -> dict[str, Any]:
+    return {**_entry_points(), **_REGISTERED}
+
+
+def register(name: str, make: Any) -> None:
+    """Register method ``name`` in this process (a notebook, a test): ``make`` is called
+    with a :class:`MethodSpec`, as an entry point's object is. Worker processes of a sweep
+    and the command line see only entry points. A built-in name is a :class:`ConfigError`.
+
+    >>> from hecg.core.method import Method
+    >>> class Nothing(Method):
+    ...     name = "nothing"
+    >>> register("nothing", Nothing); "nothing" in method_names()
+    True
+    >>> unregister("nothing"); "nothing" in method_names()
+    False
+    """
+    if name in BUILTIN:
+        raise ConfigError(f"{name!r} is a built-in method; choose another name")
+    _REGISTERED[name] = make
+    factory.cache_clear()
+
+
+def unregister(name: str) -> None:
+    """Forget a method :func:`register` added."""
+    _REGISTERED.pop(name, None)
+    factory.cache_clear()
 
 
 def method_names() -> list[str]:
@@ -82,8 +115,10 @@ def factory(name: str) -> Any:
         return _softmax_variant
     if name in PEERS:
         return getattr(import_module(f"hecg.methods.{name}"), _PEER_CLASS[name])
+    if name in _REGISTERED:
+        return _REGISTERED[name]
     try:
-        return _plugins()[name].load()
+        return _entry_points()[name].load()
     except Exception as exc:    # a plugin that cannot be imported: one line
         raise ConfigError(f"method {name!r} cannot be loaded: {type(exc).__name__}: "
                           f"{exc}") from None
@@ -107,4 +142,4 @@ def make_method(spec: MethodSpec) -> RecoveryMethod:
 
 
 __all__ = ["GROUP", "PEERS", "BUILTIN", "method_names", "check_method", "make_method",
-           "factory", "is_peer", "MethodSpec"]
+           "factory", "is_peer", "register", "unregister", "MethodSpec"]

@@ -84,7 +84,7 @@ def success_table(rate: str, per_variant: dict[str, dict], tasks: int, seeds: in
     return t
 
 
-DETAIL_COLS = ["tsr_r", "tsr_c", "er", "aa", "efficiency", "escalations", "replans",
+DETAIL_COLS = ["tsr_r", "tsr_c", "er", "aa", "efficiency", "escalations", "replans", "robot_time",
                "emc_macro_accuracy", "emc_ece"]
 
 

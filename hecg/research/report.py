@@ -39,7 +39,6 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
-from hecg.core.policy import VARIANTS
 from hecg.io.termtext import text
 from hecg.research.metrics import (
     EpisodeResult,
@@ -56,6 +55,8 @@ from hecg.vocab import LEVELS, EdgeKind
 
 TRANSITION_KINDS = tuple(EdgeKind)
 CORRECTION_VARIANTS = ("flat", "no_transition", "full")
+#: the methods compared with HECG in :func:`peer_comparison` (besides ``full``)
+PEER_BASELINES = ("flat", "no_transition")
 POLICY_VARIANTS = ("full", "no_value", "no_cost", "no_risk", "no_llm")
 ALL_TASKS = "all tasks"
 
@@ -469,7 +470,7 @@ def transition_distribution(episodes: Sequence[dict[str, Any]]) -> Report:
     rows = []
     for rate, regime in names.items():
         at_rate = [e for e in eps if float(e["fault_rate"]) == rate]
-        for v, group in _of_variants(at_rate, VARIANTS).items():
+        for v, group in _of_variants(at_rate, _methods()).items():
             n, shares = transition_shares(group)
             rows.append({"regime": regime, "fault_rate": rate, "variant": v, "decisions": n,
                          **shares})
@@ -502,7 +503,7 @@ def threshold_sensitivity(episodes: Sequence[dict[str, Any]]) -> Report:
         return Report("threshold_sensitivity", title, cols,
                       note=f"needs at least two threshold scales ({len(scales)} ran)")
     rows = []
-    for v, group in _of_variants(episodes, VARIANTS).items():
+    for v, group in _of_variants(episodes, _methods()).items():
         row: dict[str, Any] = {"variant": v, "scales": scales}
         for s in scales:
             at = [e for e in group if _scale(e) == s]
@@ -512,9 +513,104 @@ def threshold_sensitivity(episodes: Sequence[dict[str, Any]]) -> Report:
                   f"{_rates_text(episodes)} pooled, every task")
 
 
+def _methods() -> list[str]:
+    """Every method's name in the summaries' order (HECG's variants, the peers, plugins)."""
+    from hecg.methods.registry import method_names
+
+    return method_names()
+
+
+def _interval(value: float | None, ci: Sequence[float | None], digits: int) -> str:
+    lo, hi = (list(ci) + [None, None])[:2]
+    if value is None:
+        return "-"
+    f = f".{digits}f"
+    return f"{value:{f}} [{'-' if lo is None else format(lo, f)}, " \
+           f"{'-' if hi is None else format(hi, f)}]"
+
+
+def _versus(d: dict[str, Any] | None, key: str, digits: int) -> str:
+    if not d or d.get(f"delta_{key}") is None:
+        return "-"
+    p = d.get(f"p_{key}")
+    star = "*" if p is not None and p < 0.05 else ""
+    ptext = "-" if p is None else ("<0.001" if p < 0.001 else f"{p:.3f}")
+    return f"{d[f'delta_{key}']:+.{digits}f} (p {ptext}){star}"
+
+
+def peer_comparison(episodes: Sequence[dict[str, Any]]) -> Report:
+    """HECG against its peers: every method that ran, each against ``full`` over the same
+    episodes.
+
+    Per method: TSR, goal SR and recovery steps with their 95 % intervals over tasks
+    (:func:`hecg.research.bench.summary`), robot seconds, human answers and replans per
+    episode, how the episodes ended, and ``paired`` differences against ``full`` with their
+    p-values (:func:`hecg.research.stats.paired`; robot seconds by the signed-rank test).
+
+    Parameters
+    ----------
+    episodes : list of dict
+        The bench output's ``episodes``.
+
+    Returns
+    -------
+    Report
+        Rows ``variant, episodes, tsr, goal_sr, recovery_steps, robot_s, human, replans,
+        vs_tsr, vs_goal_sr, vs_robot_s, ended``; skipped unless ``full`` and a method other
+        than HECG's variants ran.
+    """
+    from hecg.methods.registry import is_peer
+    from hecg.research.bench import summary
+    from hecg.research.stats import match_pairs, paired, signed_rank_test
+
+    cols = [Column("variant", "method"), Column("episodes", "episodes", "d"),
+            Column("tsr", "TSR [95 % CI]"), Column("goal_sr", "goal SR [95 % CI]"),
+            Column("recovery_steps", "recovery steps [95 % CI]"),
+            Column("robot_s", "robot s", ".1f"), Column("human", "human answers", ".2f"),
+            Column("replans", "replans", ".2f"), Column("vs_tsr", "Δ TSR vs full (p)"),
+            Column("vs_goal_sr", "Δ goal SR (p)"), Column("vs_robot_s", "Δ robot s (p)"),
+            Column("ended", "ended")]
+    title = "HECG against its peers"
+    eps, scale = nominal_episodes(episodes)
+    per = _of_variants(eps, _methods())
+    if "full" not in per or not any(is_peer(v) for v in per):
+        return Report("peers", title, cols, note="needs full and at least one peer method")
+    full = per["full"]
+    rows = []
+    for v, group in per.items():
+        if is_peer(v) or v in (*PEER_BASELINES, "full"):
+            rs = _results(group)
+            s = summary(rs)
+            vs = paired(full, group) if v != "full" else None
+            pairs = match_pairs(full, group) if v != "full" else []
+            diffs = [float(o.get("robot_time", 0.0)) - float(f.get("robot_time", 0.0))
+                     for f, o in pairs]
+            p_robot = signed_rank_test(diffs) if diffs else None
+            robot = None if not diffs else f"{mean(diffs):+.1f} (p {_p_text(p_robot)})" + (
+                "*" if p_robot is not None and p_robot < 0.05 else "")
+            ends = s.get("end_reasons", {})
+            rows.append({
+                "variant": v, "episodes": len(rs),
+                "tsr": _interval(s.get("tsr"), s.get("tsr_ci95") or (), 3),
+                "goal_sr": _interval(s.get("goal_sr"), s.get("goal_sr_ci95") or (), 3),
+                "recovery_steps": _interval(s.get("recovery_steps"),
+                                            s.get("recovery_steps_ci95") or (), 2),
+                "robot_s": mean(r.robot_time for r in rs),
+                "human": mean(r.escalations for r in rs), "replans": mean(r.replans for r in rs),
+                "vs_tsr": _versus(vs, "tsr", 3), "vs_goal_sr": _versus(vs, "goal_sr", 3),
+                "vs_robot_s": robot or "-",
+                "ended": ", ".join(f"{k} {n}" for k, n in sorted(ends.items(),
+                                                                 key=lambda kv: -kv[1]))})
+    return Report("peers", title, cols, rows, f"{_rates_text(eps)} pooled, {scale}, every task")
+
+
+def _p_text(p: float | None) -> str:
+    return "-" if p is None else ("<0.001" if p < 0.001 else f"{p:.3f}")
+
+
 TABLES: tuple[Callable[[Sequence[dict[str, Any]]], Report], ...] = (
     original_performance, task_success, correction_ablation, policy_ablation,
-    transition_distribution, threshold_sensitivity)
+    transition_distribution, threshold_sensitivity, peer_comparison)
 
 
 def paper_tables(episodes: Sequence[dict[str, Any]]) -> list[Report]:

@@ -1,0 +1,78 @@
+"""What one decision costs under each recovery method: the executor's step and the method's
+own hook, against ``full`` in the same run.
+
+For each method, the same episodes (tasks x seeds, the ideal world, ``--fault-rate``) are
+set up once and stepped to the end; every action step's wall time (``StepEvent.wall_s``:
+execute, measure, classify, decide, move) and, separately, the method's ``decide`` alone
+(timed around the call) are collected. The figure is the median over ``--repeats`` runs of
+the mean per step; the ratio is each method's over ``full``'s.
+
+    python benchmarks/method_cost.py --tasks 27_2,11_1,6_1 --seeds 1-3 --repeats 5
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+from hecg.episodes.episode import EpisodeConfig, start_episode
+from hecg.methods.registry import PEERS
+
+METHODS = ("full", "flat", "no_transition", *PEERS)
+
+
+def timed(method) -> list[float]:
+    """Wrap ``method.decide`` to record its own time; returns the list it appends to."""
+    spent: list[float] = []
+    inner = method.decide
+
+    def decide(ctx, edges, force_fallback=False):
+        t = time.perf_counter()
+        d = inner(ctx, edges, force_fallback)
+        spent.append(time.perf_counter() - t)
+        return d
+
+    method.decide = decide
+    return spent
+
+
+def one_run(method: str, tasks: list[str], seeds: list[int], rate: float) -> tuple[float, float]:
+    steps: list[float] = []
+    decides: list[float] = []
+    for t in tasks:
+        for s in seeds:
+            ep = start_episode(EpisodeConfig(t, method, s, rate), record=False)
+            spent = timed(ep.executor.policy)
+            ep.run()
+            steps += [e.wall_s for e in ep.executor.events if e.kind == "action"]
+            decides += spent
+    return statistics.fmean(steps), statistics.fmean(decides) if decides else 0.0
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--tasks", default="27_2,11_1,6_1")
+    ap.add_argument("--seeds", default="1-3")
+    ap.add_argument("--fault-rate", type=float, default=0.15)
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args(argv)
+    tasks = [t for t in args.tasks.split(",") if t]
+    lo, _, hi = args.seeds.partition("-")
+    seeds = list(range(int(lo), int(hi or lo) + 1))
+    for m in METHODS:       # load the scenes and warm the caches first
+        one_run(m, tasks[:1], seeds[:1], args.fault_rate)
+    med = {}
+    for m in METHODS:
+        runs = [one_run(m, tasks, seeds, args.fault_rate) for _ in range(args.repeats)]
+        med[m] = (statistics.median(r[0] for r in runs), statistics.median(r[1] for r in runs))
+    base_step, base_decide = med["full"]
+    print(f"{'method':<15} {'step (us)':>10} {'ratio':>6} {'decide (us)':>12} {'ratio':>6}")
+    for m, (st, de) in med.items():
+        print(f"{m:<15} {st * 1e6:>10.1f} {st / base_step:>6.2f} {de * 1e6:>12.1f} "
+              f"{de / base_decide:>6.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -4,8 +4,11 @@ own hook, against ``full`` in the same run.
 For each method, the same episodes (tasks x seeds, the ideal world, ``--fault-rate``) are
 set up once and stepped to the end; every action step's wall time (``StepEvent.wall_s``:
 execute, measure, classify, decide, move) and, separately, the method's ``decide`` alone
-(timed around the call) are collected. The figure is the median over ``--repeats`` runs of
-the mean per step; the ratio is each method's over ``full``'s.
+(timed around the call) are collected. The figures are, over ``--repeats`` runs, the median of the
+median action step and of the hooks' time per action step (``decide``, ``check``,
+``explain``, ``replan_request`` together); the ratio is each method's over ``full``'s. The
+steps differ in what they execute from method to method (a replan puts other actions on
+the path), so the hooks' time is the method's own cost.
 
     python benchmarks/method_cost.py --tasks 27_2,11_1,6_1 --seeds 1-3 --repeats 5
 """
@@ -13,6 +16,7 @@ the mean per step; the ratio is each method's over ``full``'s.
 from __future__ import annotations
 
 import argparse
+import math
 import statistics
 import time
 
@@ -22,24 +26,32 @@ from hecg.methods.registry import PEERS
 METHODS = ("full", "flat", "no_transition", *PEERS)
 
 
+HOOKS = ("decide", "check", "explain", "replan_request")
+
+
 def timed(method) -> list[float]:
-    """Wrap ``method.decide`` to record its own time; returns the list it appends to."""
+    """Wrap the method's hooks (``decide``, ``check``, ``explain``, ``replan_request``) to
+    record the time of each call; returns the list they append to."""
     spent: list[float] = []
-    inner = method.decide
 
-    def decide(ctx, edges, force_fallback=False):
-        t = time.perf_counter()
-        d = inner(ctx, edges, force_fallback)
-        spent.append(time.perf_counter() - t)
-        return d
+    def wrap(inner):
+        def hook(*args, **kw):
+            t = time.perf_counter()
+            out = inner(*args, **kw)
+            spent.append(time.perf_counter() - t)
+            return out
+        return hook
 
-    method.decide = decide
+    for name in HOOKS:
+        if getattr(method, name, None) is not None:
+            setattr(method, name, wrap(getattr(method, name)))
     return spent
 
 
 def one_run(method: str, tasks: list[str], seeds: list[int], rate: float) -> tuple[float, float]:
     steps: list[float] = []
     decides: list[float] = []
+    n = 0
     for t in tasks:
         for s in seeds:
             ep = start_episode(EpisodeConfig(t, method, s, rate), record=False)
@@ -47,7 +59,9 @@ def one_run(method: str, tasks: list[str], seeds: list[int], rate: float) -> tup
             ep.run()
             steps += [e.wall_s for e in ep.executor.events if e.kind == "action"]
             decides += spent
-    return statistics.fmean(steps), statistics.fmean(decides) if decides else 0.0
+            n += sum(e.kind == "action" for e in ep.executor.events)
+    # the median step (a loaded machine's pauses stay out of it); the hooks' time per step
+    return statistics.median(steps), math.fsum(decides) / max(n, 1)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -67,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
         runs = [one_run(m, tasks, seeds, args.fault_rate) for _ in range(args.repeats)]
         med[m] = (statistics.median(r[0] for r in runs), statistics.median(r[1] for r in runs))
     base_step, base_decide = med["full"]
-    print(f"{'method':<15} {'step (us)':>10} {'ratio':>6} {'decide (us)':>12} {'ratio':>6}")
+    print(f"{'method':<15} {'step (us)':>10} {'ratio':>6} {'hooks (us)':>12} {'ratio':>6}")
     for m, (st, de) in med.items():
         print(f"{m:<15} {st * 1e6:>10.1f} {st / base_step:>6.2f} {de * 1e6:>12.1f} "
               f"{de / base_decide:>6.2f}")

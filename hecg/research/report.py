@@ -614,7 +614,8 @@ TABLES: tuple[Callable[[Sequence[dict[str, Any]]], Report], ...] = (
 
 
 def paper_tables(episodes: Sequence[dict[str, Any]]) -> list[Report]:
-    """Every table of this module, in the paper's order (skipped ones included).
+    """Every table of this module, in the paper's order (skipped ones included), then the
+    peers' table where a method other than HECG's variants ran (:func:`peer_comparison`).
 
     Parameters
     ----------
@@ -625,7 +626,9 @@ def paper_tables(episodes: Sequence[dict[str, Any]]) -> list[Report]:
     -------
     list of Report
     """
-    return [make(episodes) for make in TABLES]
+    out = [make(episodes) for make in TABLES if make is not peer_comparison]
+    peers = peer_comparison(episodes)
+    return out + ([peers] if peers.note is None else [])
 
 
 # ---------------------------------------------------------------------------------------------

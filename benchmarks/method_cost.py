@@ -6,7 +6,7 @@ set up once and stepped to the end; every action step's wall time (``StepEvent.w
 execute, measure, classify, decide, move) and, separately, the method's ``decide`` alone
 (timed around the call) are collected. The figures are, over ``--repeats`` runs, the median of the
 median action step and of the hooks' time per action step (``decide``, ``check``,
-``explain``, ``replan_request`` together); the ratio is each method's over ``full``'s. The
+``explain``, ``replan_request`` together: their median call times the calls per step); the ratio is each method's over ``full``'s. The
 steps differ in what they execute from method to method (a replan puts other actions on
 the path), so the hooks' time is the method's own cost.
 
@@ -16,7 +16,6 @@ the path), so the hooks' time is the method's own cost.
 from __future__ import annotations
 
 import argparse
-import math
 import statistics
 import time
 
@@ -60,8 +59,10 @@ def one_run(method: str, tasks: list[str], seeds: list[int], rate: float) -> tup
             steps += [e.wall_s for e in ep.executor.events if e.kind == "action"]
             decides += spent
             n += sum(e.kind == "action" for e in ep.executor.events)
-    # the median step (a loaded machine's pauses stay out of it); the hooks' time per step
-    return statistics.median(steps), math.fsum(decides) / max(n, 1)
+    # medians: a loaded machine's pauses stay out of them; the hooks' time per step is the
+    # median call times the calls per action step
+    calls = len(decides) / max(n, 1)
+    return statistics.median(steps), (statistics.median(decides) * calls if decides else 0.0)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -8,7 +8,9 @@ execute, measure, classify, decide, move) and, separately, the method's ``decide
 median action step and of the hooks' time per action step (``decide``, ``check``,
 ``explain``, ``replan_request`` together: their median call times the calls per step); the ratio is each method's over ``full``'s. The
 steps differ in what they execute from method to method (a replan puts other actions on
-the path), so the hooks' time is the method's own cost.
+the path), so the hooks' time is the method's own cost; "same decisions" times each
+method's ``decide`` (with ``check`` for an asserting method) on the very decisions
+``full``'s episodes took, one pass over them, the median of ``--repeats`` passes.
 
     python benchmarks/method_cost.py --tasks 27_2,11_1,6_1 --seeds 1-3 --repeats 5
 """
@@ -65,6 +67,41 @@ def one_run(method: str, tasks: list[str], seeds: list[int], rate: float) -> tup
     return statistics.median(steps), (statistics.median(decides) * calls if decides else 0.0)
 
 
+def same_contexts(tasks: list[str], seeds: list[int], rate: float, repeats: int
+                  ) -> dict[str, float]:
+    """Each method's ``decide`` (and ``check`` where it asserts) on the very decisions of
+    ``full``'s episodes: the median time per decision over ``repeats`` passes."""
+    from hecg.core.method import MethodSpec
+    from hecg.methods.registry import make_method
+
+    seen = []
+    for t in tasks:
+        for s in seeds:
+            ep = start_episode(EpisodeConfig(t, "full", s, rate), record=False)
+            inner = ep.executor.policy.decide
+
+            def decide(ctx, edges, force_fallback=False, inner=inner, env=ep.executor.env):
+                seen.append((ctx, list(edges), force_fallback, env))
+                return inner(ctx, edges, force_fallback)
+
+            ep.executor.policy.decide = decide
+            ep.run()
+    out = {}
+    for m in METHODS:
+        method = make_method(MethodSpec(m))
+        asserts = getattr(method, "asserts", False)
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            for ctx, edges, force, env in seen:
+                method.decide(ctx, edges, force)
+                if asserts:
+                    method.check(ctx.node, env)
+            times.append((time.perf_counter() - t0) / len(seen))
+        out[m] = statistics.median(times)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tasks", default="27_2,11_1,6_1")
@@ -81,11 +118,13 @@ def main(argv: list[str] | None = None) -> int:
     for m in METHODS:
         runs = [one_run(m, tasks, seeds, args.fault_rate) for _ in range(args.repeats)]
         med[m] = (statistics.median(r[0] for r in runs), statistics.median(r[1] for r in runs))
+    same = same_contexts(tasks, seeds, args.fault_rate, args.repeats)
     base_step, base_decide = med["full"]
-    print(f"{'method':<15} {'step (us)':>10} {'ratio':>6} {'hooks (us)':>12} {'ratio':>6}")
+    print(f"{'method':<15} {'step (us)':>10} {'ratio':>6} {'hooks (us)':>12} {'ratio':>6} "
+          f"{'same decisions (us)':>20} {'ratio':>6}")
     for m, (st, de) in med.items():
         print(f"{m:<15} {st * 1e6:>10.1f} {st / base_step:>6.2f} {de * 1e6:>12.1f} "
-              f"{de / base_decide:>6.2f}")
+              f"{de / base_decide:>6.2f} {same[m] * 1e6:>20.1f} {same[m] / same['full']:>6.2f}")
     return 0
 
 

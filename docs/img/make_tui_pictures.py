@@ -43,7 +43,7 @@ def recorded(folder: Path, name: str, **cfg) -> Path:
 async def main() -> None:
     tmp = Path(tempfile.mkdtemp())
     # replay: jumped to the second failure (] twice), the error timeline under it
-    await shoot(HecgApp(replay=ReplayDriver(EXAMPLE)), ["1", "bracketright"],
+    await shoot(HecgApp(replay=ReplayDriver(EXAMPLE)), ["1", "]"],
                 "tui-replay-jumps.svg")
     # the plan graph drawn as a graph (d), after the recovered failure at n4
     await shoot(HecgApp(replay=ReplayDriver(EXAMPLE)), ["d", *["right"] * 5],

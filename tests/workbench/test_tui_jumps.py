@@ -36,14 +36,14 @@ def _walk(path, kind: str, key: str) -> None:
             await press(pilot, key)               # the first one after step 0
             seen = [scr.driver.position]
             for _ in range(len(want) + 1):
-                await press(pilot, "bracketright")
+                await press(pilot, "]")
                 seen.append(scr.driver.position)
             first = [k for k in want if k > 0]
             assert seen[:len(first)] == first
             assert seen[-1] == want[-1]           # no further one: the position is kept
             back = []
             for _ in range(len(want) - 1):
-                await press(pilot, "bracketleft")
+                await press(pilot, "[")
                 back.append(scr.driver.position)
             assert back == want[-2::-1]
             assert scr.mark == kind
@@ -108,7 +108,7 @@ def test_t_cycles_the_kind_and_a_missing_one_is_said():
                 await press(pilot, "t")
                 seen.append(scr.mark)
             assert seen == [*JUMP_KINDS, JUMP_KINDS[0]]
-            await press(pilot, "2", "bracketleft")      # the example never escalates
+            await press(pilot, "2", "[")      # the example never escalates
             assert scr.driver.position == 0
             assert any("no escalation" in str(n.message) for n in app._notifications)
 

@@ -29,8 +29,8 @@ class ReplayScreen(StepScreen):
     BINDINGS = [
         *REPLAY_KEYS,
         Binding("g", "jump", "go to step"),
-        Binding("bracketright", "find(1)", "next mark", key_display="]"),
-        Binding("bracketleft", "find(-1)", "previous mark", key_display="[", show=False),
+        Binding("right_square_bracket", "find(1)", "next mark", key_display="]"),
+        Binding("left_square_bracket", "find(-1)", "previous mark", key_display="[", show=False),
         Binding("t", "cycle_mark", "mark"),
         *(Binding(str(i + 1), f"mark('{kind}')", f"next {JUMP_LABELS[kind]}", show=False)
           for i, kind in enumerate(JUMP_KINDS)),

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
@@ -14,6 +15,9 @@ from hecg.core.events import StepEvent
 from hecg.exceptions import ConfigError, HECGError
 from hecg.io.termtext import line, pad, visible
 from hecg.vocab import AnswerKind
+
+if TYPE_CHECKING:
+    from hecg.core.events import HumanAnswer
 
 # wide enough for the tables when the output is not a terminal (a file, a pipe); no emoji
 # codes: `:thumbs_up:` in a name is shown as it is
@@ -53,28 +57,76 @@ def print_result(res, console: Console = out) -> None:
 
 
 # -- L4 on a terminal -----------------------------------------------------------------------
-def terminal_human(esc):
+def read_answer(text: str, esc, edges) -> HumanAnswer:
+    """The answer typed at the L4 prompt, or a :class:`ConfigError` saying why it is none.
+
+    ``edges`` are the outgoing edges of the failed node (what ``alternative`` may take).
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace as N
+    >>> esc = N(node="n4", options=["retry", "alternative", "abort"])
+    >>> edges = [N(key="n4->n5:main", kind="main", handler=None, target="n5")]
+    >>> read_answer("alternative n4->n5:main", esc, edges).edge
+    'n4->n5:main'
+    >>> read_answer("alternative foo", esc, edges)
+    Traceback (most recent call last):
+    ...
+    hecg.exceptions.ConfigError: 'foo' is not an outgoing edge of 'n4'; the edge keys: n4->n5:main
+    >>> read_answer("skip", esc, edges)
+    Traceback (most recent call last):
+    ...
+    hecg.exceptions.ConfigError: 'skip' is not possible here; answer one of: retry, alternative, abort
+    """
     from hecg.core.events import HumanAnswer
 
+    kind, _, rest = text.strip().partition(" ")
+    rest = rest.strip()
+    if kind not in esc.options:
+        raise ConfigError(f"{kind!r} is not possible here; answer one of: "
+                          f"{', '.join(map(str, esc.options))}")
+    if kind == AnswerKind.ALTERNATIVE:
+        keys = [e.key for e in edges]
+        if not keys:
+            raise ConfigError(f"{esc.node!r} has no outgoing edge to take")
+        if rest not in keys:
+            said = f"{rest!r} is not an outgoing edge of {esc.node!r}" if rest else \
+                "'alternative' needs the key of the edge to take"
+            raise ConfigError(f"{said}; the edge keys: {', '.join(keys)}")
+        return HumanAnswer(AnswerKind.ALTERNATIVE, edge=rest)
+    if kind == AnswerKind.REPLAN:
+        return HumanAnswer(AnswerKind.REPLAN, hint=rest or None)
+    return HumanAnswer(kind)
+
+
+def terminal_human(esc, edges=(), read=None) -> HumanAnswer:
+    """Ask the L4 question on the terminal until the answer is one that can be carried out.
+
+    The prompt lists the possible answers and the keys of the failed node's outgoing edges;
+    a bad answer (an unknown word, an edge that is not there) says why and asks again.
+    End of input aborts.
+    """
+    from hecg.core.events import HumanAnswer
+
+    read = read or sys.stdin.readline
     err.print(line(("L4 escalation", "magenta"), f" at {esc.node} ({esc.action}): {esc.reason}"))
     for h in esc.history[-5:]:
         err.print(line(f"  step {h.get('step')}: {h.get('action')} -> {h.get('type')} "
                        f"{h.get('message')}"))
+    if AnswerKind.ALTERNATIVE in esc.options:
+        for e in edges:
+            err.print(line(f"  edge {e.key}: {e.kind}/{e.handler or '-'} -> {e.target}"))
+    forms = {AnswerKind.ALTERNATIVE: "alternative EDGE_KEY", AnswerKind.REPLAN: "replan [HINT]"}
+    prompt = f"answer ({' | '.join(forms.get(o, str(o)) for o in esc.options)}): "
     while True:
-        err.print(line(f"answer [{'/'.join(map(str, esc.options))}] (alternative EDGE_KEY, "
-                       "replan HINT): "), end="")
-        answer = sys.stdin.readline()
+        err.print(line(prompt), end="")
+        answer = read()
         if not answer:
             return HumanAnswer(AnswerKind.ABORT)
-        kind, _, rest = answer.strip().partition(" ")
         try:
-            if kind == AnswerKind.ALTERNATIVE:
-                return HumanAnswer(AnswerKind.ALTERNATIVE, edge=rest.strip())
-            if kind == AnswerKind.REPLAN:
-                return HumanAnswer(AnswerKind.REPLAN, hint=rest.strip() or None)
-            return HumanAnswer(kind)
+            return read_answer(answer, esc, edges)
         except ConfigError as exc:
-            err.print(line(str(exc)))
+            err.print(line(f"  {exc}; asked again"))
 
 
 # -- commands -------------------------------------------------------------------------------
@@ -102,7 +154,13 @@ def cmd_run(args) -> int:
     if args.learn and not args.experience:
         raise ConfigError("--learn needs --experience PATH (the file to add the episode to)")
     check_task(args.env, args.task)
-    human = terminal_human if sys.stdin.isatty() and args.operator is None else AutoHuman()
+    ep = None
+
+    def ask(esc):   # the failed node's edges in the graph the executor runs now
+        edges = ep.executor.graph.out_edges(esc.node) if esc.node else []
+        return terminal_human(esc, edges)
+
+    human = ask if sys.stdin.isatty() and args.operator is None else AutoHuman()
     ep = start_episode(cfg, args.sessions, record=args.graph is None and not args.no_session,
                        human=human)
     if args.graph is not None:

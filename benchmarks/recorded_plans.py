@@ -16,10 +16,14 @@ scorer itself on the same answers (its reader, its name-to-id map, its execution
 show where its figures come from. Then it breaks the remaining failures down by the EMC type
 of their last failed step.
 
-Writes ``benchmarks/recorded_plans.md`` (markdown) and ``results/recorded_plans.json``.
+Writes ``recorded_plans.md`` (markdown) and ``recorded_plans.json`` in the working folder,
+or where ``--md`` and ``--json`` say (the committed tables are remade with
+``--md benchmarks/recorded_plans.md``); it never writes into the checkout on its own.
 
 Run: ``python benchmarks/recorded_plans.py [--models a,b] [--limit N] [--workers 2] [--eai]``
-(``--from-json results/recorded_plans.json`` renders an earlier run again).
+(``--from-json recorded_plans.json`` renders an earlier run again). A model is named by its
+outputs file (``gpt-4-turbo-2024-04-09``) or by the start of that name when only one model
+has it (``gpt-4-turbo``, as the README's table shows it).
 """
 
 from __future__ import annotations
@@ -42,7 +46,6 @@ from hecg.episodes.episode import EpisodeConfig, run_episode
 from hecg.planners.eai_format import load_outputs, model_name, parse_answer
 
 DATA = Path(os.environ.get("HECG_EAI_DATA", "/work/shared/data/eai-action-sequencing"))
-ROOT = Path(__file__).resolve().parent.parent
 
 PUBLISHED = {  # EAI's published VirtualHome action-sequencing figures: exec SR, goal SR (%)
     "gpt-3.5-turbo-0125": (31.8, 14.7),
@@ -391,6 +394,27 @@ def print_table(summary: list[dict]) -> None:
 ###############################################################################
 
 
+def pick_model(name: str, known) -> str:
+    """The model ``name`` stands for: itself, or the one model whose name starts with it.
+
+    >>> known = ["gpt-4-turbo-2024-04-09", "cohere-command-r", "cohere-command-r-plus"]
+    >>> pick_model("gpt-4-turbo", known), pick_model("cohere-command-r", known)
+    ('gpt-4-turbo-2024-04-09', 'cohere-command-r')
+    >>> pick_model("cohere", known)
+    Traceback (most recent call last):
+    ...
+    ValueError: model 'cohere' could be cohere-command-r, cohere-command-r-plus
+    """
+    if name in known:
+        return name
+    starts = [k for k in known if k.startswith(name)]
+    if len(starts) == 1:
+        return starts[0]
+    if starts:
+        raise ValueError(f"model {name!r} could be {', '.join(sorted(starts))}")
+    raise ValueError(f"unknown model {name!r}; choose from {', '.join(known)}")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data", type=Path, default=DATA, help="the dataset folder")
@@ -398,8 +422,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--limit", type=int, default=None, help="only the first N tasks")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--eai", action="store_true", help="also run EAI's own scorer (slow)")
-    ap.add_argument("--md", type=Path, default=ROOT / "benchmarks" / "recorded_plans.md")
-    ap.add_argument("--json", type=Path, default=ROOT / "results" / "recorded_plans.json")
+    ap.add_argument("--md", type=Path, default=Path("recorded_plans.md"),
+                    help="the markdown tables (default: recorded_plans.md in the working folder)")
+    ap.add_argument("--json", type=Path, default=Path("recorded_plans.json"),
+                    help="the run's episodes and figures (default: recorded_plans.json in the "
+                         "working folder)")
     ap.add_argument("--from-json", type=Path, default=None,
                     help="render the tables of an earlier run's JSON instead of running")
     args = ap.parse_args(argv)
@@ -413,10 +440,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.models:
         wanted = [m.strip() for m in args.models.split(",") if m.strip()]
         known = {model_name(p): p for p in outputs}
-        bad = [m for m in wanted if m not in known]
-        if bad:
-            ap.error(f"unknown model(s) {', '.join(bad)}; choose from {', '.join(known)}")
-        outputs = [known[m] for m in wanted]
+        try:
+            outputs = [known[pick_model(m, known)] for m in wanted]
+        except ValueError as exc:
+            ap.error(str(exc))
     by_model = {model_name(p): p for p in outputs}
     if args.from_json is not None:
         return render(json.loads(args.from_json.read_text()), by_model, args.md)

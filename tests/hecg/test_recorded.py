@@ -363,3 +363,32 @@ def test_benchmark_runs_on_a_few_tasks(tmp_path):
     data = json.loads(out.read_text())
     assert len(data["episodes"]) == 6 and data["summary"][0]["model"] == GPT35
     assert "| gpt-3.5-turbo-0125 |" in md.read_text()
+
+
+def test_benchmark_writes_in_the_working_folder_and_reads_the_readme_names(tmp_path):
+    """Run from another folder with no output options: the tables land there, nothing in the
+    checkout changes, and the README's short model name picks its outputs file."""
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[2]
+
+    def status() -> str:
+        return subprocess.run(["git", "status", "--porcelain", "--untracked-files=all"],
+                              cwd=root, capture_output=True, text=True, check=True).stdout
+
+    before = status()
+    committed = (root / "benchmarks" / "recorded_plans.md").read_bytes()
+    proc = subprocess.run([sys.executable, str(root / "benchmarks" / "recorded_plans.py"),
+                           "--models", "gpt-4-turbo", "--limit", "1", "--workers", "1",
+                           "--data", str(DATA)],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert status() == before
+    assert (root / "benchmarks" / "recorded_plans.md").read_bytes() == committed
+    assert "| gpt-4-turbo-2024-04-09 |" in (tmp_path / "recorded_plans.md").read_text()
+    assert len(json.loads((tmp_path / "recorded_plans.json").read_text())["episodes"]) == 2
+    bad = subprocess.run([sys.executable, str(root / "benchmarks" / "recorded_plans.py"),
+                          "--models", "cohere", "--data", str(DATA)],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert bad.returncode != 0 and "could be cohere-command-r, cohere-command-r-plus" in bad.stderr

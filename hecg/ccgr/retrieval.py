@@ -26,6 +26,43 @@ from hecg.exceptions import ConfigError
 RETRIEVALS = ("none", "ccgr", "flat")
 
 
+def check_experience(retrieval: str, experience: str | Path | None,
+                     learn: bool = False) -> str | None:
+    """The one-line error, or the one note, of ``--retrieval`` over ``--experience``.
+
+    A named experience file that does not exist is an error (a typo would otherwise run
+    with nothing to retrieve), unless the run learns into it (``learn``: it starts empty).
+    Retrieval with no experience file returns the note that nothing will be retrieved.
+
+    Examples
+    --------
+    >>> check_experience("none", None) is None
+    True
+    >>> check_experience("ccgr", None)
+    'note: --retrieval ccgr without --experience: there is no experience to retrieve from'
+    >>> check_experience("ccgr", "nofile.json")
+    Traceback (most recent call last):
+    ...
+    hecg.exceptions.ConfigError: --experience nofile.json does not exist
+    >>> check_experience("ccgr", "nofile.json", learn=True)
+    'note: --experience nofile.json does not exist yet: retrieval starts with no experience'
+    """
+    if retrieval == "none":
+        return None
+    if not experience:
+        return (f"note: --retrieval {retrieval} without --experience: there is no experience "
+                "to retrieve from")
+    path = Path(experience)
+    if path.is_dir():
+        raise ConfigError(f"--experience {experience} is a folder, not an experience file")
+    if not path.exists():
+        if learn:
+            return (f"note: --experience {experience} does not exist yet: retrieval starts "
+                    "with no experience")
+        raise ConfigError(f"--experience {experience} does not exist")
+    return None
+
+
 def make_retriever(cfg):
     """``(retriever, experience graph)`` for ``cfg.retrieval`` (``(None, None)`` for none).
 
@@ -89,4 +126,4 @@ def experience_models(params: PolicyParams):
                            prior=params.evidence_prior))
 
 
-__all__ = ["RETRIEVALS", "make_retriever", "experience_models"]
+__all__ = ["RETRIEVALS", "check_experience", "make_retriever", "experience_models"]

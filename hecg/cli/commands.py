@@ -130,6 +130,15 @@ def terminal_human(esc, edges=(), read=None) -> HumanAnswer:
 
 
 # -- commands -------------------------------------------------------------------------------
+def _note_experience(args) -> None:
+    """Refuse a missing ``--experience`` file under retrieval; say once when there is none."""
+    from hecg.ccgr.retrieval import check_experience
+
+    note = check_experience(args.retrieval, args.experience, learn=bool(args.learn))
+    if note:
+        err.print(line(note), soft_wrap=True)
+
+
 def cmd_run(args) -> int:
     from hecg.core.executor import Executor
     from hecg.core.graph import PlanGraph, check
@@ -154,6 +163,7 @@ def cmd_run(args) -> int:
     if args.learn and not args.experience:
         raise ConfigError("--learn needs --experience PATH (the file to add the episode to)")
     check_task(args.env, args.task)
+    _note_experience(args)
     ep = None
 
     def ask(esc):   # the failed node's edges in the graph the executor runs now
@@ -244,6 +254,7 @@ def cmd_bench(args) -> int:
     world = resolve_world(args.world)                                     # read once
 
     check_options(args.results, args.resume, args.learn, args.experience, not args.no_sessions)
+    _note_experience(args)
     session_dir = sweep_session_dir(args.sessions, args.no_sessions, args.results, args.resume)
     if session_dir is not None and session_dir.exists() and not session_dir.is_dir():
         raise ConfigError(f"--sessions {session_dir} is a file, not a folder")

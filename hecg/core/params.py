@@ -35,6 +35,10 @@ Examples
 Traceback (most recent call last):
 ...
 hecg.exceptions.ConfigError: policy: unknown key 'temprature'
+>>> PolicyParams.from_json({"max_replans": 0})
+Traceback (most recent call last):
+...
+hecg.exceptions.ConfigError: policy: key 'max_replans' must be at least 1, got 0
 """
 
 from __future__ import annotations
@@ -257,7 +261,8 @@ class PolicyParams:
         if isinstance(data, dict) and "format" in data:
             if data.get("format") != FORMAT:
                 raise ConfigError(f"{where}: format must be {FORMAT!r}")
-            if data.get("version") != VERSION:
+            version = data.get("version")
+            if type(version) is not int or version != VERSION:    # not true, not 1.0
                 raise ConfigError(f"{where}: version must be {VERSION}")
             extra = sorted(set(data) - {"format", "version", "params", "provenance"}, key=str)
             if extra:
@@ -313,10 +318,12 @@ _PATHS = frozenset({"signatures", "error_matrix", "likelihoods"})
 # the least value of each number (``None``: any finite number); unit-interval fields too
 _MIN: dict[str, float | None] = {name: 0.0 for name in _FLOATS}
 _MIN.update({name: None for name in _FLOATS if name.startswith("q_")})
-_MIN.update(max_node_attempts=1, max_replans=0, steps_per_node=0, steps_extra=1,
+_MIN.update(max_node_attempts=1, max_replans=1, steps_per_node=1, steps_extra=1,
             retrieve_k=1, ccgr_pool=1, repeated_after=1, persistent_after=1,
             priority_exhausted_after=1)
 _UNIT_INTERVAL = frozenset({"ccgr_band", "step_discount"})
+#: the handlers ``handler_cost`` may name (``""``: a main edge's nominal step)
+_HANDLERS = tuple(h.value for h in Handler)
 
 
 def _number(value: Any) -> bool:
@@ -328,6 +335,10 @@ def _kind_problem(name: str, value: Any) -> str | None:
     if name == "handler_cost":
         if not isinstance(value, dict) or not all(isinstance(k, str) for k in value):
             return "must be an object of handler names and costs"
+        unknown = next((k for k in value if k not in _HANDLERS), None)
+        if unknown is not None:
+            return (f"names an unknown handler {_show(unknown)!r}; choose from "
+                    f"{', '.join(h for h in _HANDLERS if h)}")
         bad = next((k for k, v in value.items() if not _number(v) or not math.isfinite(v)
                     or v < 0), None)
         return None if bad is None else f"holds a cost for {_show(bad)!r} that is not a " \
@@ -353,6 +364,9 @@ def _problem(p: PolicyParams) -> tuple[str, str] | None:
         if name == "handler_cost":
             if any(not _number(v) or not math.isfinite(v) or v < 0 for _, v in value):
                 return key, "holds a cost that is not a number at least 0"
+            unknown = next((h for h, _ in value if h not in _HANDLERS), None)
+            if unknown is not None:
+                return key, f"names an unknown handler {_show(unknown)!r}"
             continue
         if name in _PATHS:
             if value is not None and not isinstance(value, str):

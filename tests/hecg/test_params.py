@@ -204,6 +204,10 @@ BAD = {
     "wrapper-format": ({"format": "hecg-other", "version": 1, "params": {}}, "format"),
     "wrapper-version": ({"format": "hecg-policy", "version": 9, "params": {}}, "version"),
     "wrapped-key": ({"format": "hecg-policy", "version": 1, "params": {"gama": 1}}, "'gama'"),
+    "unknown-handler": ({"handler_cost": {"replann": 2.0}}, "unknown handler 'replann'"),
+    "no-replans": ({"max_replans": 0}, "'max_replans' must be at least 1"),
+    "no-steps-per-node": ({"steps_per_node": 0}, "'steps_per_node' must be at least 1"),
+    "bool-version": ({"format": "hecg-policy", "version": True, "params": {}}, "version"),
 }
 
 

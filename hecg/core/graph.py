@@ -24,6 +24,7 @@ Examples
 from __future__ import annotations
 
 import json
+import math
 import os
 from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field, replace
@@ -471,7 +472,9 @@ def validate(graph: PlanGraph, vocabulary: dict[str, int] | None = None) -> list
 
     Checks: a root exists; edges point at existing nodes (dangling edges); edge kinds are
     known; every non-terminal action node has a main successor; no fallback edge loops to
-    its own source; action names are in ``vocabulary`` with the right number of arguments.
+    its own source; action names are in ``vocabulary`` with the right number of arguments;
+    every action node's tolerances satisfy ``0 <= eps <= eps_max`` (finite ``eps``: a step
+    whose error can never be within them would fail every time).
 
     Examples
     --------
@@ -484,6 +487,9 @@ def validate(graph: PlanGraph, vocabulary: dict[str, int] | None = None) -> list
     fallback edge a>a:fb loops to its own source
     edge a>zz:main points at missing node 'zz'
     node 'a': unknown action 'JUMP'
+    >>> g.node("a").eps = -1.0
+    >>> validate(g)[-1]
+    "node 'a': eps -1 must be at least 0"
     """
     problems: list[str] = []
     if graph.root is None or not graph.has_node(graph.root):
@@ -507,6 +513,9 @@ def validate(graph: PlanGraph, vocabulary: dict[str, int] | None = None) -> list
             succ = graph.main_successor(n.id)
             if succ is None:
                 problems.append(f"node {n.id!r} has no main successor and is not terminal")
+        why = _tolerance_problem(n.eps, n.eps_max)
+        if why is not None:
+            problems.append(f"node {n.id!r}: {why}")
         if n.action is None:
             problems.append(f"action node {n.id!r} has no action")
         elif vocabulary is not None and n.parse_error is None:
@@ -516,6 +525,15 @@ def validate(graph: PlanGraph, vocabulary: dict[str, int] | None = None) -> list
                 problems.append(f"node {n.id!r}: {n.action.name} takes {vocabulary[n.action.name]} "
                                 f"objects, got {len(n.action.args)}")
     return problems
+
+
+def _tolerance_problem(eps: float, eps_max: float) -> str | None:
+    """Why a node's ``eps`` and ``eps_max`` cannot be its tolerances (``None``: they can)."""
+    if not math.isfinite(eps) or eps < 0:
+        return f"eps {eps:g} must be at least 0"
+    if math.isnan(eps_max) or eps_max < eps:
+        return f"eps_max {eps_max:g} must be at least eps ({eps:g})"
+    return None
 
 
 def check(graph: PlanGraph, vocabulary: dict[str, int] | None = None) -> PlanGraph:

@@ -86,6 +86,17 @@ def _unknown_edge_kind(g: dict) -> dict:
     return g
 
 
+def _negative_eps(g: dict) -> dict:
+    next(n for n in g["nodes"] if n["id"] == "n1")["eps"] = -1
+    return g
+
+
+def _eps_over_max(g: dict) -> dict:
+    node = next(n for n in g["nodes"] if n["id"] == "n2")
+    node["eps"], node["eps_max"] = 0.5, 0.2
+    return g
+
+
 BAD_GRAPH_TEXT = {
     "not-json": ("{nodes: [", "not valid JSON"),
     "empty-file": ("", "not valid JSON"),
@@ -101,6 +112,8 @@ INVALID_GRAPHS = {
     "unknown-action": (_unknown_action, ["FLY"]),
     "dangling-and-unknown": (_both, ["ghost", "FLY"]),
     "unknown-edge-kind": (_unknown_edge_kind, ["sideways"]),
+    "negative-eps": (_negative_eps, ["node 'n1': eps -1 must be at least 0"]),
+    "eps-over-eps-max": (_eps_over_max, ["node 'n2': eps_max 0.2 must be at least eps (0.5)"]),
 }
 
 

@@ -141,7 +141,7 @@ def _note_experience(args) -> None:
 
 def cmd_run(args) -> int:
     from hecg.core.executor import Executor
-    from hecg.core.graph import PlanGraph, check
+    from hecg.core.graph import PlanGraph, check, made_for
     from hecg.core.human import AutoHuman, run_answered
     from hecg.episodes.episode import (
         EpisodeConfig,
@@ -175,6 +175,10 @@ def cmd_run(args) -> int:
                        human=human)
     if args.graph is not None:
         graph = PlanGraph.read(args.graph)
+        task = made_for(graph)
+        if task is not None and task != cfg.task_id:
+            raise ConfigError(f"plan graph {args.graph} was made for task {task}, not "
+                              f"{cfg.task_id} (run it with --task {task})")
         env = make_env(cfg)
         graph = check(graph, env.action_vocabulary())
         observers = []

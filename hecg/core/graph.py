@@ -536,6 +536,16 @@ def _tolerance_problem(eps: float, eps_max: float) -> str | None:
     return None
 
 
+def made_for(graph: PlanGraph) -> str | None:
+    """The task id a plan graph was made for (the first word of its ``task``: graphs are
+    made with ``"<task id> <task name>"``), or ``None`` when it names none.
+
+    >>> made_for(PlanGraph("27_2 Wash clothes")), made_for(PlanGraph())
+    ('27_2', None)
+    """
+    return graph.task.split(maxsplit=1)[0] if graph.task.strip() else None
+
+
 def check(graph: PlanGraph, vocabulary: dict[str, int] | None = None) -> PlanGraph:
     """Raise :class:`PlanValidationError` listing every problem, else return the graph."""
     problems = validate(graph, vocabulary)

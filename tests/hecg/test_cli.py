@@ -180,6 +180,13 @@ def test_valid_graph_passes(work, plan_graph):
     assert len(list((work / "new").glob("*.jsonl"))) == 1
 
 
+def test_a_graph_made_for_another_task_is_refused(work, plan_graph):
+    (work / "g.json").write_text(json.dumps(plan_graph))
+    before = snapshot(work / "sessions")
+    check_failure(hecg("run", "--task", "11_1", "--graph", "g.json", "-q", cwd=work), work,
+                  before, "g.json was made for task 27_2, not 11_1")
+
+
 # -- unknown task ids -----------------------------------------------------------------------
 def test_unknown_task_run(work):
     before = snapshot(work / "sessions")

@@ -322,7 +322,8 @@ BENCH_CONFIG_COLUMNS = ("plans", "prompts", "retrieval", "hardware_rate", "fault
 #: outcome columns, after the configuration ones
 OUTCOME_COLUMNS = ("state", "success", "goal_ratio", "goals_met", "goals_total", "steps",
                    "failures", "replans", "escalations", "recovery_steps", "exec_success",
-                   "unrecoverable", "llm_calls", "llm_tokens", "llm_s", "wall_s")
+                   "unrecoverable", "end_reason", "robot_time", "llm_calls", "llm_tokens",
+                   "llm_s", "wall_s")
 
 
 def episode_rows(path: str | os.PathLike[str]) -> tuple[list[dict[str, Any]], dict[str, Any]]:
@@ -370,7 +371,8 @@ def flat_row(row: dict[str, Any], config: dict[str, Any] | None = None) -> dict[
     goal = row.get("goal") or {}
     key = row.get("key", "")
     out: dict[str, Any] = {"key": key, "config_digest": key.rsplit("/", 1)[-1] if key else None}
-    for k in ("task_id", "variant", "seed", "fault_rate", "threshold_scale", "plan_source"):
+    for k in ("task_id", "variant", "seed", "fault_rate", "threshold_scale", "plan_source",
+              "world"):
         out[k] = row.get(k)
     for k, v in (config or {}).items():
         out[k] = json.dumps(v, sort_keys=True) if isinstance(v, dict | list) else v

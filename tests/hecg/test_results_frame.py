@@ -101,3 +101,23 @@ def test_without_pandas_one_line(sweep, monkeypatch):
     with pytest.raises(ConfigError, match="needs pandas") as exc:
         to_dataframe(results)
     assert "\n" not in str(exc.value)
+
+
+def test_realistic_rows_keep_their_world_end_reason_and_robot_time(tmp_path):
+    from hecg.envs.world import resolve_world
+
+    results = tmp_path / "real.jsonl"
+    bench(["27_2"], ["full"], seeds=[1], fault_rates=[0.3], results=results,
+          world=resolve_world("realistic"))
+    (row,) = read_results(results).rows.values()
+    assert row["world"] == "realistic" and row["end_reason"] and row["robot_time"] > 0
+    df = to_dataframe(results)
+    assert df.loc[0, "world"] == "realistic"
+    assert df.loc[0, "end_reason"] == row["end_reason"]
+    assert df.loc[0, "robot_time"] == pytest.approx(row["robot_time"])
+    out = tmp_path / "r.csv"
+    p = hecg("export", "results", results, "--format", "csv", "--out", out, cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    back = pd.read_csv(out)
+    assert {"world", "end_reason", "robot_time"} <= set(back.columns)
+    assert back.loc[0, "end_reason"] == row["end_reason"]

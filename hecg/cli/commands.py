@@ -230,7 +230,7 @@ def cmd_replay(args) -> int:
         n += 1
         if not args.quiet:
             print_step(ev)
-    out.print(line(("replay check passed", "green"), f": {n} steps, every state hash matches"
+    out.print(line(("replay check passed", "green"), f": {n} steps, every decision and state hash matches"
                    + ("; torn last line dropped" if s.torn else "")))
     return 0
 

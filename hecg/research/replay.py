@@ -3,7 +3,9 @@
 Replay rebuilds the environment and the plan graph from the session header, and drives the
 executor with what the log recorded: replanned actions (so no planner or LLM is needed),
 human answers (through :meth:`~hecg.core.executor.Executor.resume`, as a live run gives them)
-and overrides. After every step the world-state hash must match the log.
+and overrides. After every step the step's decision fields (measured error, EMC report, edge
+scores and probabilities, chosen edge: :mod:`hecg.research.decision_check`) and the
+world-state hash must match the log.
 
 Session version 1 also held a batch run's L4 answer inside its ``escalate`` record, and
 counted every ``human`` record against the step budget; both are read as they were written
@@ -44,6 +46,7 @@ from hecg.records.session import (
     read_session,
 )
 from hecg.records.step_records import step_event
+from hecg.research.decision_check import first_difference
 from hecg.vocab import StepKind
 
 #: the fields of a session header's ``config`` (an ``EpisodeConfig``) and their kinds
@@ -211,6 +214,11 @@ class SessionReplayer:
             if ev.kind != kind or ev.node != logged.get("node"):
                 raise ReplayMismatchError(idx, f"{kind}@{logged.get('node')}",
                                           f"{ev.kind}@{ev.node}", what="step")
+            diff = first_difference(logged, ev.to_json())
+            if diff is not None:
+                name, was, now = diff
+                raise ReplayMismatchError(idx, short(repr(was), 200), short(repr(now), 200),
+                                          what=f"logged field {name}")
             if rec.get("state_hash") and ev.state_hash != rec["state_hash"]:
                 raise ReplayMismatchError(idx, rec["state_hash"], ev.state_hash or "")
         return ev

@@ -217,7 +217,7 @@ def test_replay_prints_a_session_holding_a_lone_surrogate(capsys, session_copy):
 def test_example_sessions_replay_unchanged(capsys):
     before = EXAMPLE.read_bytes()
     rc, out, err = cli(capsys, "replay", EXAMPLE, "--check", "-q")
-    assert rc == 0 and err == "" and "18 steps, every state hash matches" in out
+    assert rc == 0 and err == "" and "18 steps, every decision and state hash matches" in out
     assert EXAMPLE.read_bytes() == before
 
 

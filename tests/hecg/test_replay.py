@@ -444,3 +444,53 @@ def test_fork_of_a_version_1_session(tmp_path, name, where):
     # the steps after the fork are written the new way: every answer its own record
     later = [r["event"] for r in child.steps[k:]]
     assert not any(e["kind"] == "escalate" and e["answer"] for e in later)
+
+
+# -- the logged decision fields -------------------------------------------------------------
+EXAMPLE = Path(__file__).resolve().parents[2] / "sessions/examples/27_2-full-s3-faults0.3.jsonl"
+
+
+def _edit_step_12(ev: dict, what: str) -> None:
+    """Edit the example's step 12 (a Timeout at n11, e 1.0, retried)."""
+    if what in ("e", "e-and-type"):
+        ev["e"] = 0.0
+    if what in ("type", "e-and-type"):
+        ev["report"]["type"] = "SensorFailure"
+    if what == "p":
+        next(s for s in ev["scores"] if s["key"] == ev["chosen"])["p"] = 0.25
+    if what == "chosen":
+        ev["chosen"] = next(s["key"] for s in ev["scores"] if s["key"] != ev["chosen"])
+
+
+@pytest.mark.parametrize("what,field", [
+    ("e-and-type", "logged field e "), ("e", "logged field e "),
+    ("type", "logged field report.type "), ("p", "logged field scores[n11>n11:corr/retry].p "),
+    ("chosen", "logged field chosen ")])
+def test_check_names_the_first_edited_decision_field(tmp_path, what, field):
+    path = tmp_path / EXAMPLE.name
+    lines = EXAMPLE.read_bytes().splitlines()
+    rec = json.loads(lines[13])
+    assert rec["index"] == 12 and rec["event"]["report"]["type"] == "Timeout"
+    assert rec["event"]["e"] == 1.0 and rec["event"]["chosen"] == "n11>n11:corr/retry"
+    _edit_step_12(rec["event"], what)
+    lines[13] = json.dumps(rec, sort_keys=True, separators=(",", ":")).encode()
+    data = _write_lines(path, lines)
+    line = one_error_line(hecg("replay", path, "--check", "-q", cwd=tmp_path))
+    assert f"{field}mismatch at step 12" in line, line
+    with pytest.raises(ReplayMismatchError) as info:
+        check_session(path)
+    assert info.value.step == 12
+    assert path.read_bytes() == data
+
+
+def test_a_number_within_the_tolerance_passes(tmp_path):
+    from hecg.research.decision_check import REL_TOL
+
+    path = tmp_path / EXAMPLE.name
+    lines = EXAMPLE.read_bytes().splitlines()
+    rec = json.loads(lines[13])
+    chosen = next(s for s in rec["event"]["scores"] if s["key"] == rec["event"]["chosen"])
+    chosen["p"] *= 1 + REL_TOL / 10
+    lines[13] = json.dumps(rec, sort_keys=True, separators=(",", ":")).encode()
+    _write_lines(path, lines)
+    assert check_session(path) == 18

@@ -131,7 +131,7 @@ def _record(tmp_path: Path, world: str | Path, seed: int) -> tuple[Path, str]:
 def _replays(tmp_path: Path, session: Path) -> None:
     r = hecg("replay", session, "--check", "-q", cwd=tmp_path, timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert "every state hash matches" in r.stdout and "Traceback" not in r.stderr
+    assert "every decision and state hash matches" in r.stdout and "Traceback" not in r.stderr
 
 
 @pytest.mark.parametrize("seed", [3, 0, 7])

@@ -21,7 +21,7 @@ def test_run_records_a_session_that_replays_exactly(tmp_path):
     session = next((tmp_path / "s").glob("*.jsonl"))
     check = hecg("replay", "--check", "-q", session, cwd=tmp_path)
     assert check.returncode == 0, check.stderr
-    assert "every state hash matches" in check.stdout
+    assert "every decision and state hash matches" in check.stdout
     # the same session as a meshcat animation, replayed from the log
     from robots.replay3d import export_session
 

@@ -38,4 +38,4 @@ def test_sigkill_mid_run_leaves_a_session_that_replays(tmp_path):
     assert len(s.steps) >= len(seen) and [r["index"] for r in s.steps[:6]] == seen
     r = hecg("replay", session, "--check", "-q", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-    assert f"{len(s.steps)} steps, every state hash matches" in r.stdout
+    assert f"{len(s.steps)} steps, every decision and state hash matches" in r.stdout

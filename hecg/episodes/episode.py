@@ -299,8 +299,8 @@ def episode_result(cfg: EpisodeConfig, ex: Executor, gold: list[Action], wall_s:
         elif ev.kind == StepKind.ACTION and in_recovery and \
                 ex.graph.has_node(ev.node) and ex.graph.node(ev.node).origin != "correction":
             in_recovery = False   # back on a nominal node, which succeeded
-        if ev.kind != StepKind.HUMAN:       # a human's answer is not a step
-            steps += 1
+        steps += 1                          # every logged event is a step (docs/steps.md)
+        if ev.kind != StepKind.HUMAN:       # a human's answer takes no decision
             recovery += in_recovery
     exec_success = ex.state == Status.DONE and ex.reached_terminal
     end = end_reason(ex, goal.success)

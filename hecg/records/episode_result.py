@@ -30,7 +30,9 @@ class EpisodeResult:
     goal : ``GoalReport.to_json()`` of the final state (``node_total, node_met, edge_total,
         edge_met, action_total, action_met, unmet, ratio, success``).
     state : the executor's final state, one of ``DONE, FAILED, AWAITING_HUMAN, RUNNING``.
-    steps : executor decisions taken.
+    steps : the episode's steps: every event the executor logged (an action, a replan, an
+        escalation, a human's answer, an override), as many as its session's step records
+        (numbered ``#0``...; see ``docs/steps.md``).
     executed : scripts of every action attempted in the environment, in order.
     succeeded : those of ``executed`` that ran with no error, in order.
     gold : the reference program's action scripts.
@@ -39,7 +41,8 @@ class EpisodeResult:
     errors_by_category : ``grounding / precondition / affordance / execution`` -> count.
     corrections : correction level ``"L1"`` .. ``"L4"`` -> count.
     replans, escalations : L3 replans and L4 human escalations.
-    recovery_steps : steps spent between a failure and getting back onto a main edge.
+    recovery_steps : steps spent between a failure and getting back onto a main edge (a
+        human's answer, which takes no decision, not counted).
     llm_calls : LLM requests made during the episode (the initial plan's included).
     llm_tokens, llm_s : tokens in and out, and seconds, of those requests.
     emc_pairs : ``(injected ground-truth type, EMC-predicted type)``, one per injected fault.

@@ -141,7 +141,7 @@ def first_divergence(a: Session, b: Session, *, events_a: list | None = None,
 
 def outcome(session: Session, evs: list[dict[str, Any]] | None = None) -> dict[str, Any]:
     """How an episode ended, counted from its log the way the metrics count it: goals (from
-    the footer), steps (a human's answer is not one), failures, corrections by level (of
+    the footer), steps (every logged event, docs/steps.md), failures, corrections by level (of
     the failed steps), escalations, replans, overrides and human answers."""
     evs = events(session) if evs is None else evs
     info = session_meta(session.header, session.path, session.footer)
@@ -151,7 +151,7 @@ def outcome(session: Session, evs: list[dict[str, Any]] | None = None) -> dict[s
     return {"status": info.status or ("interrupted" if session.footer is None else ""),
             "outcome": info.outcome, "success": info.outcome == "success",
             "goals_met": info.goals_met, "goals_total": info.goals_total,
-            "steps": sum(ev.get("kind") != StepKind.HUMAN for ev in evs),
+            "steps": len(evs),
             "failures": sum(ev.get("kind") == StepKind.ACTION and _failed(ev) for ev in evs),
             "corrections": {lvl: corrections.get(lvl, 0) for lvl in LEVELS},
             "escalations": kinds.get(StepKind.ESCALATE, 0),

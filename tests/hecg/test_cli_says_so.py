@@ -32,3 +32,25 @@ def test_retrieval_without_experience_says_so_once(tmp_path):
     proc = hecg("run", "--task", TASK, "--retrieval", "ccgr", "--experience", EXPERIENCE, "-q",
                 "--no-session", cwd=tmp_path)
     assert proc.returncode == 0 and "experience" not in proc.stderr, proc.stderr
+
+
+# -- one definition of a step ---------------------------------------------------------------
+def test_the_run_the_session_and_the_listing_count_the_same_steps(tmp_path):
+    """An escalation answered (a human record): the run's ``#k`` lines, its summary, the
+    session's footer and ``hecg sessions`` all count every logged event."""
+    import json
+
+    proc = hecg("run", "--task", TASK, "--seed", "1", "--hardware-rate", "0.15",
+                "--sessions", "s", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    numbered = [ln for ln in proc.stdout.splitlines() if ln.startswith("#")]
+    n = int(numbered[-1].split()[0][1:]) + 1
+    assert len(numbered) == n
+    assert f" {n} steps, " in proc.stdout
+    (path,) = (tmp_path / "s").glob("*.jsonl")
+    records = [json.loads(ln) for ln in path.read_text().splitlines()]
+    kinds = [r["event"]["kind"] for r in records if r.get("type") == "step"]
+    assert "human" in kinds and len(kinds) == n
+    assert records[-1]["steps"] == n and records[-1]["result"]["steps"] == n
+    listed = hecg("sessions", "s", "--json", cwd=tmp_path)
+    assert json.loads(listed.stdout)["sessions"][0]["steps"] == n

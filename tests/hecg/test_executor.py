@@ -190,8 +190,8 @@ def test_a_batch_run_answers_through_resume_and_logs_escalate_then_human(tmp_pat
             human = events[i + 1]
             assert human["kind"] == "human" and human["answer"]["by"] == "auto"
             assert human["chosen_by"] == "auto" and human["state"] == RUNNING
-    # an answer is not a step: the steps counted are those without the human records
-    assert res.steps == len(events) - res.escalations
+    # every logged event is a step, a human's answer too (docs/steps.md)
+    assert res.steps == len(events)
 
 
 def test_run_answered_without_a_human_stops_at_the_escalation():

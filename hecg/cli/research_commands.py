@@ -147,6 +147,11 @@ def plot_command(args) -> int:
 
 
 # -- hecg sessions --------------------------------------------------------------------------
+def _g(x: float | None) -> str:
+    """A rate or a scale as the sessions table shows it (``-``: not recorded)."""
+    return "-" if x is None else f"{x:g}"
+
+
 def sessions_command(args) -> int:
     """``hecg sessions [DIR] [--task ID] [--variant V] [--world W] [--outcome O,...] [--json]``."""
     from hecg.records.sessions_index import list_sessions
@@ -159,12 +164,15 @@ def sessions_command(args) -> int:
         return 0
     if found.sessions:
         out.print(line((f"{pad('created', 19)} {pad('task', 10)} {pad('variant', 13)} "
-                        f"{pad('seed', 5)} {pad('outcome', 11)} {pad('steps', 5)} path",
+                        f"{pad('seed', 5)} {pad('faults', 6)} {pad('scale', 5)} "
+                        f"{pad('world', 11)} {pad('outcome', 11)} {pad('steps', 5)} path",
                         "bold")))
     for s in found.sessions:
         steps = "?" if s.steps is None else str(s.steps)
         out.print(line(f"{pad(s.created[:19].replace('T', ' '), 19)} {pad(s.task_id, 10)} "
-                       f"{pad(s.variant, 13)} {pad(_n(s.seed), 5)} ",
+                       f"{pad(s.variant, 13)} {pad(_n(s.seed), 5)} "
+                       f"{pad(_g(s.fault_rate), 6)} {pad(_g(s.threshold_scale), 5)} "
+                       f"{pad(s.world, 11)} ",
                        (pad(s.outcome, 11), {"success": "green", "failure": "red"}.get(
                            s.outcome, "yellow")),
                        f" {pad(steps, 5)} {s.path}"))

@@ -49,7 +49,8 @@ _BLOCK = 1 << 16
 _HEADER_KINDS = {"task_id": "str", "task_name": "str", "variant": "str", "seed": "int",
                  "created": "str", "session_id": "str", "world": "str"}
 _CONFIG_KINDS = {"task_id": "str", "variant": "str", "seed": "int", "env": "str",
-                 "fault_rate": "num", "world": "str", "plans": "str", "retrieval": "str"}
+                 "fault_rate": "num", "world": "str", "plans": "str", "retrieval": "str",
+                 "threshold_scale": "num"}
 
 
 @dataclass
@@ -71,6 +72,7 @@ class SessionInfo:
     variant: str = ""
     seed: int | None = None
     fault_rate: float | None = None
+    threshold_scale: float | None = None
     created: str = ""
     closed: str = ""
     status: str = ""
@@ -139,6 +141,8 @@ def session_meta(header: dict[str, Any], path: str | os.PathLike[str] = "",
         info.world = profile["world"]["name"]
     fr = pick("fault_rate")
     info.fault_rate = float(fr) if fr is not None else None
+    ts = pick("threshold_scale")
+    info.threshold_scale = float(ts) if ts is not None else None
     parent = header.get("parent")
     if isinstance(parent, dict) and is_kind(parent.get("path"), "str"):
         info.parent = parent["path"]
@@ -289,6 +293,11 @@ def list_sessions(folder: str | os.PathLike[str] = "sessions", *, task: str | No
         ``folder`` is missing or a file, or an outcome is not one of :data:`OUTCOMES`.
     """
     outcomes = (outcome,) if isinstance(outcome, str) else tuple(outcome or ())
+    if variant is not None:
+        from hecg.core.policy import VARIANTS
+
+        if variant not in VARIANTS:
+            raise ConfigError(f"unknown variant {variant!r}; choose from {', '.join(VARIANTS)}")
     bad = [o for o in outcomes if o not in OUTCOMES]
     if bad:
         raise ConfigError(f"unknown outcome {bad[0]!r}; choose from {', '.join(OUTCOMES)}")

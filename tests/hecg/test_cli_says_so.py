@@ -54,3 +54,30 @@ def test_the_run_the_session_and_the_listing_count_the_same_steps(tmp_path):
     assert records[-1]["steps"] == n and records[-1]["result"]["steps"] == n
     listed = hecg("sessions", "s", "--json", cwd=tmp_path)
     assert json.loads(listed.stdout)["sessions"][0]["steps"] == n
+
+
+# -- hecg sessions --------------------------------------------------------------------------
+def test_sessions_of_a_sweep_are_told_apart(tmp_path):
+    """2 fault rates x 2 threshold scales: four rows that differ in their faults and scale
+    columns (the table and --json)."""
+    import json
+
+    proc = hecg("bench", "--limit", "1", "--seeds", "0", "--variants", "full",
+                "--fault-rates", "0.1,0.3", "--threshold-scale", "1,2", "--sessions", "s",
+                "--no-tables", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    table = hecg("sessions", "s", cwd=tmp_path)
+    assert table.returncode == 0, table.stderr
+    head, *rows = [ln for ln in table.stdout.splitlines() if ln.strip()][:-1]
+    assert head.split()[4:7] == ["faults", "scale", "world"]
+    assert len(rows) == 4
+    assert len({tuple(r.split()[5:7]) for r in rows}) == 4     # after the date and time
+    listed = json.loads(hecg("sessions", "s", "--json", cwd=tmp_path).stdout)["sessions"]
+    assert sorted((s["fault_rate"], s["threshold_scale"]) for s in listed) == [
+        (0.1, 1.0), (0.1, 2.0), (0.3, 1.0), (0.3, 2.0)]
+
+
+def test_sessions_refuses_an_unknown_variant(tmp_path):
+    (tmp_path / "s").mkdir()
+    err = one_error_line(hecg("sessions", "s", "--variant", "fulll", cwd=tmp_path))
+    assert "unknown variant 'fulll'" in err

@@ -8,6 +8,7 @@ import shutil
 import pytest
 
 from hecg.episodes.episode import EpisodeConfig, run_episode
+from hecg.exceptions import ConfigError
 from hecg.records.session import SessionWriter, read_session
 from hecg.records.sessions_index import list_sessions, read_info
 from tests.hecg.cli_helpers import hecg, one_error_line
@@ -121,7 +122,8 @@ def test_table_and_hostile_text(folder, tmp_path):
     assert "[red]x[/]" in p.stdout
     p = hecg("sessions", d, cwd=tmp_path)
     assert p.returncode == 0 and "27_2" in p.stdout and "skipped" in p.stdout
-    assert list_sessions(d, variant="nope").sessions == []
+    with pytest.raises(ConfigError, match="unknown variant 'nope'"):
+        list_sessions(d, variant="nope")
 
 
 def test_bad_inputs_are_one_line(folder, tmp_path):

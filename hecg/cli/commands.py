@@ -301,7 +301,8 @@ def cmd_bench(args) -> int:
         out.print(line(note))
     from hecg.research.bench_tables import print_bench
 
-    print_bench(result, out, tasks=len(tasks), seeds=len(args.seeds))
+    print_bench(result, out, tasks=len(tasks), seeds=len(args.seeds),
+                scales=len(args.threshold_scale))
     if getattr(args, "tables", True):
         from hecg.research.report import paper_tables, print_reports
 

@@ -69,9 +69,21 @@ def _table(title: str, headers: list[str]) -> Table:
     return t
 
 
-def success_table(rate: str, per_variant: dict[str, dict], tasks: int, seeds: int) -> Table:
+def sweep_size(tasks: int, seeds: int, scales: int = 1) -> str:
+    """What one fault rate's table pools: its tasks, seeds and threshold scales.
+
+    >>> sweep_size(3, 2), sweep_size(3, 2, 2)
+    ('3 tasks x 2 seeds', '3 tasks x 2 seeds x 2 threshold scales, pooled')
+    """
+    out = f"{tasks} tasks x {seeds} seeds"
+    return out + (f" x {scales} threshold scales, pooled" if scales > 1 else "")
+
+
+def success_table(rate: str, per_variant: dict[str, dict], tasks: int, seeds: int,
+                  scales: int = 1) -> Table:
     """Success rates with their 95 % bootstrap intervals over tasks."""
-    t = _table(f"fault rate {rate}, {tasks} tasks x {seeds} seeds: value [95 % CI over tasks]",
+    t = _table(f"fault rate {rate}, {sweep_size(tasks, seeds, scales)}: "
+               "value [95 % CI over tasks]",
                ["variant", "n_episodes", "tsr", "goal_sr", "autonomous_goal_sr",
                 "recovery_steps", "exec_sr"])
     for v, s in per_variant.items():
@@ -148,11 +160,14 @@ def confusion_table(variant: str, s: dict[str, Any]) -> Table | None:
     return t
 
 
-def print_bench(result: dict[str, Any], console: Console, tasks: int, seeds: int) -> None:
-    """Print the bench's tables (see the module) of ``result`` (:func:`hecg.research.bench.bench`)."""
+def print_bench(result: dict[str, Any], console: Console, tasks: int, seeds: int,
+                scales: int = 1) -> None:
+    """Print the bench's tables (see the module) of ``result`` (:func:`hecg.research.bench.bench`);
+    each fault rate's tables pool its ``scales`` threshold scales, and say so."""
     paired = result.get("paired") or {}
-    for rate, per_variant in result.get("by_fault_rate", {}).items():
-        console.print(success_table(rate, per_variant, tasks, seeds))
+    rates = result.get("by_fault_rate", {})
+    for rate, per_variant in rates.items():
+        console.print(success_table(rate, per_variant, tasks, seeds, scales))
         console.print(detail_table(rate, per_variant))
         if paired.get(rate):
             console.print(paired_table(rate, paired[rate], result.get("paired_tests") or {}))
@@ -165,12 +180,16 @@ def print_bench(result: dict[str, Any], console: Console, tasks: int, seeds: int
         conf = confusion_table(shown, variants[shown])
         if conf is not None:
             s = variants[shown]
+            pooled = [f"{len(rates)} fault rates"] if len(rates) > 1 else []
+            pooled += [f"{scales} threshold scales"] if scales > 1 else []
             console.print(text(
-                f"EMC confusion matrix, {shown}, all episodes (rows true, columns "
+                f"EMC confusion matrix, {shown}, all episodes"
+                + (f" ({' and '.join(pooled)} pooled)" if pooled else "")
+                + " (rows true, columns "
                 f"predicted): macro accuracy {num(s.get('emc_macro_accuracy'))}, "
                 f"ECE {num(s.get('emc_ece'))}"))
             console.print(conf)
 
 
 __all__ = ["num", "with_ci", "p_value", "success_table", "detail_table", "paired_table",
-           "end_reason_table", "confusion_table", "print_bench"]
+           "end_reason_table", "confusion_table", "print_bench", "sweep_size"]

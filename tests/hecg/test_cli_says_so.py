@@ -81,3 +81,17 @@ def test_sessions_refuses_an_unknown_variant(tmp_path):
     (tmp_path / "s").mkdir()
     err = one_error_line(hecg("sessions", "s", "--variant", "fulll", cwd=tmp_path))
     assert "unknown variant 'fulll'" in err
+
+
+# -- the bench's tables ---------------------------------------------------------------------
+def test_the_bench_table_says_it_pools_threshold_scales(tmp_path):
+    proc = hecg("bench", "--limit", "2", "--seeds", "0", "--variants", "full", "--fault-rates",
+                "0.1,0.3", "--threshold-scale", "1,2", "--no-sessions", "--no-tables",
+                cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    text = " ".join(proc.stdout.split())
+    for rate in ("0.1", "0.3"):
+        assert f"fault rate {rate}, 2 tasks x 1 seeds x 2 threshold scales, pooled" in text
+    assert "all episodes (2 fault rates and 2 threshold scales pooled)" in text
+    rows = [ln for ln in proc.stdout.splitlines() if ln.startswith("│ full")]
+    assert rows and rows[0].split("│")[2].strip() == "4"      # n_episodes: 2 x 1 x 2

@@ -243,17 +243,26 @@ def _show(x: Any) -> str:
     return f"{x:.1%}" if isinstance(x, float) and 0 <= x <= 1 else f"{x:.2f}"
 
 
+NOTHING_HELD_OUT = ("hecg: warning: nothing is held out, so the fitted parameters are not "
+                    "checked on decisions they were not fitted to; give --heldout INPUT... "
+                    "or sessions of more tasks")
+
+
 def _print(report: dict[str, Any], out: Path) -> None:
     lines = []
     if "agreement_before" in report:
-        lines += [
-            f"decisions: {report['decisions']} ({report['train']} train, "
-            f"{report['heldout']} held out; {report['split']})",
-            f"held-out agreement: {_show(report['agreement_before'])} before, "
-            f"{_show(report['agreement_after'])} after",
-            "held-out log likelihood: "
-            + (f"{report['loglik_before']:.2f} before, {report['loglik_after']:.2f} after"
-               if report["loglik_before"] is not None else "-")]
+        lines.append(f"decisions: {report['decisions']} ({report['train']} train, "
+                     f"{report['heldout']} held out; {report['split']})")
+        if report.get("heldout") == 0:
+            sys.stderr.write(NOTHING_HELD_OUT + "\n")
+            lines.append("held-out agreement and log likelihood: none (nothing held out)")
+        else:
+            lines += [
+                f"held-out agreement: {_show(report['agreement_before'])} before, "
+                f"{_show(report['agreement_after'])} after",
+                "held-out log likelihood: "
+                + (f"{report['loglik_before']:.2f} before, {report['loglik_after']:.2f} after"
+                   if report["loglik_before"] is not None else "-")]
     more = report.get("outcomes")
     if isinstance(more, dict):
         lines.append(f"outcomes: {more.get('cases', '-')} recovery cases, a value table of "

@@ -356,3 +356,15 @@ def test_the_careful_operator_is_learned_on_heldout_tasks_and_seeds(tmp_path):
     assert rep["heldout"] >= 100
     assert rep["agreement_after"] >= 0.85 and rep["agreement_after"] > rep["agreement_before"]
     assert rep["loglik_after"] > rep["loglik_before"]
+
+
+def test_nothing_held_out_is_said(human_sessions, tmp_path):
+    """Sessions of training tasks only: no held-out figures to show, and a warning."""
+    train = [p for p in sorted(human_sessions.glob("*.jsonl"))
+             if not dec.heldout_task(read_session(p).header["task_id"])]
+    assert train
+    proc = hecg("learn", *train, "--out", tmp_path / "o.json", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "hecg: warning: nothing is held out" in proc.stderr
+    assert "held-out agreement and log likelihood: none (nothing held out)" in proc.stdout
+    assert "- before" not in proc.stdout

@@ -130,6 +130,20 @@ def terminal_human(esc, edges=(), read=None) -> HumanAnswer:
 
 
 # -- commands -------------------------------------------------------------------------------
+def _who_answers(name: str, host: str | None) -> str:
+    """Which model the automatic ``--llm`` chose, and why.
+
+    >>> _who_answers("embedded:gemma3", "127.0.0.1:9")
+    'embedded:gemma3 answers (no Ollama server with a model at 127.0.0.1:9)'
+    """
+    from hecg.llm.ollama_backend import resolve_host
+
+    where = resolve_host(host)
+    if name.startswith("ollama:"):
+        return f"{name} answers (the Ollama server at {where})"
+    return f"{name} answers (no Ollama server with a model at {where})"
+
+
 def _note_experience(args) -> None:
     """Refuse a missing ``--experience`` file under retrieval; say once when there is none."""
     from hecg.ccgr.retrieval import check_experience
@@ -155,10 +169,13 @@ def cmd_run(args) -> int:
     from hecg.episodes.registry import check_task
     from hecg.records.session import SessionWriter, new_session_path
 
+    llm = llm_options(args, resolve=True)     # an automatic choice pinned, and said
+    if args.llm is None and llm["llm"] not in (None, "none"):
+        out.print(line(f"llm: {_who_answers(llm['llm'], args.ollama_host)}"), soft_wrap=True)
     cfg = EpisodeConfig(args.task, args.variant, args.seed, args.fault_rate, args.faults,
                         args.hardware_rate, args.plans, args.threshold_scale,
                         prompts=args.prompts, retrieval=args.retrieval,
-                        experience=args.experience, **llm_options(args), env=args.env,
+                        experience=args.experience, **llm, env=args.env,
                         policy=args.policy, world=args.world, operator=args.operator)
     if args.learn and not args.experience:
         raise ConfigError("--learn needs --experience PATH (the file to add the episode to)")

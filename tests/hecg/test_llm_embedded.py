@@ -45,8 +45,11 @@ def test_no_server_plans_with_the_embedded_model_and_replays_without_it(tmp_path
                 cwd=tmp_path, timeout=600)
     assert proc.returncode in (0, 1), proc.stderr
     assert "Traceback" not in proc.stderr
+    assert (f"llm: embedded:{embedded.DEFAULT_MODEL} answers (no Ollama server with a model "
+            f"at {DEAD})") in proc.stdout
     (path,) = tmp_path.glob("*.jsonl")
     s = read_session(path)
+    assert s.header["config"]["llm"] == f"embedded:{embedded.DEFAULT_MODEL}"
     plan_call = s.header["llm_calls"][0]
     assert plan_call["model"] == f"embedded:{embedded.DEFAULT_MODEL}"
     assert plan_call["purpose"] == "plan"

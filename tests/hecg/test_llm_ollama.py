@@ -105,6 +105,17 @@ def test_cli_runs_on_the_test_server(server, tmp_path):
     assert hecg("replay", path, "--check", "-q", cwd=tmp_path).returncode == 0
 
 
+def test_an_automatic_choice_is_said_and_recorded(server, tmp_path):
+    """No --llm: the model the server offers answers; the run says so and the session's
+    header names it (not null)."""
+    proc = hecg("run", "--task", "27_2", "--planner", "llm", "--ollama-host", server.host,
+                "--llm-timeout", "30", "--sessions", tmp_path / "s", "-q", cwd=tmp_path)
+    assert proc.returncode in (0, 1), proc.stderr
+    assert f"llm: ollama:m:latest answers (the Ollama server at {server.host})" in proc.stdout
+    (path,) = (tmp_path / "s").glob("*.jsonl")
+    assert read_session(path).header["config"]["llm"] == "ollama:m:latest"
+
+
 @pytest.mark.parametrize("setup,words", [
     ("dead", "no Ollama server at 127.0.0.1:9: start it with `ollama serve`"),
     ("missing", "run `ollama pull m`"),

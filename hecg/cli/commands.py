@@ -274,6 +274,11 @@ def cmd_bench(args) -> int:
 
     world = resolve_world(args.world)                                     # read once
 
+    ratings = None
+    if getattr(args, "ratings", None) is not None:
+        from hecg.research.rating.report import load_report
+
+        ratings = load_report(args.ratings)                                # read once
     check_options(args.results, args.resume, args.learn, args.experience, not args.no_sessions)
     _note_experience(args)
     session_dir = sweep_session_dir(args.sessions, args.no_sessions, args.results, args.resume)
@@ -323,7 +328,7 @@ def cmd_bench(args) -> int:
     if getattr(args, "tables", True):
         from hecg.research.report import paper_tables, print_reports
 
-        print_reports(paper_tables(result["episodes"]), out)
+        print_reports(paper_tables(result["episodes"], ratings=ratings), out)
     if args.json is not None:   # a temporary file renamed into place; never over a session
         from hecg.io.safeio import atomic_write
 

@@ -3,7 +3,6 @@ mismatch and annotated step, each on a session that has it."""
 
 from __future__ import annotations
 
-import json
 import shutil
 
 from hecg.episodes.episode import EpisodeConfig
@@ -74,16 +73,10 @@ def test_override_jumps(tmp_path):
 
 
 def test_emc_mismatch_jumps(tmp_path):
-    out = []
-    for line in EXAMPLE.read_text().splitlines():    # step 15's timeout called a collision
-        rec = json.loads(line)
-        ev = rec.get("event") if isinstance(rec.get("event"), dict) else rec
-        if ev.get("kind") == "action" and ev.get("index") == 15:
-            ev["report"]["type"] = "CollisionDetected"
-        out.append(json.dumps(rec))
-    path = tmp_path / "wrong.jsonl"
-    path.write_text("\n".join(out) + "\n")
-    assert jump_targets(read_session(path), "emc_mismatch") == [15]
+    # the realistic world swaps fault signatures: the EMC calls some faults by another type
+    # (an edited log would not do: replay checks the logged EMC report)
+    path = recorded(tmp_path, task_id="27_2", seed=3, fault_rate=0.3, world="realistic")
+    assert jump_targets(read_session(path), "emc_mismatch") == [2, 4]
     _walk(path, "emc_mismatch", "4")
 
 

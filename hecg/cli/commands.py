@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
@@ -15,6 +16,9 @@ from hecg.core.events import StepEvent
 from hecg.exceptions import ConfigError, HECGError
 from hecg.io.termtext import line, pad, visible
 from hecg.vocab import AnswerKind
+
+if TYPE_CHECKING:
+    from hecg.core.events import HumanAnswer
 
 # the terminal's width on a terminal; never wrapped in a file or a pipe (hecg.cli.console)
 out = console()
@@ -57,34 +61,105 @@ def print_result(res, console: Console = out) -> None:
 
 
 # -- L4 on a terminal -----------------------------------------------------------------------
-def terminal_human(esc):
+def read_answer(text: str, esc, edges) -> HumanAnswer:
+    """The answer typed at the L4 prompt, or a :class:`ConfigError` saying why it is none.
+
+    ``edges`` are the outgoing edges of the failed node (what ``alternative`` may take).
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace as N
+    >>> esc = N(node="n4", options=["retry", "alternative", "abort"])
+    >>> edges = [N(key="n4->n5:main", kind="main", handler=None, target="n5")]
+    >>> read_answer("alternative n4->n5:main", esc, edges).edge
+    'n4->n5:main'
+    >>> read_answer("alternative foo", esc, edges)
+    Traceback (most recent call last):
+    ...
+    hecg.exceptions.ConfigError: 'foo' is not an outgoing edge of 'n4'; the edge keys: n4->n5:main
+    >>> read_answer("skip", esc, edges)
+    Traceback (most recent call last):
+    ...
+    hecg.exceptions.ConfigError: 'skip' is not possible here; answer one of: retry, alternative, abort
+    """
     from hecg.core.events import HumanAnswer
 
+    kind, _, rest = text.strip().partition(" ")
+    rest = rest.strip()
+    if kind not in esc.options:
+        raise ConfigError(f"{kind!r} is not possible here; answer one of: "
+                          f"{', '.join(map(str, esc.options))}")
+    if kind == AnswerKind.ALTERNATIVE:
+        keys = [e.key for e in edges]
+        if not keys:
+            raise ConfigError(f"{esc.node!r} has no outgoing edge to take")
+        if rest not in keys:
+            said = f"{rest!r} is not an outgoing edge of {esc.node!r}" if rest else \
+                "'alternative' needs the key of the edge to take"
+            raise ConfigError(f"{said}; the edge keys: {', '.join(keys)}")
+        return HumanAnswer(AnswerKind.ALTERNATIVE, edge=rest)
+    if kind == AnswerKind.REPLAN:
+        return HumanAnswer(AnswerKind.REPLAN, hint=rest or None)
+    return HumanAnswer(kind)
+
+
+def terminal_human(esc, edges=(), read=None) -> HumanAnswer:
+    """Ask the L4 question on the terminal until the answer is one that can be carried out.
+
+    The prompt lists the possible answers and the keys of the failed node's outgoing edges;
+    a bad answer (an unknown word, an edge that is not there) says why and asks again.
+    End of input aborts.
+    """
+    from hecg.core.events import HumanAnswer
+
+    read = read or sys.stdin.readline
     err.print(line(("L4 escalation", "magenta"), f" at {esc.node} ({esc.action}): {esc.reason}"))
     for h in esc.history[-5:]:
         err.print(line(f"  step {h.get('step')}: {h.get('action')} -> {h.get('type')} "
                        f"{h.get('message')}"))
+    if AnswerKind.ALTERNATIVE in esc.options:
+        for e in edges:
+            err.print(line(f"  edge {e.key}: {e.kind}/{e.handler or '-'} -> {e.target}"))
+    forms = {AnswerKind.ALTERNATIVE: "alternative EDGE_KEY", AnswerKind.REPLAN: "replan [HINT]"}
+    prompt = f"answer ({' | '.join(forms.get(o, str(o)) for o in esc.options)}): "
     while True:
-        err.print(line(f"answer [{'/'.join(map(str, esc.options))}] (alternative EDGE_KEY, "
-                       "replan HINT): "), end="")
-        answer = sys.stdin.readline()
+        err.print(line(prompt), end="")
+        answer = read()
         if not answer:
             return HumanAnswer(AnswerKind.ABORT)
-        kind, _, rest = answer.strip().partition(" ")
         try:
-            if kind == AnswerKind.ALTERNATIVE:
-                return HumanAnswer(AnswerKind.ALTERNATIVE, edge=rest.strip())
-            if kind == AnswerKind.REPLAN:
-                return HumanAnswer(AnswerKind.REPLAN, hint=rest.strip() or None)
-            return HumanAnswer(kind)
+            return read_answer(answer, esc, edges)
         except ConfigError as exc:
-            err.print(line(str(exc)))
+            err.print(line(f"  {exc}; asked again"))
 
 
 # -- commands -------------------------------------------------------------------------------
+def _who_answers(name: str, host: str | None) -> str:
+    """Which model the automatic ``--llm`` chose, and why.
+
+    >>> _who_answers("embedded:gemma3", "127.0.0.1:9")
+    'embedded:gemma3 answers (no Ollama server with a model at 127.0.0.1:9)'
+    """
+    from hecg.llm.ollama_backend import resolve_host
+
+    where = resolve_host(host)
+    if name.startswith("ollama:"):
+        return f"{name} answers (the Ollama server at {where})"
+    return f"{name} answers (no Ollama server with a model at {where})"
+
+
+def _note_experience(args) -> None:
+    """Refuse a missing ``--experience`` file under retrieval; say once when there is none."""
+    from hecg.ccgr.retrieval import check_experience
+
+    note = check_experience(args.retrieval, args.experience, learn=bool(args.learn))
+    if note:
+        err.print(line(note), soft_wrap=True)
+
+
 def cmd_run(args) -> int:
     from hecg.core.executor import Executor
-    from hecg.core.graph import PlanGraph, check
+    from hecg.core.graph import PlanGraph, check, made_for
     from hecg.core.human import AutoHuman, run_answered
     from hecg.episodes.episode import (
         EpisodeConfig,
@@ -98,20 +173,34 @@ def cmd_run(args) -> int:
     from hecg.episodes.registry import check_task
     from hecg.records.session import SessionWriter, new_session_path
 
+    llm = llm_options(args, resolve=True)     # an automatic choice pinned, and said
+    if args.llm is None and llm["llm"] not in (None, "none"):
+        out.print(line(f"llm: {_who_answers(llm['llm'], args.ollama_host)}"), soft_wrap=True)
     cfg = EpisodeConfig(args.task, args.variant, args.seed, args.fault_rate, args.faults,
                         args.hardware_rate, args.plans, args.threshold_scale,
                         prompts=args.prompts, retrieval=args.retrieval,
-                        experience=args.experience, **llm_options(args), env=args.env,
+                        experience=args.experience, **llm, env=args.env,
                         policy=args.policy, world=args.world, operator=args.operator,
                         method_params=dict(getattr(args, "method_params", None) or {}))
     if args.learn and not args.experience:
         raise ConfigError("--learn needs --experience PATH (the file to add the episode to)")
     check_task(args.env, args.task)
-    human = terminal_human if sys.stdin.isatty() and args.operator is None else AutoHuman()
+    _note_experience(args)
+    ep = None
+
+    def ask(esc):   # the failed node's edges in the graph the executor runs now
+        edges = ep.executor.graph.out_edges(esc.node) if esc.node else []
+        return terminal_human(esc, edges)
+
+    human = ask if sys.stdin.isatty() and args.operator is None else AutoHuman()
     ep = start_episode(cfg, args.sessions, record=args.graph is None and not args.no_session,
                        human=human)
     if args.graph is not None:
         graph = PlanGraph.read(args.graph)
+        task = made_for(graph)
+        if task is not None and task != cfg.task_id:
+            raise ConfigError(f"plan graph {args.graph} was made for task {task}, not "
+                              f"{cfg.task_id} (run it with --task {task})")
         env = make_env(cfg)
         graph = check(graph, env.action_vocabulary())
         observers = []
@@ -163,7 +252,7 @@ def cmd_replay(args) -> int:
         n += 1
         if not args.quiet:
             print_step(ev)
-    out.print(line(("replay check passed", "green"), f": {n} steps, every state hash matches"
+    out.print(line(("replay check passed", "green"), f": {n} steps, every decision and state hash matches"
                    + ("; torn last line dropped" if s.torn else "")))
     return 0
 
@@ -205,6 +294,7 @@ def cmd_bench(args) -> int:
 
         ratings = load_report(args.ratings)                                # read once
     check_options(args.results, args.resume, args.learn, args.experience, not args.no_sessions)
+    _note_experience(args)
     session_dir = sweep_session_dir(args.sessions, args.no_sessions, args.results, args.resume)
     if session_dir is not None and session_dir.exists() and not session_dir.is_dir():
         raise ConfigError(f"--sessions {session_dir} is a file, not a folder")
@@ -249,7 +339,8 @@ def cmd_bench(args) -> int:
         out.print(line(note))
     from hecg.research.bench_tables import print_bench
 
-    print_bench(result, out, tasks=len(tasks), seeds=len(args.seeds))
+    print_bench(result, out, tasks=len(tasks), seeds=len(args.seeds),
+                scales=len(args.threshold_scale))
     from hecg.research.bench import llm_line
 
     said = llm_line(result.get("llm") or {})

@@ -162,6 +162,11 @@ def plot_command(args) -> int:
 
 
 # -- hecg sessions --------------------------------------------------------------------------
+def _g(x: float | None) -> str:
+    """A rate or a scale as the sessions table shows it (``-``: not recorded)."""
+    return "-" if x is None else f"{x:g}"
+
+
 OUTCOME_STYLE = {"success": "green", "failure": "red"}
 
 
@@ -171,12 +176,14 @@ def sessions_table(sessions) -> Table:
     terminal's edge); in a pipe the rows are never wrapped (:mod:`hecg.cli.console`)."""
     table = Table(box=None, pad_edge=False, show_edge=False, header_style="bold",
                   padding=(0, 1, 0, 0))
-    for name in ("created", "task", "variant", "seed", "outcome", "steps"):
+    for name in ("created", "task", "variant", "seed", "faults", "scale", "world", "outcome",
+                 "steps"):
         table.add_column(name, no_wrap=True)
     table.add_column("path", overflow="fold", min_width=12)
     for s in sessions:
         table.add_row(text(s.created[:19].replace("T", " ")), text(s.task_id),
-                      text(s.variant), text(_n(s.seed)),
+                      text(s.variant), text(_n(s.seed)), text(_g(s.fault_rate)),
+                      text(_g(s.threshold_scale)), text(s.world),
                       text(s.outcome, OUTCOME_STYLE.get(s.outcome, "yellow")),
                       text("?" if s.steps is None else s.steps), text(s.path))
     return table

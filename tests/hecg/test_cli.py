@@ -86,6 +86,17 @@ def _unknown_edge_kind(g: dict) -> dict:
     return g
 
 
+def _negative_eps(g: dict) -> dict:
+    next(n for n in g["nodes"] if n["id"] == "n1")["eps"] = -1
+    return g
+
+
+def _eps_over_max(g: dict) -> dict:
+    node = next(n for n in g["nodes"] if n["id"] == "n2")
+    node["eps"], node["eps_max"] = 0.5, 0.2
+    return g
+
+
 BAD_GRAPH_TEXT = {
     "not-json": ("{nodes: [", "not valid JSON"),
     "empty-file": ("", "not valid JSON"),
@@ -101,6 +112,8 @@ INVALID_GRAPHS = {
     "unknown-action": (_unknown_action, ["FLY"]),
     "dangling-and-unknown": (_both, ["ghost", "FLY"]),
     "unknown-edge-kind": (_unknown_edge_kind, ["sideways"]),
+    "negative-eps": (_negative_eps, ["node 'n1': eps -1 must be at least 0"]),
+    "eps-over-eps-max": (_eps_over_max, ["node 'n2': eps_max 0.2 must be at least eps (0.5)"]),
 }
 
 
@@ -165,6 +178,13 @@ def test_valid_graph_passes(work, plan_graph):
                 cwd=work)
     assert proc.returncode == 0, proc.stderr
     assert len(list((work / "new").glob("*.jsonl"))) == 1
+
+
+def test_a_graph_made_for_another_task_is_refused(work, plan_graph):
+    (work / "g.json").write_text(json.dumps(plan_graph))
+    before = snapshot(work / "sessions")
+    check_failure(hecg("run", "--task", "11_1", "--graph", "g.json", "-q", cwd=work), work,
+                  before, "g.json was made for task 27_2, not 11_1")
 
 
 # -- unknown task ids -----------------------------------------------------------------------

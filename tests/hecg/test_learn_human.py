@@ -415,3 +415,15 @@ def test_choose_prior_cross_validates_over_tasks():
     assert max(r["agreement"] for r in got["by_prior"]) >= 0.95
     one = fitting.choose_prior(ds[:1])
     assert one["prior"] is None and "fewer than two tasks" in one["why"]
+
+
+def test_nothing_held_out_is_said(human_sessions, tmp_path):
+    """Sessions of training tasks only: no held-out figures to show, and a warning."""
+    train = [p for p in sorted(human_sessions.glob("*.jsonl"))
+             if not dec.heldout_task(read_session(p).header["task_id"])]
+    assert train
+    proc = hecg("learn", *train, "--out", tmp_path / "o.json", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "hecg: warning: nothing is held out" in proc.stderr
+    assert "held-out agreement and log likelihood: none (nothing held out)" in proc.stdout
+    assert "- before" not in proc.stdout

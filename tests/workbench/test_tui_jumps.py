@@ -3,7 +3,6 @@ mismatch and annotated step, each on a session that has it."""
 
 from __future__ import annotations
 
-import json
 import shutil
 
 from hecg.episodes.episode import EpisodeConfig
@@ -36,14 +35,14 @@ def _walk(path, kind: str, key: str) -> None:
             await press(pilot, key)               # the first one after step 0
             seen = [scr.driver.position]
             for _ in range(len(want) + 1):
-                await press(pilot, "bracketright")
+                await press(pilot, "]")
                 seen.append(scr.driver.position)
             first = [k for k in want if k > 0]
             assert seen[:len(first)] == first
             assert seen[-1] == want[-1]           # no further one: the position is kept
             back = []
             for _ in range(len(want) - 1):
-                await press(pilot, "bracketleft")
+                await press(pilot, "[")
                 back.append(scr.driver.position)
             assert back == want[-2::-1]
             assert scr.mark == kind
@@ -74,16 +73,10 @@ def test_override_jumps(tmp_path):
 
 
 def test_emc_mismatch_jumps(tmp_path):
-    out = []
-    for line in EXAMPLE.read_text().splitlines():    # step 15's timeout called a collision
-        rec = json.loads(line)
-        ev = rec.get("event") if isinstance(rec.get("event"), dict) else rec
-        if ev.get("kind") == "action" and ev.get("index") == 15:
-            ev["report"]["type"] = "CollisionDetected"
-        out.append(json.dumps(rec))
-    path = tmp_path / "wrong.jsonl"
-    path.write_text("\n".join(out) + "\n")
-    assert jump_targets(read_session(path), "emc_mismatch") == [15]
+    # the realistic world swaps fault signatures: the EMC calls some faults by another type
+    # (an edited log would not do: replay checks the logged EMC report)
+    path = recorded(tmp_path, task_id="27_2", seed=3, fault_rate=0.3, world="realistic")
+    assert jump_targets(read_session(path), "emc_mismatch") == [2, 4]
     _walk(path, "emc_mismatch", "4")
 
 
@@ -108,7 +101,7 @@ def test_t_cycles_the_kind_and_a_missing_one_is_said():
                 await press(pilot, "t")
                 seen.append(scr.mark)
             assert seen == [*JUMP_KINDS, JUMP_KINDS[0]]
-            await press(pilot, "2", "bracketleft")      # the example never escalates
+            await press(pilot, "2", "[")      # the example never escalates
             assert scr.driver.position == 0
             assert any("no escalation" in str(n.message) for n in app._notifications)
 

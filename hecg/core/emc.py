@@ -174,19 +174,64 @@ def read_likelihoods(path_or_text: str | Path, name: str = "likelihood table") -
                               f"twice in one pattern")
         seen[key].add(row["type"])
         again = row.get("again") or "1"
-        try:
-            again_p = float(again)
-        except ValueError:
-            again_p = float("nan")
-        if not 0.0 <= again_p <= 1.0:
+        mix = parse_again(again)
+        if mix is None:
             raise ConfigError(f"likelihood table {where}: row {i}: again must be a "
-                              f"probability in [0, 1], got {again!r}")
-        out.append({**{c: row[c] for c in LIKELIHOOD_COLUMNS[:-1]}, "p": p, "again": again_p})
+                              f"probability in [0, 1] or weighed ones (w:a,w:a), "
+                              f"got {again!r}")
+        out.append({**{c: row[c] for c in LIKELIHOOD_COLUMNS[:-1]}, "p": p,
+                    "again": sum(w * a for w, a in mix), "again_mix": mix})
     for key in seen:
         if sum(r["p"] for r in out if tuple(r[c] for c in PATTERN_COLUMNS) == key) <= 0:
             raise ConfigError(f"likelihood table {where}: pattern {' '.join(key)} has no "
                               f"probability (its p sum to 0)")
     return out
+
+
+def parse_again(cell: str) -> tuple[tuple[float, float], ...] | None:
+    """The ``again`` cell of a likelihood row as ``(weight, again)`` components, weights
+    summing to 1 (``None``: not a valid cell).
+
+    A type that stands for several causes (a recoverable failure may be a lost grasp, a state
+    that reverted or a stuck door) fails again as each of its causes does: after ``k``
+    failures at the node its weight is ``E[a ** k] = sum(w * a ** k)``, not ``E[a] ** k``.
+    The cell is one probability or comma-separated ``weight:again`` pairs (weights are
+    normalised).
+
+    >>> parse_again("0.5")
+    ((1.0, 0.5),)
+    >>> parse_again("1:0.9,1:0.03")
+    ((0.5, 0.9), (0.5, 0.03))
+    >>> parse_again("0.5:1.2") is None, parse_again("x") is None
+    (True, True)
+    """
+    parts = []
+    for piece in cell.split(","):
+        w_text, _, a_text = piece.rpartition(":")
+        try:
+            w, a = float(w_text) if w_text else 1.0, float(a_text)
+        except ValueError:
+            return None
+        if not (0.0 <= a <= 1.0 and 0.0 <= w < float("inf")):
+            return None
+        parts.append((w, a))
+    total = sum(w for w, _ in parts)
+    if total <= 0:
+        return None
+    return tuple((w / total, a) for w, a in parts)
+
+
+def again_weight(row: dict, k: int) -> float:
+    """How likely ``row``'s cause explains ``k`` earlier failures of the same kind at the
+    node: ``sum(w * a ** k)`` over its ``again`` components (1 where the row has none).
+
+    >>> again_weight({"again_mix": ((0.5, 0.9), (0.5, 0.03))}, 2)   # not 0.465 ** 2
+    0.40545
+    >>> again_weight({}, 3)
+    1.0
+    """
+    mix = row.get("again_mix") or ((1.0, float(row.get("again", 1.0))),)
+    return round(sum(w * a ** k for w, a in mix), 12)
 
 
 def _patterns(rows: list[dict]) -> list[tuple[dict[str, str], list[tuple[dict, float]]]]:
@@ -352,7 +397,7 @@ class ErrorMatrix:
     # -- classification ---------------------------------------------------------------------
     def classify(self, obs: Observation, e: float, unmet: list | None = None,
                  failures_at_node: int = 0, sensors_ok: bool = True,
-                 failed: bool = False) -> ErrorReport:
+                 failed: bool = False, repeats: int | None = None) -> ErrorReport:
         """Classify one observation.
 
         Parameters
@@ -365,18 +410,26 @@ class ErrorMatrix:
             type is then the most likely *error* type (``None`` keeps its share of the
             belief, which the policy scores against, but names no handler).
 
-        With a likelihood table, each type's probability is weighed by ``again ** k``
-        (the table's ``again`` column: how likely that cause makes the next attempt at the
-        same node fail too; 1 where the table has none), ``k`` the failures at this node
-        before this one: a cause that lasts explains repeated failures, a transient one or a
-        misread check hardly does.
+        repeats : the failures at this node before this one that showed the same
+            observation pattern (``None``: ``failures_at_node``); the ``k`` of the belief's
+            ``again`` weighing. A timeout after a collision at the same node is not a second
+            failure of the collision's kind.
+
+        With a likelihood table, each type's probability is weighed by ``E[a ** k]`` (the
+        table's ``again`` column: how likely that cause makes the next attempt at the same
+        node fail too, one probability or a mixture of its causes'; 1 where the table has
+        none; :func:`again_weight`), ``k`` = ``repeats``: a cause that lasts explains
+        repeated failures, a transient one or a misread check hardly does. The severity's
+        escalation counts every failure at the node (``failures_at_node``).
         """
         feats = self.features(obs, unmet, sensors_ok)
-        return self.classify_features(feats, e, failures_at_node, failed, obs.sim_error)
+        return self.classify_features(feats, e, failures_at_node, failed, obs.sim_error,
+                                      repeats)
 
     def classify_features(self, feats: dict[str, str], e: float = 1.0,
                           failures_at_node: int = 0, failed: bool = True,
-                          sim_error: str | None = None) -> ErrorReport:
+                          sim_error: str | None = None,
+                          repeats: int | None = None) -> ErrorReport:
         """Classify a step from its observable features (what a report logs as
         ``features``: :meth:`features`), as :meth:`classify` does from the observation.
 
@@ -394,9 +447,9 @@ class ErrorMatrix:
                         if all(pat[k] in ("*", feats[k]) for k in feats)), None)
         if pattern is None:
             pattern = [(sig, 1.0)]
-        if failures_at_node:
-            weighed = [(r, p * float(r.get("again", 1.0)) ** failures_at_node)
-                       for r, p in pattern]
+        k = failures_at_node if repeats is None else repeats
+        if k:
+            weighed = [(r, p * again_weight(r, k)) for r, p in pattern]
             total = sum(w for _, w in weighed)
             if total > 0:
                 pattern = sorted(((r, w / total) for r, w in weighed), key=lambda rw: -rw[1])

@@ -132,6 +132,7 @@ class Executor:
     rejected = StateField()
     node_failures = StateField()
     edge_failures = StateField()
+    pattern_failures = StateField()
     replans = StateField()
     escalations = StateField()
     reached_terminal = StateField()
@@ -322,13 +323,16 @@ class Executor:
         e, unmet, sensors_ok = measure(obs, node.o_hat, self.env, self._measures[1])
         eps, eps_max = self.policy.thresholds(node)
         failed = e > eps
+        pattern = " ".join(self.emc.features(obs, unmet, sensors_ok).values())
         report = self.emc.classify(obs, e, unmet, m.node_failures[node.id], sensors_ok,
-                                   failed=failed)
+                                   failed=failed,
+                                   repeats=m.pattern_failures[node.id][pattern])
         if failed and not sensors_ok and obs.status == OK:
             m.unobserved[node.id] = True
         if failed:
             m.last_report = report
             m.node_failures[node.id] += 1
+            m.pattern_failures[node.id][pattern] += 1
             via = m.via.get(node.id)
             if via:
                 m.edge_failures[node.id][via] += 1
@@ -443,6 +447,7 @@ class Executor:
             self.env.human_reset()
             self.node_failures[failed] = 0
             self.edge_failures[failed].clear()
+            self.pattern_failures[failed].clear()
             m.via.pop(failed, None)
             self.current = failed
         elif answer.kind == AnswerKind.SKIP:

@@ -69,6 +69,10 @@ class ExecutorState:
         Failures at each node so far (reset when a human answers *retry*).
     edge_failures : defaultdict of str to defaultdict of str to int
         Per node, the failures after taking each recovery edge out of it (the risk term R).
+    pattern_failures : defaultdict of str to defaultdict of str to int
+        Per node, the failures so far of each observation pattern (the EMC's five features
+        joined by spaces): how often the error matrix's belief takes the cause of a failure
+        to have failed the node already (its ``again ** k``); reset with ``node_failures``.
     via : dict of str to str
         Per node, the recovery edge last taken out of it (a later failure there is charged
         to that edge).
@@ -120,6 +124,8 @@ class ExecutorState:
     rejected: set[str] = field(default_factory=set)
     node_failures: defaultdict[str, int] = field(default_factory=_counts)
     edge_failures: defaultdict[str, defaultdict[str, int]] = field(
+        default_factory=_counts_per_node)
+    pattern_failures: defaultdict[str, defaultdict[str, int]] = field(
         default_factory=_counts_per_node)
     via: dict[str, str] = field(default_factory=dict)
     pending_rule: dict[str, str] = field(default_factory=dict)

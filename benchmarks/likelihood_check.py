@@ -1,7 +1,8 @@
 """The belief's likelihood table against the world as it behaves: per observation pattern,
 the table's P(type | pattern) after no earlier failure at the node, beside the share of
 each true type among the failed steps of simulated episodes that showed that pattern, and
-how often the next attempt at the same node failed again.
+how often the next attempt at the same node failed again (beside the table's ``again``:
+the weight it gives one earlier failure of the same pattern).
 
     python benchmarks/likelihood_check.py [--seeds 3] [--limit N] [--json OUT.json]
 
@@ -20,7 +21,7 @@ import sys
 from collections import Counter, defaultdict
 from pathlib import Path
 
-from hecg.core.emc import ErrorMatrix
+from hecg.core.emc import ErrorMatrix, again_weight
 from hecg.core.human import run_answered
 from hecg.envs.world import resolve_world
 from hecg.episodes.episode import EpisodeConfig, emc_truth, start_episode
@@ -43,6 +44,8 @@ def measure(tasks: list[str], seeds: list[int]) -> dict:
                                  likelihoods=world.emc.likelihoods or None)
     table = {" ".join(p[k] for k in p): {r["type"]: q for r, q in ranked}
              for p, ranked in emc._patterns}
+    agains = {" ".join(p[k] for k in p): {r["type"]: again_weight(r, 1) for r, _ in ranked}
+              for p, ranked in emc._patterns}
     seen: dict[str, Counter] = defaultdict(Counter)
     again: dict[tuple[str, str], list[int]] = defaultdict(lambda: [0, 0])
     for task in tasks:
@@ -69,6 +72,7 @@ def measure(tasks: list[str], seeds: list[int]) -> dict:
         n = sum(counts.values())
         out[pat] = {"n": n, "types": {
             t: {"table": round(table[pat].get(t, 0.0), 4), "measured": round(c / n, 4),
+                "count": c, "table_again": agains[pat].get(t),
                 "next_tries": again[(pat, t)][0],
                 "fails_again": round(again[(pat, t)][1] / again[(pat, t)][0], 3)
                 if again[(pat, t)][0] else None}
@@ -89,8 +93,9 @@ def main(argv: list[str] | None = None) -> int:
     for pat, d in sorted(out.items(), key=lambda kv: -kv[1]["n"]):
         print(f"{pat}  ({d['n']} failed steps, no earlier failure at the node)")
         for t, v in d["types"].items():
+            again = "-" if v["table_again"] is None else f"{v['table_again']:.3f}"
             print(f"  {t:36s} table {v['table']:.3f}  measured {v['measured']:.3f}  "
-                  f"fails again {v['fails_again']} of {v['next_tries']}")
+                  f"fails again {v['fails_again']} of {v['next_tries']} (table {again})")
     if args.json:
         args.json.write_text(json.dumps(out, indent=1))
     return 0

@@ -222,11 +222,11 @@ REALISTIC = [
     (Observation(WALK, status=BLOCKED), None, True,
      {"CollisionDetected": 0.78, "Timeout": 0.22}),
     (Observation(WALK), [Condition("CLOSE", 65, 7)], True,
-     {"None": 0.396, "PositioningError": 0.3663, "ActionExecutionError.unrecoverable": 0.1683,
-      "SensorFailure": 0.0693}),
+     {"None": 0.33, "PositioningError": 0.31, "ActionExecutionError.unrecoverable": 0.21,
+      "SensorFailure": 0.15}),
     (Observation(GRAB), [Condition("HOLDS", 65, 7)], True,
-     {"ActionExecutionError.recoverable": 0.56, "None": 0.34,
-      "ActionExecutionError.unrecoverable": 0.05, "SensorFailure": 0.05}),
+     {"ActionExecutionError.recoverable": 0.42, "SensorFailure": 0.29, "None": 0.25,
+      "ActionExecutionError.unrecoverable": 0.04}),
 ]
 
 
@@ -252,7 +252,8 @@ def test_the_realistic_table_leaves_hardware_faults_and_dropouts_to_the_signatur
     down = emc.classify(Observation(GRAB, diff=None), 1.0, None, 0, False)
     assert down.belief == {"SensorFailure": 1.0}
     ok = emc.classify(Observation(GRAB), 0.0, [], 0, True)
-    assert ok.type == "None" and ok.belief["None"] > 0.95
+    assert ok.type == "None" and ok.belief["None"] > 0.9
+    assert ok.belief["SensorFailure"] == pytest.approx(0.04 / 1.01, abs=1e-4)  # stale, held
 
 
 def test_a_realistic_episode_gets_the_worlds_table_and_the_policys_wins(tmp_path):

@@ -63,11 +63,12 @@ def test_the_tui_panel_shows_the_belief_of_a_replayed_step(session):
             text = widget_text(app.screen.query_one("#emc"))
             lines = text.splitlines()
             at = next(i for i, ln in enumerate(lines) if "belief" in ln)
-            assert want.startswith("ActionExecutionError.recoverable 0.56 · None 0.34 · ")
+            assert want.startswith("ActionExecutionError.recoverable 0.42 · "
+                                   "SensorFailure 0.29 · ")
             # one row a type, the probability first (the panel crops long names)
-            assert "belief   0.56 ActionExecutionError" in lines[at]
-            assert "         0.34 None" in lines[at + 1]
-            assert "         0.05 " in lines[at + 2]
+            assert "belief   0.42 ActionExecutionError" in lines[at]
+            assert "         0.29 SensorFailure" in lines[at + 1]
+            assert "         0.25 " in lines[at + 2]
             assert "source" in lines[at + 3]
 
     run(go())

@@ -170,6 +170,7 @@ def corrected_again(rows: list[dict], found: list[tuple[dict[str, str], str, int
     for r in rows:
         if r["type"] in new:
             r["again"] = new[r["type"]]
+            r["again_mix"] = ((1.0, new[r["type"]]),)     # one rate, learned over its causes
     return new
 
 
@@ -200,7 +201,8 @@ def corrected_rows(base: list[dict], found: list[tuple[dict[str, str], str]],
             key = tuple(feats[c] for c in PATTERN_COLUMNS)
             groups[key] = [{**feats, "type": sig["type"], "source": sig["source"],
                             "severity": sig["severity"], "p": 1.0,
-                            "again": _again(base, sig["type"])}]
+                            "again": _again(base, sig["type"]),
+                            "again_mix": _again_mix(base, sig["type"])}]
             keys.append(key)
             added.add(key)
         counts.setdefault(key, Counter())[right] += 1
@@ -217,7 +219,8 @@ def corrected_rows(base: list[dict], found: list[tuple[dict[str, str], str]],
                     source, severity = _source_severity(matrix, t)
                     members.append({**dict(zip(PATTERN_COLUMNS, key, strict=True)), "type": t,
                                     "source": source, "severity": severity, "p": 0.0,
-                                    "again": _again(base, t)})
+                                    "again": _again(base, t),
+                                    "again_mix": _again_mix(base, t)})
             big_n = sum(n.values())
             for r in members:
                 prior = r["p"] / total if total > 0 else 0.0
@@ -228,6 +231,21 @@ def corrected_rows(base: list[dict], found: list[tuple[dict[str, str], str]],
 
 def _again(base: list[dict], type_: str) -> float:
     return next((float(r.get("again", 1.0)) for r in base if r["type"] == type_), 1.0)
+
+
+def _again_mix(base: list[dict], type_: str) -> tuple[tuple[float, float], ...]:
+    row = next((r for r in base if r["type"] == type_), None)
+    if row is not None and row.get("again_mix"):
+        return tuple(row["again_mix"])
+    return ((1.0, _again(base, type_)),)
+
+
+def _again_text(r: dict) -> str:
+    """A row's ``again`` cell: one probability, or ``weight:again`` pairs of its causes."""
+    mix = r.get("again_mix")
+    if mix and len(mix) > 1:
+        return ",".join(f"{w:g}:{a:g}" for w, a in mix)
+    return f"{r['again']:g}"
 
 
 def _source_severity(matrix: ErrorMatrix, type_: str) -> tuple[str, str]:
@@ -248,8 +266,8 @@ def render(rows: list[dict], comment: list[str]) -> str:
     cols = [*LIKELIHOOD_COLUMNS, "again"]
     lines = [f"# {c}" for c in comment] + ["\t".join(cols)]
     for r in rows:
-        lines.append("\t".join(f"{r[c]:g}" if c in ("p", "again") else str(r[c])
-                               for c in cols))
+        lines.append("\t".join(_again_text(r) if c == "again" else
+                               f"{r[c]:g}" if c == "p" else str(r[c]) for c in cols))
     return "\n".join(lines) + "\n"
 
 

@@ -116,3 +116,15 @@ def test_the_table_predicts_the_simulated_frequencies():
                 tol = 3 * math.sqrt(max(a * (1 - a), 0.01) / tries) + 0.1
                 assert abs(a - v["fails_again"]) <= tol, (pat, t, v, tol)
     assert checked >= 10
+
+
+def test_a_learned_table_keeps_the_mixtures_it_does_not_learn():
+    from hecg.learning.emc_learn import corrected_again, render
+
+    rows = [dict(r) for r in realistic().likelihoods]
+    back = read_likelihoods(render(rows, ["round trip"]))
+    assert [again_weight(r, 2) for r in back] == pytest.approx(
+        [again_weight(r, 2) for r in rows], abs=1e-6)
+    corrected_again(rows, [({}, "CollisionDetected", 0, False)] * 10)
+    collision = next(r for r in rows if r["type"] == "CollisionDetected")
+    assert again_weight(collision, 2) == pytest.approx(collision["again"] ** 2)

@@ -335,7 +335,7 @@ def episode_result(cfg: EpisodeConfig, ex: Executor, gold: list[Action], wall_s:
         escalations=ex.escalations, recovery_steps=recovery,
         llm_calls=len(calls), llm_tokens=sum(c.tokens_in + c.tokens_out for c in calls),
         llm_cached=sum(c.source == "cache" for c in calls),
-        phi_missing=int(getattr(ex.policy.phi, "missing", 0) or 0),
+        phi_missing=int(getattr(getattr(ex.policy, "phi", None), "missing", 0) or 0),
         llm_s=sum(c.latency_s for c in calls), emc_pairs=emc_pairs,
         wall_s=wall_s, unrecoverable=not goal.success and ex.state == Status.FAILED,
         exec_success=exec_success, session=session, transitions=transitions,

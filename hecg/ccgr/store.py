@@ -180,6 +180,10 @@ class ExperienceStore:
         self._episode_cases: list[list[int]] = []
         self._tokens: list[frozenset[str]] = []
         what = f"experience store {self.path}"
+        from hecg.io.safeio import is_regular
+
+        if self.path.exists() and not is_regular(self.path):
+            raise ConfigError(f"{what}: not a regular file")
         try:
             if readonly and not self.path.is_file():
                 raise ConfigError(f"{what} does not exist")
@@ -525,6 +529,10 @@ def open_experience(path: str | os.PathLike[str] | None, readonly: bool = True
     if path is None or not Path(path).exists():
         return ExperienceGraph()
     if is_store(path):
+        from hecg.io.safeio import is_regular
+
+        if not is_regular(path):
+            raise ConfigError(f"experience store {path}: not a regular file")
         if readonly and _blank(Path(path)):
             return ExperienceGraph()         # a learner is creating it this moment
         return ExperienceStore(path, readonly=readonly)

@@ -112,11 +112,15 @@ class ErrorReport:
 
 def _read_tsv(path_or_text: str | Path, required: list[str]) -> list[dict[str, str]]:
     if isinstance(path_or_text, Path):
+        from hecg.io import safeio
+
+        # a regular file of at most LIMITS["table"] bytes: never a FIFO, a device, a
+        # sparse file of gigabytes
         try:
-            text = path_or_text.read_text()
-        except (OSError, UnicodeDecodeError) as exc:
-            why = exc.strerror if isinstance(exc, OSError) else "not UTF-8 text"
-            raise ConfigError(f"cannot read table {path_or_text}: {why}") from None
+            text = safeio.read_text(path_or_text, kind="table", error=ConfigError,
+                                    what=f"table {path_or_text}")
+        except ConfigError as exc:
+            raise ConfigError(f"cannot read {exc}") from None
     else:
         text = path_or_text
     lines = [ln for ln in text.splitlines() if ln.strip() and not ln.startswith("#")]
@@ -451,7 +455,7 @@ def _stamp(path: str | None) -> int | None:
     """When a table file last changed (``None``: no file, or none that can be read)."""
     try:
         return Path(path).stat().st_mtime_ns if path else None
-    except OSError:
+    except (OSError, ValueError):
         return None
 
 
@@ -494,6 +498,9 @@ def _likelihood_key(name: str | Path | None) -> tuple[str | None, int | None]:
     if text in packaged_likelihoods():
         return text, None
     if text.endswith(".tsv") or Path(text).is_file():
+        from hecg.io import safeio
+
+        safeio.path_text(text, error=ConfigError, what="likelihood table")
         return str(Path(text)), _stamp(text)
     raise ConfigError(f"unknown likelihood table {text!r}: choose "
                       f"{', '.join(packaged_likelihoods())} or a .tsv file")

@@ -42,7 +42,6 @@ from __future__ import annotations
 import difflib
 import os
 import re
-import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -277,7 +276,7 @@ def operator_path(spec: str | os.PathLike[str]) -> Path:
         return Path(str(resources.files("hecg") / "data" / "operators" / f"{text}.toml"))
     if text.endswith(".toml") or os.sep in text or "/" in text:
         path = Path(text)
-        if not path.is_file():
+        if not path.exists():
             raise ConfigError(f"operator file {text}: no such file")
         return path
     raise ConfigError(f"unknown operator {text!r}: choose {', '.join(names) or '(none shipped)'} "
@@ -297,10 +296,7 @@ def load_rules(spec: str | os.PathLike[str]) -> OperatorRules:
     if key not in _CACHE:
         text = safeio.read_text(path, kind="profile", error=ConfigError,
                                 what=f"operator file {path}")
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"operator file {path}: not valid TOML: {exc}") from None
+        data = safeio.loads_toml(text, error=ConfigError, what=f"operator file {path}")
         _CACHE[key] = parse_rules(data, str(path), path.stem)
     return _CACHE[key]
 

@@ -318,6 +318,14 @@ _MIN.update(max_node_attempts=1, max_replans=0, steps_per_node=0, steps_extra=1,
             priority_exhausted_after=1)
 _UNIT_INTERVAL = frozenset({"ccgr_band", "step_discount"})
 
+#: the project's caps on the budgets and counts (whatever file or session header gives
+#: them): an episode's decisions are at most ``steps_per_node`` per planned node plus
+#: ``steps_extra``, so these bound every episode's length and memory
+MAX: dict[str, int] = {"max_node_attempts": 100, "max_replans": 20, "steps_per_node": 100,
+                       "steps_extra": 1000, "retrieve_k": 100, "ccgr_pool": 100_000,
+                       "repeated_after": 1000, "persistent_after": 1000,
+                       "priority_exhausted_after": 1000}
+
 
 def _number(value: Any) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool)
@@ -333,8 +341,17 @@ def _kind_problem(name: str, value: Any) -> str | None:
         return None if bad is None else f"holds a cost for {_show(bad)!r} that is not a " \
                                         f"number at least 0"
     if name in _PATHS:
-        return None if value is None or isinstance(value, str) else \
-            "must be a file path (a string) or null"
+        if value is None:
+            return None
+        if not isinstance(value, str):
+            return "must be a file path (a string) or null"
+        from hecg.io.safeio import path_text
+
+        try:
+            path_text(value)
+        except HECGError as exc:
+            return str(exc).removeprefix("path: ")
+        return None
     if name == "value_table":
         return _value_table_problem(value)
     if name in _INTS:
@@ -365,6 +382,8 @@ def _problem(p: PolicyParams) -> tuple[str, str] | None:
             continue
         if not _number(value) or not math.isfinite(value):
             return key, "must be a finite number"
+        if name in MAX and value > MAX[name]:
+            return key, f"must be at most {MAX[name]:,} (the project's cap), got {value:,}"
         least = _MIN.get(name)
         if least is not None and value < least:
             return key, f"must be at least {least:g}, got {value:g}"
@@ -403,4 +422,4 @@ def _show(key: Any, n: int = 40) -> str:
 
 _DEFAULT = PolicyParams()
 
-__all__ = ["PolicyParams", "resolve", "HANDLER_COST", "FORMAT", "VERSION"]
+__all__ = ["PolicyParams", "resolve", "MAX", "HANDLER_COST", "FORMAT", "VERSION"]

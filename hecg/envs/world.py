@@ -49,7 +49,6 @@ from __future__ import annotations
 import difflib
 import math
 import os
-import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -226,8 +225,14 @@ def _hint(name: str, known) -> str:
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
+#: the largest number of seconds (or slack) a profile may give: a billion robot seconds,
+#: beyond any episode, and far from where sums of them overflow a float
+MAX_SECONDS = 1e9
+
+
 def _checked(value: Any, kind: str, name: str, bad) -> Any:
-    number = isinstance(value, int | float) and not isinstance(value, bool)
+    number = isinstance(value, float) or (isinstance(value, int) and not isinstance(value, bool)
+                                          and abs(value) <= 2**1023)
     if kind == P:
         if not number or not 0.0 <= value <= 1.0:
             raise bad(f"key {name!r} must be a probability in [0, 1], got {_show(value)}")
@@ -235,6 +240,8 @@ def _checked(value: Any, kind: str, name: str, bad) -> Any:
     if kind == SECONDS:
         if not number or not math.isfinite(value) or value < 0:
             raise bad(f"key {name!r} must be a number at least 0, got {_show(value)}")
+        if value > MAX_SECONDS:
+            raise bad(f"key {name!r} must be at most {MAX_SECONDS:g}, got {_show(value)}")
         return float(value)
     if kind == NAMES:
         if not isinstance(value, list | tuple) or not all(isinstance(v, str) for v in value):
@@ -251,9 +258,16 @@ def _check_likelihoods(value: str, bad) -> None:
     folder = resources.files("hecg") / "data" / "likelihoods"
     names = sorted(p.name.removesuffix(".tsv") for p in folder.iterdir()
                    if p.name.endswith(".tsv")) if folder.is_dir() else []
-    if value in names or Path(value).is_file():
+    from hecg.io import safeio
+
+    if value in names:
+        return
+    safeio.path_text(value, error=ConfigError, what="world profile: key 'emc.likelihoods'")
+    if safeio.is_regular(value):
         return
     missing = " (no such file)" if value.endswith(".tsv") else ""
+    if Path(value).exists():
+        missing = " (not a regular file)"
     raise bad(f"key 'emc.likelihoods' must be a likelihood table ({', '.join(names or ['none'])}"
               f" or a .tsv file), got {_show(value)}{missing}")
 
@@ -289,10 +303,7 @@ def load_world(path: str | os.PathLike[str]) -> WorldProfile:
 
     text = safeio.read_text(path, kind="profile", error=ConfigError,
                             what=f"world profile {path}")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"world profile {path}: not valid TOML: {exc}") from None
+    data = safeio.loads_toml(text, error=ConfigError, what=f"world profile {path}")
     profile = WorldProfile.from_json(data, where=str(path), source=str(path))
     if "name" not in data.get("world", {}) and not profile.ideal:
         # a profile without a name of its own is named after its file, never ``ideal``

@@ -183,6 +183,11 @@ def session_header(cfg: EpisodeConfig, graph: PlanGraph, env, **extra) -> dict[s
     config.pop("policy", None)
     config.pop("world", None)
     world = {} if cfg.world.ideal else {"world": cfg.world.to_json()}
+    from hecg.episodes.header import carried_tables
+
+    tables = carried_tables(cfg.policy, cfg.world.emc.likelihoods or None)
+    if tables:      # what replay reads in place of the files, which it never opens
+        world["tables"] = tables
     return {"config": config, "task_id": cfg.task_id, "task_name": env.task_name,
             "seed": cfg.seed, "variant": cfg.variant, "policy": cfg.policy.to_json(), **world,
             "plan_graph": graph.to_json(), "initial_state_hash": env.state_hash(), **extra}

@@ -111,7 +111,10 @@ def decode_float(value: Any) -> float | None:
     if isinstance(value, bool):
         raise ValueError(f"not a float: {value!r}")
     if isinstance(value, int | float):
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:
+            raise ValueError("not a float: an integer too large") from None
     if isinstance(value, str) and value in FLOAT_NAMES:
         return FLOAT_NAMES[value]
     raise ValueError(f"not a float: {value!r}")

@@ -95,12 +95,11 @@ def is_kind(value: Any, kind: str) -> bool:
     if kind == "int":
         return isinstance(value, int) and not isinstance(value, bool)
     if kind == "num":
-        return (isinstance(value, int | float) and not isinstance(value, bool)
-                and math.isfinite(value))
+        return (isinstance(value, float) and math.isfinite(value)) or _float_int(value)
     if kind == "float":
         if isinstance(value, str):
             return value in FLOAT_NAMES
-        return isinstance(value, int | float) and not isinstance(value, bool)
+        return isinstance(value, float) or _float_int(value)
     if kind == "dict":
         return isinstance(value, dict)
     if kind == "list":
@@ -112,6 +111,15 @@ def is_kind(value: Any, kind: str) -> bool:
         inner = kind[5:-1]
         return isinstance(value, dict) and all(is_kind(v, inner) for v in value.values())
     raise ValueError(f"unknown field kind {kind!r}")
+
+
+def _float_int(value: Any) -> bool:
+    """Whether ``value`` is an int (not a bool) that a float can hold.
+
+    >>> _float_int(3), _float_int(10**400), _float_int(True)
+    (True, False, False)
+    """
+    return isinstance(value, int) and not isinstance(value, bool) and abs(value) <= 2**1023
 
 
 def check(record: Any, spec: Mapping[str, str], *, where: str, error: type[HECGError],

@@ -26,7 +26,9 @@ import fcntl
 import json
 import os
 import re
+import stat
 import tempfile
+import tomllib
 from collections.abc import Iterator
 from itertools import accumulate
 from pathlib import Path
@@ -46,7 +48,19 @@ LIMITS: dict[str, int] = {
     "profile": 1 * 2**20,
     "policy": 16 * 2**20,
     "tasks": 16 * 2**20,      # a list of task ids (bench --tasks)
+    "table": 16 * 2**20,      # a table of the error matrix (.tsv)
 }
+
+#: The most characters of an offending value an error message quotes.
+QUOTE_LIMIT = 60
+
+#: The largest magnitude an integer read from a file may have: every number is used as a
+#: float somewhere, and a larger one cannot be one.
+MAX_INT = 2**1023
+
+
+class _TooLarge(ValueError):
+    """An integer in a file too large for a float."""
 
 #: JSON nesting deeper than this is refused before the parser recurses into it.
 MAX_DEPTH = 200
@@ -101,7 +115,9 @@ def loads(text: str | bytes, *, error: type[HECGError] = HECGError, what: str = 
     if not _depth_ok(text):
         raise error(f"{what}: invalid JSON (nested too deeply)")
     try:
-        return json.loads(text)
+        return json.loads(text, parse_int=_parse_int)
+    except _TooLarge:
+        raise error(f"{what}: invalid JSON (a number too large for a float)") from None
     except json.JSONDecodeError as e:
         raise error(f"{what}: invalid JSON ({e.msg}, line {e.lineno} column {e.colno})") from None
     except UnicodeDecodeError:
@@ -117,19 +133,135 @@ def loads(text: str | bytes, *, error: type[HECGError] = HECGError, what: str = 
         raise error(f"{what}: invalid JSON ({reason})") from None
 
 
+def _parse_int(text: str) -> int:
+    value = int(text)
+    if len(text) > 300 and abs(value) > MAX_INT:
+        raise _TooLarge(text[:20])
+    return value
+
+
+def quote(value: Any, limit: int = QUOTE_LIMIT) -> str:
+    """``repr(value)`` cut to ``limit`` characters, for an error line that names a value.
+
+    >>> quote("abc"), quote(list(range(100)), limit=20)
+    ("'abc'", '[0, 1, 2, 3, 4, 5...')
+    """
+    text = repr(value) if not isinstance(value, list | dict | tuple) or len(value) < 1000 \
+        else repr(value[:50] if not isinstance(value, dict) else dict(list(value.items())[:50]))
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def path_text(value: Any, *, error: type[HECGError] = HECGError, what: str = "path") -> str:
+    r"""``value`` as a file path read from a file, refused when the operating system cannot
+    name it (not a string, empty, a NUL byte, a lone surrogate, longer than 4096).
+
+    >>> path_text("tables/a.tsv")
+    'tables/a.tsv'
+    >>> path_text("a\x00b", what="policy: signatures")
+    Traceback (most recent call last):
+    ...
+    hecg.exceptions.HECGError: policy: signatures: not a usable file path (a NUL byte)
+    """
+    if not isinstance(value, str) or not value:
+        raise error(f"{what}: not a usable file path (must be a non-empty string)")
+    if "\x00" in value:
+        raise error(f"{what}: not a usable file path (a NUL byte)")
+    if len(value) > 4096:
+        raise error(f"{what}: not a usable file path (longer than 4096 characters)")
+    try:
+        value.encode("utf-8")
+    except UnicodeEncodeError:
+        raise error(f"{what}: not a usable file path (a lone surrogate)") from None
+    return value
+
+
+@contextlib.contextmanager
+def open_regular(path: str | os.PathLike[str], *, error: type[HECGError] = HECGError,
+                 what: str | None = None) -> Iterator[Any]:
+    """``path`` opened for reading in binary, refused with ``error`` in one line when it is
+    missing, a folder, or not a regular file (a FIFO, a device, a socket: reading one may
+    never end or never stop).
+
+    >>> import os, tempfile
+    >>> fifo = os.path.join(tempfile.mkdtemp(), "f.jsonl"); os.mkfifo(fifo)
+    >>> with open_regular(fifo, what="f.jsonl"):
+    ...     pass
+    Traceback (most recent call last):
+    ...
+    hecg.exceptions.HECGError: f.jsonl: not a regular file (a FIFO)
+    """
+    name = what or str(path)
+    if isinstance(path, str):
+        path_text(path, error=error, what=name)
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_NOCTTY", 0))
+    except FileNotFoundError:
+        raise error(f"{name}: no such file") from None
+    except IsADirectoryError:
+        raise error(f"{name}: is a folder, not a file") from None
+    except (ValueError, UnicodeEncodeError):
+        raise error(f"{name}: not a usable file path") from None
+    except OSError as e:
+        raise error(f"{name}: cannot read ({e.strerror or e})") from None
+    try:
+        mode = os.fstat(fd).st_mode
+        if stat.S_ISDIR(mode):
+            raise error(f"{name}: is a folder, not a file")
+        if not stat.S_ISREG(mode):
+            raise error(f"{name}: not a regular file ({_file_kind(mode)})")
+        os.set_blocking(fd, True)
+        f = os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+    with f:
+        yield f
+
+
+def _file_kind(mode: int) -> str:
+    if stat.S_ISFIFO(mode):
+        return "a FIFO"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    return "a special file"
+
+
+def is_regular(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` is a regular file (no link followed to a FIFO or device counts).
+
+    >>> is_regular("/dev/null"), is_regular(__file__)
+    (False, True)
+    """
+    try:
+        return stat.S_ISREG(os.stat(path).st_mode)
+    except (OSError, ValueError):
+        return False
+
+
 def read_bytes(path: str | os.PathLike[str], *, kind: str, error: type[HECGError] = HECGError,
                what: str | None = None) -> bytes:
-    """The bytes of ``path``, refused with ``error`` when missing, unreadable or over the limit."""
-    path = Path(path)
+    """The bytes of ``path``, refused with ``error`` when missing, unreadable, not a regular
+    file or over the limit."""
     name = what or str(path)
     limit = LIMITS[kind]
     try:
-        with open(path, "rb") as f:
+        with open_regular(path, error=error, what=name) as f:
             size = os.fstat(f.fileno()).st_size
             if size > limit:
                 raise error(f"{name}: too large for a {kind} file "
                             f"({size:,} bytes, at most {limit:,})")
-            data = f.read(limit + 1)
+            # the size it has now, then what it grew by (never a buffer of the limit's size)
+            parts = [f.read(size)]
+            got = len(parts[0])
+            while got <= limit:
+                block = f.read(min(1 << 20, limit + 1 - got))
+                if not block:
+                    break
+                parts.append(block)
+                got += len(block)
+            data = parts[0] if len(parts) == 1 else b"".join(parts)
     except FileNotFoundError:
         raise error(f"{name}: no such file") from None
     except IsADirectoryError:
@@ -158,6 +290,57 @@ def load(path: str | os.PathLike[str], *, kind: str, error: type[HECGError] = HE
     return loads(data, error=error, what=what or str(path))
 
 
+def loads_toml(text: str, *, error: type[HECGError] = HECGError, what: str = "input") -> Any:
+    """Parse TOML text; every way it can fail is one ``error`` naming ``what``: a syntax
+    error, an integer of thousands of digits or too large for a float, nesting too deep.
+
+    >>> loads_toml("a = 1", what="w.toml")
+    {'a': 1}
+    >>> loads_toml("a = 1" + "0" * 400, what="w.toml")
+    Traceback (most recent call last):
+    ...
+    hecg.exceptions.HECGError: w.toml: not valid TOML: a number too large for a float
+    >>> loads_toml("a = " + "[" * 50_000, what="w.toml")
+    Traceback (most recent call last):
+    ...
+    hecg.exceptions.HECGError: w.toml: not valid TOML: nested too deeply
+    """
+    if not _depth_ok(text):
+        raise error(f"{what}: not valid TOML: nested too deeply")
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{what}: not valid TOML: {str(exc)[:200]}") from None
+    except RecursionError:
+        raise error(f"{what}: not valid TOML: nested too deeply") from None
+    except ValueError as exc:       # int_max_str_digits
+        why = "a number with more than 4300 digits" if "digits" in str(exc) else "unreadable"
+        raise error(f"{what}: not valid TOML: {why}") from None
+    if not numbers_ok(data):
+        raise error(f"{what}: not valid TOML: a number too large for a float")
+    return data
+
+
+def numbers_ok(value: Any) -> bool:
+    """Whether every integer in ``value`` (lists and dicts, walked without recursion) fits
+    a float.
+
+    >>> numbers_ok({"a": [1, 2.5, {"b": 10**300}]}), numbers_ok([10**400])
+    (True, False)
+    """
+    stack = [value]
+    while stack:
+        v = stack.pop()
+        if isinstance(v, int) and not isinstance(v, bool):
+            if abs(v) > MAX_INT:
+                return False
+        elif isinstance(v, dict):
+            stack.extend(v.values())
+        elif isinstance(v, list | tuple):
+            stack.extend(v)
+    return True
+
+
 # ---------------------------------------------------------------------------------------------
 # writing
 
@@ -169,9 +352,9 @@ _RECORDED_FORMATS = (b'"format":"hecg-session"', b'"format": "hecg-session"',
 def is_recorded_file(path: str | os.PathLike[str]) -> bool:
     """Whether ``path`` is a session or annotation file (its first line says so)."""
     try:
-        with open(path, "rb") as f:
+        with open_regular(path) as f:
             first = f.readline(65536)
-    except OSError:
+    except (OSError, HECGError):
         return False
     return any(tag in first for tag in _RECORDED_FORMATS)
 
@@ -277,5 +460,7 @@ def locked(path: str | os.PathLike[str], *, error: type[HECGError] = HECGError) 
         os.close(fd)
 
 
-__all__ = ["LIMITS", "MAX_DEPTH", "loads", "load", "read_bytes", "read_text",
+__all__ = ["LIMITS", "MAX_DEPTH", "MAX_INT", "QUOTE_LIMIT", "loads", "load", "loads_toml",
+           "numbers_ok", "quote", "path_text", "open_regular", "is_regular", "read_bytes",
+           "read_text",
            "is_recorded_file", "fsync_dir", "atomic_write", "locked"]

@@ -172,7 +172,7 @@ def session_paths(inputs: list[str | os.PathLike[str]]) -> list[Path]:
 
 def _is_session(path: Path) -> bool:
     try:
-        with open(path, "rb") as f:
+        with safeio.open_regular(path, error=ConfigError) as f:
             first = f.readline(65536)
     except OSError as exc:
         raise ConfigError(f"cannot read {path}: {exc.strerror or exc}") from None

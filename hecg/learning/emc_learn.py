@@ -76,10 +76,9 @@ def _events(session: Session) -> list[StepEvent]:
 
 def session_params(session: Session) -> PolicyParams:
     """The policy parameters a session's header records (the defaults without any)."""
-    policy = session.header.get("policy")
-    if policy is None:
-        return PolicyParams()
-    return PolicyParams.from_json(policy, where=f"{session.path}: header policy")
+    from hecg.episodes.header import header_policy
+
+    return header_policy(session.header, where=f"{session.path}: line 1", error=ConfigError)
 
 
 def base_likelihoods(session: Session) -> str | None:
@@ -88,9 +87,16 @@ def base_likelihoods(session: Session) -> str | None:
     params = session_params(session)
     if params.likelihoods:
         return params.likelihoods
-    world = session.header.get("world") or {}
+    from hecg.episodes.header import header_world
+
+    world = header_world(session.header, where=f"{session.path}: line 1",
+                         error=ConfigError) or {}
     emc = world.get("emc") if isinstance(world, dict) else None
-    return (emc or {}).get("likelihoods") or None
+    value = emc.get("likelihoods") if isinstance(emc, dict) else None
+    if value is not None and not isinstance(value, str):
+        raise ConfigError(f"{session.path}: line 1: world: key 'emc.likelihoods' must be a "
+                          f"likelihood table's name or file")
+    return value or None
 
 
 def base_rows(matrix: ErrorMatrix) -> list[dict]:

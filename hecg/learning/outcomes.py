@@ -48,8 +48,12 @@ outcomes does not, on that evidence, beat the defaults.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import math
+import os
+import signal
+import threading
 from collections import defaultdict
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -61,8 +65,9 @@ from hecg.core.graph import MAIN
 from hecg.core.params import PolicyParams
 from hecg.envs.world import resolve_world
 from hecg.episodes.episode import EpisodeConfig, run_episode
+from hecg.episodes.header import header_world, portable
 from hecg.exceptions import ConfigError, HECGError
-from hecg.learning.emc_learn import _events, _read, session_params
+from hecg.learning.emc_learn import _events, _read
 from hecg.records.episode_result import EpisodeResult
 from hecg.research.stats import paired
 from hecg.vocab import Handler, StepKind
@@ -128,8 +133,8 @@ def cases(paths: list[Path], window: int = WINDOW) -> list[Case]:
     for path in paths:
         session = _read(path)
         try:
-            world = resolve_world(session.header["world"]) if session.header.get("world") \
-                else None
+            block = header_world(session.header, where=f"{path}: line 1", error=ConfigError)
+            world = resolve_world(block) if block else None
         except HECGError as exc:
             raise ConfigError(str(exc).splitlines()[0]) from None
         wname = world.name if world is not None else "ideal"
@@ -180,24 +185,84 @@ def value_table(found: list[Case], k: float = PRIOR_STRENGTH) \
 
 def session_configs(paths: list[Path]) -> list[tuple[dict[str, Any], PolicyParams]]:
     """Each session's episode configuration (its world included) and policy, to re-run."""
+    from hecg.research.replay import session_config
+
     out = []
     for path in paths:
         session = _read(path)
-        config = session.header.get("config")
-        if not isinstance(config, dict):
+        if not isinstance(session.header.get("config"), dict):
             raise ConfigError(f"{path}: the header records no episode configuration")
-        out.append(({**config, "world": session.header.get("world")}, session_params(session)))
+        try:     # checked as replay checks it: kinds, ranges, caps, table references
+            cfg = session_config(session)
+        except HECGError as exc:
+            raise ConfigError(str(exc).splitlines()[0]) from None
+        config = cfg.to_json()
+        config.pop("policy", None)
+        out.append((config, cfg.policy))
     return out
+
+
+#: the most wall-clock seconds one re-run episode may take (the environment variable
+#: ``HECG_RERUN_WALL_S`` sets another): a session's header is someone else's, and its
+#: episode is re-run within the policy's caps on budgets and this limit
+RERUN_WALL_S = 300.0
+
+
+class _OverTime(Exception):
+    pass
+
+
+@contextlib.contextmanager
+def _wall_clock_limit(seconds: float):
+    """Raise :class:`_OverTime` in the block after ``seconds`` (in the main thread)."""
+    if threading.current_thread() is not threading.main_thread() or seconds <= 0:
+        yield
+        return
+
+    def on_alarm(signum, frame):
+        raise _OverTime
+
+    old = signal.signal(signal.SIGALRM, on_alarm)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+
+
+def _rerun_limit() -> float:
+    text = os.environ.get("HECG_RERUN_WALL_S")
+    try:
+        return float(text) if text else RERUN_WALL_S
+    except ValueError:
+        raise ConfigError(f"HECG_RERUN_WALL_S must be a number of seconds, got "
+                          f"{text[:40]!r}") from None
 
 
 def _run(job: tuple[dict[str, Any], dict[str, Any]]) -> dict[str, Any]:
     config, policy = job
+    limit = _rerun_limit()
     try:
         cfg = EpisodeConfig.from_json({**config, "policy": policy})
-        return run_episode(cfg, record=False).to_json()
+        with _wall_clock_limit(limit):
+            return run_episode(cfg, record=False).to_json()
+    except _OverTime:
+        raise ConfigError(f"cannot re-run the episode of {_show(config.get('task_id'))} seed "
+                          f"{_show(config.get('seed'))}: it ran past the limit of "
+                          f"{limit:g} s") from None
+    except (TypeError, ValueError, KeyError, AttributeError) as exc:
+        raise ConfigError(f"cannot re-run the episode of {_show(config.get('task_id'))}: the "
+                          f"header's configuration is damaged ({type(exc).__name__})") from None
     except HECGError as exc:
-        raise ConfigError(f"cannot re-run the episode of {config.get('task_id')} seed "
-                          f"{config.get('seed')}: {str(exc).splitlines()[0]}") from None
+        raise ConfigError(f"cannot re-run the episode of {_show(config.get('task_id'))} seed "
+                          f"{_show(config.get('seed'))}: {str(exc).splitlines()[0]}") from None
+
+
+def _show(value: Any) -> str:
+    """A header's value as an error line quotes it (cut short, any character escaped)."""
+    return ascii(value)[:40] if not isinstance(value, str) or not value.isprintable() \
+        or len(value) > 40 else value
 
 
 def evaluate(configs: list[tuple[dict[str, Any], PolicyParams]],
@@ -310,7 +375,8 @@ def learn_outcomes(train_paths: list[Path], heldout_paths: list[Path],
                 evaluate(configs, {"value_table": tables[k][0], **s}, w))})
     best = _pick(trials, base)
     table, rows = tables[best["prior_strength"]]
-    learned = base_params.replace(value_table=table, **best["weights"])
+    # (never a table file's path from an input: the output is passed on as a trusted --policy)
+    learned = portable(base_params).replace(value_table=table, **best["weights"])
     table_only = next(t for t in trials if t["weights"] == current
                       and t["prior_strength"] == strengths[0])
     report: dict[str, Any] = {

@@ -220,7 +220,7 @@ def read_info(path: str | os.PathLike[str]) -> SessionInfo:
     """
     path = Path(path)
     try:
-        with open(path, "rb") as f:
+        with safeio.open_regular(path, error=SessionCorruptError) as f:
             size = os.fstat(f.fileno()).st_size
             if size > safeio.LIMITS["session"]:
                 raise SessionCorruptError(f"too large for a session file ({size:,} bytes)")
@@ -246,16 +246,24 @@ def read_info(path: str | os.PathLike[str]) -> SessionInfo:
                         last_step=index if is_kind(index, "int") and index >= 0 else None)
 
 
-def session_files(folder: str | os.PathLike[str]) -> list[Path]:
+def session_files(folder: str | os.PathLike[str],
+                  unreadable: list[tuple[Path, str]] | None = None) -> list[Path]:
     """Every ``*.jsonl`` file under ``folder`` (its sub-folders included) but annotation
-    files and hidden temporary files, sorted by name."""
+    files and hidden temporary files, sorted by name; each sub-folder that cannot be read
+    is put in ``unreadable`` with the reason."""
     folder = Path(folder)
     if not folder.exists():
         raise ConfigError(f"no such folder: {folder}")
     if not folder.is_dir():
         raise ConfigError(f"{folder} is a file, not a folder of sessions")
     out = []
-    for root, dirs, files in os.walk(folder, onerror=None):
+
+    def skipped(exc: OSError) -> None:
+        if unreadable is not None:
+            unreadable.append((Path(exc.filename or folder),
+                               f"cannot read the folder ({exc.strerror or exc})"))
+
+    for root, dirs, files in os.walk(folder, onerror=skipped):
         dirs[:] = sorted(d for d in dirs if not d.startswith("."))
         for name in sorted(files):
             if name.endswith(".jsonl") and not name.endswith(".annotations.jsonl") \
@@ -293,7 +301,7 @@ def list_sessions(folder: str | os.PathLike[str] = "sessions", *, task: str | No
     if bad:
         raise ConfigError(f"unknown outcome {bad[0]!r}; choose from {', '.join(OUTCOMES)}")
     found = SessionList()
-    for path in session_files(folder):
+    for path in session_files(folder, found.damaged):
         try:
             info = read_info(path)
         except SessionCorruptError as exc:

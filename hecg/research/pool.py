@@ -105,11 +105,14 @@ def snapshot_of(sha: str) -> Path | None:
 def _digest(path: Path) -> str | None:
     """The SHA-256 of a file's content (``None`` when it cannot be read)."""
     h = hashlib.sha256()
+    from hecg.exceptions import HECGError
+    from hecg.io import safeio
+
     try:
-        with open(path, "rb") as f:
+        with safeio.open_regular(path) as f:
             for block in iter(lambda: f.read(1 << 20), b""):
                 h.update(block)
-    except OSError:
+    except (OSError, HECGError):
         return None
     return h.hexdigest()
 
@@ -118,9 +121,14 @@ def _snapshot_payload(jobs: Sequence[Job]) -> tuple[str, bytes] | None:
     """The experience file the jobs read, as ``(sha256, content)`` (None if none)."""
     paths = {j["config"].get("experience") for j in jobs
              if j["config"].get("retrieval", "none") != "none" and j["config"].get("experience")}
-    if len(paths) != 1 or not Path(next(iter(paths))).is_file():
+    from hecg.exceptions import ConfigError
+    from hecg.io import safeio
+
+    if len(paths) != 1 or not safeio.is_regular(next(iter(paths))):
         return None
-    content = Path(paths.pop()).read_bytes()
+    path = paths.pop()
+    content = safeio.read_bytes(path, kind="experience", error=ConfigError,
+                                what=f"experience {path}")
     return hashlib.sha256(content).hexdigest(), content
 
 

@@ -278,17 +278,18 @@ def session_config(s: Session) -> EpisodeConfig:
             raise bad("faults", "holds an unknown fault kind or a rate outside [0, 1]")
     # the operator's choices are in the log: replay needs no operator (nor its file)
     d = {k: v for k, v in d.items() if k not in ("policy", "operator")}
-    if s.header.get("policy") is not None:
-        from hecg.core.params import PolicyParams
+    from hecg.episodes.header import header_policy, header_world
 
-        d["policy"] = PolicyParams.from_json(s.header["policy"], where=f"{where}: policy",
-                                             error=SessionCorruptError)
+    # the header's table references resolve only to shipped or carried tables
+    if s.header.get("policy") is not None:
+        d["policy"] = header_policy(s.header, where=where, error=SessionCorruptError)
     if s.header.get("world") is not None:     # the profile as it was, not as a file is now
         from hecg.envs.world import WorldProfile
         from hecg.exceptions import ConfigError
 
+        world = header_world(s.header, where=where, error=SessionCorruptError)
         try:
-            d["world"] = WorldProfile.from_json(s.header["world"], where=f"{where}: world")
+            d["world"] = WorldProfile.from_json(world, where=f"{where}: world")
         except ConfigError as exc:
             raise SessionCorruptError(str(exc).removeprefix("world profile ")) from None
     return EpisodeConfig.from_json(d)

@@ -60,7 +60,10 @@ def _slug(text: str) -> str:
 
 def _sha256(path: Path) -> str:
     h = hashlib.sha256()
-    with open(path, "rb") as f:
+    from hecg.exceptions import ConfigError
+    from hecg.io import safeio
+
+    with safeio.open_regular(path, error=ConfigError) as f:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()

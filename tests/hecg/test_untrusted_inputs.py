@@ -53,7 +53,7 @@ def one_error(proc: subprocess.CompletedProcess, *needles: str) -> str:
     lines = [ln for ln in proc.stderr.splitlines()
              if ln.strip() and not ln.startswith(("bench ━", "bench "))]
     assert len(lines) == 1, f"expected one error line, got:\n{proc.stderr[-3000:]}"
-    assert lines[0].startswith("hecg: error:"), lines[0]
+    assert lines[0].startswith(("hecg: error:", "hecg-tui: error:")), lines[0]
     assert len(lines[0]) < 1000, f"an error line of {len(lines[0])} characters"
     for n in needles:
         assert n in lines[0], f"{n!r} not in {lines[0]!r}"
@@ -209,8 +209,9 @@ def test_learn_stops_a_re_run_at_its_wall_clock_limit(work):
     write_session(work / "s.jsonl", recs)
     line = one_error(bounded("learn", "--from", "outcomes", "s.jsonl", "--heldout",
                              "a.jsonl", "--out", "o.json", cwd=work,
-                             env={"HECG_RERUN_WALL_S": "2"}))
-    assert "limit" in line or "no recovery" in line, line
+                             env={"HECG_RERUN_WALL_S": "0.05"}))
+    assert "ran past the limit of 0.05 s" in line, line
+    assert not (work / "o.json").exists()
 
 
 # -- 4. integers too large for a float ----------------------------------------------------------

@@ -375,7 +375,7 @@ class ExperienceGraph:
         :class:`ConfigError`, leaves ``path`` as it was and no temporary file behind. Writers
         in other processes should hold the file's lock (:meth:`updating`)."""
         text = json.dumps(self.to_json(), separators=(",", ":"), allow_nan=False)
-        atomic_write(path, text, error=ConfigError)
+        atomic_write(path, text, error=ConfigError, replace_kind="an experience file")
 
     @classmethod
     @contextlib.contextmanager
@@ -428,6 +428,10 @@ class ExperienceGraph:
         problem = shape_problem(data)
         if problem is not None:
             raise ConfigError(f"{what} is damaged: {problem}")
+        from hecg.io.safeio import text_ok
+
+        if not text_ok(data):
+            raise ConfigError(f"{what} is damaged: a string holds a lone surrogate or a NUL")
         try:
             return cls.from_json(data)
         except (KeyError, TypeError, ValueError, IndexError) as exc:

@@ -12,6 +12,7 @@ file's episodes added to a store (``python -m hecg.ccgr export STORE OUT.json`` 
 from __future__ import annotations
 
 import os
+import sqlite3
 import sys
 from pathlib import Path
 
@@ -50,6 +51,9 @@ def main(argv: list[str] | None = None) -> int:
         if verb == "export":
             if not is_store(a) or not Path(a).is_file():
                 raise ConfigError(f"{a} is not an experience store (.sqlite or .db)")
+            from hecg.io.safeio import output_path
+
+            output_path("export", b, inputs=[a], error=ConfigError)
             n = export_json(a, b)
         else:
             if not is_store(b):
@@ -58,6 +62,10 @@ def main(argv: list[str] | None = None) -> int:
     except HECGError as exc:
         sys.stderr.write(f"hecg: error: {exc}\n")
         return getattr(exc, "exit_code", 2)
+    except sqlite3.DatabaseError as exc:
+        sys.stderr.write(f"hecg: error: an experience store cannot be read: it is damaged "
+                         f"({str(exc)[:120]})\n")
+        return 2
     print(f"{verb}ed {n} episodes")
     return 0
 

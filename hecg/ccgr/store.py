@@ -97,6 +97,22 @@ _EPISODE_TYPES = (_I, _S, _I, _I)
 _CASE_TYPES = (_I, _I, _S, _S, _S, _S, _S, _S, _I, _N, _N, _I, _I, _I, _N, _S, _N)
 
 
+_TABLES = ("meta", "episodes", "nodes", "edges", "cases", "merged")
+
+
+def _attrs(text: Any, where: str) -> dict[str, Any]:
+    """A node's ``attrs`` column read back: a JSON object, else a one-line ConfigError."""
+    from hecg.io import safeio
+
+    if not isinstance(text, str | bytes):
+        raise ConfigError(f"{where}: node attributes that are not JSON text")
+    value = safeio.loads(text, error=ConfigError, what=f"{where}: node attributes",
+                         limit=16 * 2**20)
+    if not isinstance(value, dict):
+        raise ConfigError(f"{where}: node attributes that are not a JSON object")
+    return value
+
+
 def _typed(row: tuple, types: tuple) -> bool:
     """Whether a row has its columns' types (SQLite keeps whatever a column was given)."""
     return len(row) == len(types) and all(isinstance(v, t) for v, t in zip(row, types, strict=True))
@@ -194,14 +210,23 @@ class ExperienceStore:
         if meta.get("format") != FORMAT:
             self._conn.close()
             raise ConfigError(f"{self.path} is not a hecg experience store (format {FORMAT!r})")
-        if not str(meta.get("version", "")).isdigit() or int(meta["version"]) > VERSION:
+        version = str(meta.get("version", ""))
+        if not (version.isascii() and version.isdigit()) or int(version) > VERSION:
             self._conn.close()
             raise ConfigError(f"{what} has version {meta.get('version')!r}; "
                               f"this hecg reads version {VERSION}")
         self.merged = _Merged(self)
 
     def _open_tables(self) -> dict[str, str]:
-        """Switch to WAL and create the tables (unless read-only); the store's meta rows."""
+        """Switch to WAL and create the tables (unless read-only); the store's meta rows.
+        A store that has its meta table but lacks another is damaged, and refused."""
+        have = {r[0] for r in self._conn.execute(
+            "SELECT name FROM sqlite_master WHERE type = 'table'")}
+        if have and (self.readonly or "meta" in have):
+            missing = [t for t in _TABLES if t not in have]
+            if missing and "meta" in have:
+                raise ConfigError(f"experience store {self.path} is damaged: it has no "
+                                  f"table {missing[0]!r}")
         if not self.readonly:
             if self._conn.execute("PRAGMA journal_mode").fetchone()[0].lower() != "wal":
                 self._conn.execute("PRAGMA journal_mode = WAL")
@@ -367,7 +392,7 @@ class ExperienceStore:
             return xg
         for nid, attrs in self._conn.execute("SELECT id, attrs FROM nodes WHERE seq >= ? "
                                              "AND seq < ? ORDER BY seq", row[:2]):
-            xg.g.add_node(nid, **json.loads(attrs))
+            xg.g.add_node(nid, **_attrs(attrs, f"experience store {self.path}"))
         for u, v, k in self._conn.execute("SELECT u, v, kind FROM edges WHERE seq >= ? "
                                           "AND seq < ? ORDER BY seq", row[2:]):
             xg._edge(u, v, k)
@@ -390,7 +415,8 @@ class ExperienceStore:
                                         "seq < ?", row[:2]).fetchall())
         rows = self._conn.execute("SELECT u, v, kind FROM edges WHERE seq >= ? AND seq < ? "
                                   "ORDER BY seq", row[2:]).fetchall()
-        ep, step = case.episode, json.loads(attrs[case.outcome])["step"]
+        where = f"experience store {self.path}"
+        ep, step = case.episode, _attrs(attrs[case.outcome], where)["step"]
         ids = [f"ep{ep}", f"ep{ep}/s{step}", f"ep{ep}/a{step}", case.outcome]
         rec = f"ep{ep}/r{step}"
         succ, pred = _adjacency(rows)
@@ -401,7 +427,7 @@ class ExperienceStore:
                     ids.extend(u for u, ks in pred.get(v, {}).items() if CAUSES in ks)
                     ids.append(v)
         keep = set(ids)
-        nodes = [{"id": n, **json.loads(attrs[n])} for n in ids]
+        nodes = [{"id": n, **_attrs(attrs[n], where)} for n in ids]
         edges = [{"source": u, "target": v, "type": k}
                  for u in ids for v, keys in succ.get(u, {}).items() if v in keep for k in keys]
         return nodes, edges
@@ -410,8 +436,9 @@ class ExperienceStore:
         """The whole store as an in-memory :class:`ExperienceGraph` (for export, and for the
         flat baseline, which reads every episode)."""
         xg = ExperienceGraph()
+        where = f"experience store {self.path}"
         for nid, attrs in self._conn.execute("SELECT id, attrs FROM nodes ORDER BY seq"):
-            xg.g.add_node(nid, **json.loads(attrs))
+            xg.g.add_node(nid, **_attrs(attrs, where))
         for u, v, k in self._conn.execute("SELECT u, v, kind FROM edges ORDER BY seq"):
             xg._edge(u, v, k)
         xg.episodes = [dict(e) for e in self.episodes]

@@ -190,18 +190,16 @@ def cmd_bench(args) -> int:
     if session_dir is not None and session_dir.exists() and not session_dir.is_dir():
         raise ConfigError(f"--sessions {session_dir} is a file, not a folder")
     n = len(tasks) * len(variants) * len(args.seeds) * len(rates) * len(args.threshold_scale)
-    if args.json is not None and args.json.parent and not args.json.parent.exists():
-        raise ConfigError(f"folder of --json does not exist: {args.json.parent}")
-    if args.json is not None and args.json.is_dir():
-        raise ConfigError(f"--json {args.json} is a folder; give a file name")
-    _refuse_recorded("--json", args.json)
+    _refuse_recorded("--json", args.json, [args.results, args.experience])
     plots = getattr(args, "plots", None)
     if plots is not None:
         if plots.exists() and not plots.is_dir():
             raise ConfigError(f"--plots {plots} is a file, not a folder")
-        above = next((p for p in plots.absolute().parents if p.exists()), None)
-        if above is not None and not above.is_dir():
-            raise ConfigError(f"--plots {plots}: {above} is a file, not a folder")
+        from hecg.io.safeio import missing_folder_problem
+
+        why = missing_folder_problem(plots)
+        if why is not None:
+            raise ConfigError(f"--plots {plots}: {why}")
         import importlib.util
 
         if importlib.util.find_spec("matplotlib") is None:
@@ -298,8 +296,6 @@ def cmd_graph(args) -> int:
 
         return graph_command(args)
     _refuse_recorded("--out", args.out)
-    if args.out is not None and not args.out.absolute().parent.is_dir():
-        raise ConfigError(f"cannot write --out {args.out}: its folder does not exist")
     cfg = EpisodeConfig(args.task, env=args.env)
     check_task(args.env, args.task)
     graph, _ = build_plan(cfg, make_env(cfg))
@@ -362,13 +358,13 @@ def cmd_sessions(args) -> int:
     return sessions_command(args)
 
 
-def _refuse_recorded(option: str, path: Path | None) -> None:
-    """An output option naming a session or annotation file fails before any work is done."""
-    from hecg.io.safeio import is_recorded_file
+def _refuse_recorded(option: str, path: Path | None, inputs=()) -> None:
+    """An output option that may not be written fails before any work is done
+    (:func:`hecg.io.safeio.output_path`)."""
+    from hecg.io.safeio import output_path
 
-    if path is not None and is_recorded_file(path):
-        raise ConfigError(f"{option} {path} is a recorded session or annotation file; "
-                          "choose another file")
+    if path is not None:
+        output_path(option, path, inputs=inputs, error=ConfigError)
 
 
 

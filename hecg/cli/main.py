@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sqlite3
 import sys
 from pathlib import Path
 
@@ -272,6 +273,12 @@ def main(argv: list[str] | None = None) -> int:
 
         sys.stderr.write(f"hecg: error: {visible(exc)}\n")
         return exc.exit_code
+    except sqlite3.DatabaseError as exc:      # what no check of an experience store foresaw
+        from hecg.io.termtext import visible
+
+        sys.stderr.write(f"hecg: error: an experience store cannot be read: it is damaged "
+                         f"({visible(str(exc).splitlines()[0][:120] if str(exc) else exc)})\n")
+        return 2
     except KeyboardInterrupt:
         sys.stderr.write("hecg: interrupted; everything recorded so far is on disk\n")
         return 130

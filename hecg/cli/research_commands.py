@@ -26,17 +26,11 @@ out = Console(highlight=False, emoji=False, width=None if sys.stdout.isatty() el
 
 
 def _out_path(option: str, path: Path, sources: list[Path] = ()) -> Path:
-    """``path`` once it can be written: not a folder, its folder there, none of ``sources``."""
-    from hecg.io.safeio import is_recorded_file
+    """``path`` once it can be written (:func:`hecg.io.safeio.output_path`, none of
+    ``sources``)."""
+    from hecg.io.safeio import output_path
 
-    if path.is_dir():
-        raise ConfigError(f"{option} {path} is a folder; give a file name")
-    if not path.absolute().parent.is_dir():
-        raise ConfigError(f"cannot write {option} {path}: its folder does not exist")
-    if is_recorded_file(path) or any(path.resolve() == Path(s).resolve() for s in sources):
-        raise ConfigError(f"{option} {path} is a recorded session or an input file; "
-                          "choose another file")
-    return path
+    return output_path(option, path, inputs=sources, error=ConfigError)
 
 
 def _n(x: Any) -> str:

@@ -321,6 +321,32 @@ def loads_toml(text: str, *, error: type[HECGError] = HECGError, what: str = "in
     return data
 
 
+def text_ok(value: Any) -> bool:
+    r"""Whether every string in ``value`` (keys included, walked without recursion) is
+    text UTF-8 can hold: no lone surrogate, no NUL byte (for what goes into a database, a
+    file name or a table).
+
+    >>> text_ok({"a": ["b", {"c": "d"}]}), text_ok(["\ud800"]), text_ok({"a\x00": 1})
+    (True, False, False)
+    """
+    stack = [value]
+    while stack:
+        v = stack.pop()
+        if isinstance(v, str):
+            if "\x00" in v:
+                return False
+            try:
+                v.encode("utf-8")
+            except UnicodeEncodeError:
+                return False
+        elif isinstance(v, dict):
+            stack.extend(v.keys())
+            stack.extend(v.values())
+        elif isinstance(v, list | tuple):
+            stack.extend(v)
+    return True
+
+
 def numbers_ok(value: Any) -> bool:
     """Whether every integer in ``value`` (lists and dicts, walked without recursion) fits
     a float.
@@ -344,19 +370,134 @@ def numbers_ok(value: Any) -> bool:
 # ---------------------------------------------------------------------------------------------
 # writing
 
-# (an annotation line says "hecg-annotation"; the prefix also matches "hecg-annotations")
-_RECORDED_FORMATS = (b'"format":"hecg-session"', b'"format": "hecg-session"',
-                     b'"format":"hecg-annotation', b'"format": "hecg-annotation')
+#: the formats of recorded data, and how a message names each (an annotation line says
+#: "hecg-annotation", a results file "hecg-bench-results", an experience file
+#: "hecg-experience"); an SQLite file (an experience store) is recognised by its magic
+RECORDED = {b"hecg-session": "a recorded session", b"hecg-annotation": "an annotation file",
+            b"hecg-bench-results": "a results file", b"hecg-experience": "an experience file"}
+_FORMAT_TAG = re.compile(rb'"format"\s*:\s*"(hecg-session|hecg-annotation|hecg-bench-results'
+                         rb'|hecg-experience)')
+_SQLITE = b"SQLite format 3\x00"
+
+
+def recorded_kind(path: str | os.PathLike[str]) -> str | None:
+    """What recorded data ``path`` holds (``"a recorded session"``, ``"an experience
+    store"``, ...), recognised by its content whatever its first line's length; ``None``
+    for anything else (a missing file included).
+
+    >>> import tempfile, pathlib
+    >>> p = pathlib.Path(tempfile.mkdtemp()) / "x.jsonl"
+    >>> _ = p.write_text('{"config": {"model": "' + "m" * 70_000 + '"}, "format": "hecg-session"}')
+    >>> recorded_kind(p), recorded_kind(p.parent / "none.json")
+    ('a recorded session', None)
+    """
+    try:
+        with open_regular(path) as f:
+            head = f.read(len(_SQLITE))
+            if head == _SQLITE:
+                return "an experience store"
+            # the first line, read on to its end in blocks (a header of any length), and
+            # the first MiB of a file whose first line is short (an indented JSON document)
+            buf, tail = head, b""
+            while True:
+                m = _FORMAT_TAG.search(tail + buf)
+                if m:
+                    return RECORDED[m.group(1)]
+                if b"\n" in buf and f.tell() > 2**20:
+                    return None
+                tail = (tail + buf)[-64:]
+                buf = f.read(1 << 20)
+                if not buf:
+                    return None
+    except (OSError, HECGError):
+        return None
 
 
 def is_recorded_file(path: str | os.PathLike[str]) -> bool:
-    """Whether ``path`` is a session or annotation file (its first line says so)."""
+    """Whether ``path`` holds recorded data: a session, annotations, results, experience."""
+    return recorded_kind(path) is not None
+
+
+def _inside(folder: Path, base: Path) -> bool:
     try:
-        with open_regular(path) as f:
-            first = f.readline(65536)
-    except (OSError, HECGError):
+        folder.resolve().relative_to(base.resolve())
+    except ValueError:
         return False
-    return any(tag in first for tag in _RECORDED_FORMATS)
+    return True
+
+
+def missing_folder_problem(folder: str | os.PathLike[str]) -> str | None:
+    """Why the missing ``folder`` of an output may not be created (``None``: it may, or
+    it exists). The one rule for every output option: a missing folder is created only
+    inside the working folder (``--json results/r.json`` on a fresh checkout works); one
+    elsewhere (``--plots /nonexist/dir``) must exist already.
+
+    >>> missing_folder_problem("results/new"), missing_folder_problem(".")
+    (None, None)
+    >>> missing_folder_problem("/nonexist/dir")
+    'the folder /nonexist/dir does not exist (hecg creates a missing folder only inside the working folder)'
+    """
+    folder = Path(folder) if str(folder) else Path(".")
+    if folder.is_dir():
+        return None
+    above = next((p for p in folder.absolute().parents if p.exists()), None)
+    if folder.exists() or (above is not None and not above.is_dir()):
+        return f"{folder if folder.exists() else above} is a file, not a folder"
+    if not _inside(folder.absolute(), Path.cwd()):
+        return (f"the folder {folder} does not exist (hecg creates a missing folder only "
+                f"inside the working folder)")
+    return None
+
+
+def output_path(option: str, path: str | os.PathLike[str], *,
+                inputs: Any = (), error: type[HECGError] = HECGError,
+                replace_kind: str | None = None) -> Path:
+    """``path`` once an output option may write it, else one ``error`` line: the one guard
+    of every output path.
+
+    Refused: a name the system cannot hold, a folder, a missing folder outside the working
+    folder (:func:`missing_folder_problem`), an existing file that is not a regular file,
+    that is read-only, that is an input of the same command (``inputs``), or that holds
+    recorded data (:func:`recorded_kind`: a session, annotations, results, experience,
+    a store) but ``replace_kind`` (the one kind a command may rewrite, e.g. its own
+    results file).
+
+    >>> import tempfile, pathlib
+    >>> d = pathlib.Path(tempfile.mkdtemp())
+    >>> output_path("--out", d / "new.json") == d / "new.json"
+    True
+    >>> _ = (d / "s.jsonl").write_text('{"format":"hecg-session","type":"header"}')
+    >>> output_path("--out", d / "s.jsonl")
+    Traceback (most recent call last):
+    ...
+    hecg.exceptions.HECGError: --out ...s.jsonl is a recorded session; choose another file
+    """
+    text = path_text(str(path), error=error, what=f"{option} {quote(str(path))}")
+    path = Path(text)
+    if path.is_dir():
+        raise error(f"{option} {path} is a folder; give a file name")
+    why = missing_folder_problem(path.parent)
+    if why is not None:
+        raise error(f"cannot write {option} {path}: {why}")
+    if not os.path.lexists(path):
+        return path
+    if path.is_symlink() and not path.exists():
+        raise error(f"{option} {path} is a broken link; choose another file")
+    if not is_regular(path):
+        raise error(f"{option} {path} is not a regular file; choose another file")
+    for src in inputs or ():
+        try:
+            if src is not None and os.path.samefile(path, src):
+                raise error(f"{option} {path} is an input of this command; choose another "
+                            f"file")
+        except (OSError, ValueError):
+            continue
+    kind = recorded_kind(path)
+    if kind is not None and kind != replace_kind:
+        raise error(f"{option} {path} is {kind}; choose another file")
+    if not os.stat(path).st_mode & 0o222:
+        raise error(f"{option} {path} is read-only; choose another file")
+    return path
 
 
 def fsync_dir(folder: str | os.PathLike[str]) -> None:
@@ -380,12 +521,14 @@ def _strerror(e: OSError) -> str:
 
 
 def atomic_write(path: str | os.PathLike[str], data: str | bytes, *,
-                 error: type[HECGError] = HECGError, protect: bool = True) -> Path:
+                 error: type[HECGError] = HECGError, protect: bool = True,
+                 replace_kind: str | None = None) -> Path:
     """Write ``data`` to ``path`` through a unique temporary file, fsync and rename.
 
     A failure (full disk, no permission) raises ``error`` in one line; the old ``path`` is
-    unchanged and no temporary file is left behind. With ``protect`` (the default) a session
-    or annotation file at ``path`` is never replaced.
+    unchanged and no temporary file is left behind. With ``protect`` (the default) recorded
+    data at ``path`` (:func:`recorded_kind`; but ``replace_kind``, the one kind the caller
+    rewrites) and a read-only file are never replaced.
 
     Examples
     --------
@@ -400,9 +543,16 @@ def atomic_write(path: str | os.PathLike[str], data: str | bytes, *,
         data = data.encode("utf-8", "surrogateescape")
     if path.is_dir():
         raise error(f"{path}: is a folder")
-    if protect and is_recorded_file(path):
-        raise error(f"{path}: is a recorded session or annotation file; refusing to replace it")
+    if protect:
+        kind = recorded_kind(path)
+        if kind is not None and kind != replace_kind:
+            raise error(f"{path}: is {kind}; refusing to replace it")
+        if path.exists() and not os.stat(path).st_mode & 0o222:
+            raise error(f"{path}: is read-only; refusing to replace it")
     folder = path.parent if str(path.parent) else Path(".")
+    why = missing_folder_problem(folder)
+    if why is not None:
+        raise error(f"cannot write {path}: {why}")
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as e:
@@ -461,6 +611,7 @@ def locked(path: str | os.PathLike[str], *, error: type[HECGError] = HECGError) 
 
 
 __all__ = ["LIMITS", "MAX_DEPTH", "MAX_INT", "QUOTE_LIMIT", "loads", "load", "loads_toml",
-           "numbers_ok", "quote", "path_text", "open_regular", "is_regular", "read_bytes",
+           "numbers_ok", "text_ok", "quote", "path_text", "open_regular", "is_regular", "read_bytes",
            "read_text",
-           "is_recorded_file", "fsync_dir", "atomic_write", "locked"]
+           "is_recorded_file", "recorded_kind", "output_path", "missing_folder_problem",
+           "fsync_dir", "atomic_write", "locked"]

@@ -75,16 +75,9 @@ def _module(name: str):
 
 
 def _out_path(option: str, path: Path, inputs: list[Path]) -> Path:
-    from hecg.io.safeio import is_recorded_file
+    from hecg.io.safeio import output_path
 
-    if path.is_dir():
-        raise ConfigError(f"{option} {path} is a folder; give a file name")
-    if not path.absolute().parent.is_dir():
-        raise ConfigError(f"cannot write {option} {path}: its folder does not exist")
-    if is_recorded_file(path) or any(path.resolve() == p.resolve() for p in inputs):
-        raise ConfigError(f"{option} {path} is a recorded session or an input file; "
-                          "choose another file")
-    return path
+    return output_path(option, path, inputs=inputs, error=ConfigError)
 
 
 def _split_paths(paths: list[Path]) -> tuple[list[Path], list[Path]]:

@@ -44,7 +44,7 @@ from typing import Any
 
 from hecg.core.events import StepEvent
 from hecg.core.graph import FB
-from hecg.exceptions import ConfigError, SessionCorruptError, SessionError
+from hecg.exceptions import ConfigError, SessionError
 from hecg.io import safeio
 from hecg.records.session import FORMAT as SESSION_FORMAT
 from hecg.records.session import read_session
@@ -238,17 +238,10 @@ def _int(x: Any) -> int | None:
 
 
 def _events(session) -> list[StepEvent]:
-    events = []
-    for i, rec in enumerate(session.steps):
-        ev = rec.get("event")
-        try:
-            if not isinstance(ev, dict):
-                raise TypeError("no event object")
-            events.append(StepEvent.from_json(ev))
-        except (TypeError, KeyError, ValueError, AttributeError) as exc:
-            why = str(exc).splitlines()[0][:80] if str(exc) else type(exc).__name__
-            raise SessionCorruptError(f"{session.where(i)}: not a step event ({why})") from None
-    return events
+    """The session's step events, checked as replay checks them."""
+    from hecg.records.step_records import step_events
+
+    return step_events(session)
 
 
 def session_decisions(events: list[StepEvent], operator: bool = False,

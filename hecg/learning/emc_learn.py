@@ -65,13 +65,12 @@ def _read(path: str | os.PathLike[str]) -> Session:
 
 
 def _events(session: Session) -> list[StepEvent]:
-    out = []
-    for i, rec in enumerate(session.steps):
-        try:
-            out.append(StepEvent.from_json(rec.get("event") or {}))
-        except (HECGError, TypeError, ValueError, KeyError, AttributeError) as exc:
-            raise ConfigError(f"{session.where(i)}: not a step event ({exc})") from None
-    return out
+    from hecg.records.step_records import step_events
+
+    try:     # checked as replay checks them
+        return step_events(session)
+    except HECGError as exc:
+        raise ConfigError(str(exc).splitlines()[0]) from None
 
 
 def session_params(session: Session) -> PolicyParams:

@@ -129,11 +129,7 @@ def _check_out(out: str | os.PathLike[str],
     if out.resolve() in protected:
         raise ConfigError(f"--out {out} would replace a session or its annotations; "
                           "choose another file")
-    if out.is_dir():
-        raise ConfigError(f"--out {out} is a folder; give a file name")
-    if not out.parent.exists():
-        raise ConfigError(f"folder of --out does not exist: {out.parent}")
-    return out
+    return safeio.output_path("--out", out, inputs=sources, error=ConfigError)
 
 
 def _write_atomic(out: Path, data: bytes) -> None:

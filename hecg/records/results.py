@@ -25,6 +25,7 @@ True
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import hashlib
 import json
@@ -218,6 +219,11 @@ class ResultsWriter:
         self.written = 0
         self._failed: str | None = None
         self._fd = -1
+        from hecg.io.safeio import missing_folder_problem
+
+        if resume_at is None and missing_folder_problem(self.path.parent) is None:
+            with contextlib.suppress(OSError):   # (the rule of every output's folder)
+                self.path.parent.mkdir(parents=True, exist_ok=True)
         try:
             if resume_at is None:
                 self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)

@@ -5,10 +5,10 @@ from __future__ import annotations
 
 from typing import Any, Protocol
 
-from hecg.core.events import Escalation, HumanAnswer, LLMExchange
+from hecg.core.events import Escalation, HumanAnswer, LLMExchange, StepEvent
 from hecg.core.policy import EdgeScore
-from hecg.exceptions import SessionCorruptError
-from hecg.io.records import check
+from hecg.exceptions import HECGError, SessionCorruptError
+from hecg.io.records import check, short
 
 
 class StepSource(Protocol):
@@ -108,3 +108,24 @@ def step_event(session: StepSource, step: int, *, required: tuple[str, ...] = ("
     if ev.get("goal") is not None:
         part(ev["goal"], GOAL_FIELDS, "event.goal", "goal")
     return ev
+
+
+def step_events(s: StepSource) -> list[StepEvent]:
+    """The logged events of a session, every step record checked by :func:`step_event`:
+    the one reader of step records for replay, the workbench, the exports and learning.
+
+    Raises
+    ------
+    SessionCorruptError
+        A step record that cannot be read, naming the file, the line, the step and the field.
+    """
+    out = []
+    for n in range(len(s.steps)):
+        ev = step_event(s, n, required=("index", "kind", "node"))
+        try:
+            out.append(StepEvent.from_json(ev))
+        except (KeyError, TypeError, ValueError, AttributeError, OverflowError,
+                HECGError) as exc:
+            raise SessionCorruptError(f"{s.where(n)}: unreadable step record "
+                                      f"({type(exc).__name__}: {short(str(exc))})") from None
+    return out

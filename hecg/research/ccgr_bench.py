@@ -371,11 +371,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _refuse_recorded(path) -> None:
-    from hecg.io.safeio import is_recorded_file
+    from hecg.io.safeio import output_path
 
-    if is_recorded_file(path):
-        raise ConfigError(f"--json {path} is a recorded session or annotation file; "
-                          "choose another file")
+    output_path("--json", path, error=ConfigError)
 
 
 def _main(args) -> int:
@@ -395,10 +393,6 @@ def _main(args) -> int:
     if not 0.0 <= args.fault_rate <= 1.0:
         raise ConfigError(f"--fault-rate must be within 0..1, got {args.fault_rate}")
     if args.json is not None:
-        if args.json.is_dir():
-            raise ConfigError(f"--json {args.json} is a folder; give a file name")
-        if not args.json.parent.exists():
-            raise ConfigError(f"folder of --json does not exist: {args.json.parent}")
         _refuse_recorded(args.json)
     err = Console(stderr=True)
     if args.no_progress:

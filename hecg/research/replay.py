@@ -43,7 +43,7 @@ from hecg.records.session import (
     new_session_path,
     read_session,
 )
-from hecg.records.step_records import step_event
+from hecg.records.step_records import step_event, step_events  # noqa: F401  (re-exported)
 from hecg.vocab import StepKind
 
 #: the fields of a session header's ``config`` (an ``EpisodeConfig``) and their kinds
@@ -319,24 +319,6 @@ def session_graph(s: Session) -> PlanGraph:
     return graph
 
 
-def step_events(s: Session) -> list[StepEvent]:
-    """The logged events of a session, every step record checked (see
-    :func:`hecg.records.step_records.step_event`).
-
-    Raises
-    ------
-    SessionCorruptError
-        A step record that cannot be read, naming the file, the line, the step and the field.
-    """
-    out = []
-    for n in range(len(s.steps)):
-        ev = step_event(s, n, required=("index", "kind", "node"))
-        try:
-            out.append(StepEvent.from_json(ev))
-        except (KeyError, TypeError, ValueError, AttributeError, HECGError) as exc:
-            raise SessionCorruptError(f"{s.where(n)}: unreadable step record "
-                                      f"({type(exc).__name__}: {short(str(exc))})") from None
-    return out
 
 
 def check_session(path: str | Path) -> int:

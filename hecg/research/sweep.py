@@ -118,7 +118,7 @@ def take_snapshot(source: Path | None, results: Path | None, recorded: dict | No
         elif source.exists():
             content = read_bytes(source, kind="experience", error=ConfigError,
                                  what=f"experience file {source}")
-            atomic_write(path, content, error=ConfigError)
+            atomic_write(path, content, error=ConfigError, replace_kind="an experience file")
         else:
             path.unlink(missing_ok=True)   # an absent file is an empty experience
     sha = _sha256(path) if path.exists() else None
@@ -148,8 +148,14 @@ def check_options(results: str | Path | None, resume: bool, learn: bool,
         results = Path(results)
         if results.is_dir():
             raise ConfigError(f"--results {results} is a folder; give a file name")
-        if not results.absolute().parent.is_dir():
-            raise ConfigError(f"folder of --results does not exist: {results.parent}")
+        from hecg.io.safeio import missing_folder_problem, output_path
+
+        why = missing_folder_problem(results.absolute().parent)
+        if why is not None:
+            raise ConfigError(f"--results {results}: {why}")
+        if results.exists() and resume:       # continued, never replaced: a results file
+            output_path("--results", results, error=ConfigError,
+                        replace_kind="a results file")
         if results.exists() and not resume:
             raise ConfigError(f"results file {results} exists; pass --resume to continue it, "
                               "or name another file")

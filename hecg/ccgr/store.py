@@ -584,7 +584,10 @@ def _blank(path: Path) -> bool:
 def updating(path: str | os.PathLike[str]) -> Iterator[ExperienceGraph | ExperienceStore]:
     """Add to the experience at ``path`` in one atomic step that concurrent learners do not
     undo: a store's transaction (created if absent), or for a JSON file
-    :meth:`ExperienceGraph.updating` (locked load, add, rename)."""
+    :meth:`ExperienceGraph.updating` (locked load, add, rename). A read-only file is
+    refused before anything is locked or added."""
+    if os.path.exists(path) and not os.stat(path).st_mode & 0o222:
+        raise ConfigError(f"experience {path} is read-only; refusing to add to it")
     if not is_store(path):
         with ExperienceGraph.updating(path) as xg:
             yield xg

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -101,6 +102,10 @@ def cmd_run(args) -> int:
                         policy=args.policy, world=args.world, operator=args.operator)
     if args.learn and not args.experience:
         raise ConfigError("--learn needs --experience PATH (the file to add the episode to)")
+    if args.learn and os.path.exists(args.experience) \
+            and not os.stat(args.experience).st_mode & 0o222:
+        raise ConfigError(f"--experience {args.experience} is read-only; --learn cannot add "
+                          f"to it")
     check_task(args.env, args.task)
     human = terminal_human if sys.stdin.isatty() and args.operator is None else AutoHuman()
     ep = start_episode(cfg, args.sessions, record=args.graph is None and not args.no_session,

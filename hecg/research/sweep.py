@@ -144,6 +144,8 @@ def check_options(results: str | Path | None, resume: bool, learn: bool,
         raise ConfigError("--learn needs --experience PATH (the file to merge into)")
     if learn and not sessions:
         raise ConfigError("--learn reads the episodes from their sessions; drop --no-sessions")
+    if learn and os.path.exists(experience) and not os.stat(experience).st_mode & 0o222:
+        raise ConfigError(f"--experience {experience} is read-only; --learn cannot add to it")
     if results is not None:
         results = Path(results)
         if results.is_dir():

@@ -412,7 +412,9 @@ def test_an_output_option_never_replaces_a_recorded_file(work, target, command):
         out = _store(work)
     elif target == "results":
         out = work / "r.jsonl"
-        out.write_text(json.dumps({"task_id": TASK, "seed": 1, "variant": "full"}) + "\n")
+        out.write_text(json.dumps({"type": "header", "format": "hecg-bench-results",
+                                   "version": 1}) + "\n"
+                       + json.dumps({"task_id": TASK, "seed": 1, "variant": "full"}) + "\n")
     elif target == "long-session":
         out = with_header(work, "long.jsonl", model="m" * 70_000)
     else:

@@ -190,8 +190,15 @@ def session_configs(paths: list[Path]) -> list[tuple[dict[str, Any], PolicyParam
     out = []
     for path in paths:
         session = _read(path)
-        if not isinstance(session.header.get("config"), dict):
+        config = session.header.get("config")
+        if not isinstance(config, dict):
             raise ConfigError(f"{path}: the header records no episode configuration")
+        # a re-run opens no file a header names (plans, prompts, experience)
+        named = next((k for k in ("plans", "prompts", "experience")
+                      if config.get(k) not in (None, "gold")), None)
+        if named is not None:
+            raise ConfigError(f"{path}: line 1: field 'config.{named}' names a file; an "
+                              f"episode re-run from a session opens no file its header names")
         try:     # checked as replay checks it: kinds, ranges, caps, table references
             cfg = session_config(session)
         except HECGError as exc:

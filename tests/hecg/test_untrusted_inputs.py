@@ -201,6 +201,15 @@ def test_learn_refuses_a_header_with_budgets_past_the_caps(work):
     assert not (work / "o.json").exists()
 
 
+@pytest.mark.parametrize("field", ["plans", "prompts", "experience"])
+def test_learn_refuses_a_header_config_naming_a_file(work, field):
+    recs = lines_of(EXAMPLE)
+    recs[0]["config"][field] = "/dev/zero"
+    write_session(work / "s.jsonl", recs)
+    one_error(bounded("learn", "--from", "outcomes", "s.jsonl", "--heldout", "a.jsonl",
+                      "--out", "o.json", cwd=work), f"config.{field}")
+
+
 def test_learn_stops_a_re_run_at_its_wall_clock_limit(work):
     recs = lines_of(EXAMPLE)
     recs[0]["config"]["hardware_rate"] = 1.0
@@ -437,6 +446,21 @@ def test_learn_never_rewrites_a_read_only_experience_file(work):
     one_error(bounded("run", "--task", TASK, "-q", "--no-session", "--fault-rate", "0.5",
                       "--retrieval", "ccgr", "--experience", "x.json", "--learn", cwd=work,
                       timeout=60), "read-only")
+    assert snapshot(work) == before
+
+
+# -- 10. the TUI's replay and diff ---------------------------------------------------------------
+@pytest.mark.parametrize("damage", ["big-step", "fifo-table"])
+@pytest.mark.parametrize("command", ["replay", "diff"])
+def test_hecg_tui_replay_and_diff_of_a_hostile_session(work, damage, command):
+    if damage == "big-step":
+        with_step(work, _big_step("e"))
+    else:
+        with_header(work, policy={"signatures": "fifo.tsv"})
+    before = snapshot(work)
+    args = ["replay", "s.jsonl"] if command == "replay" else ["diff", "s.jsonl", "a.jsonl"]
+    one_error(bounded(*args, cwd=work, tui=True),
+              "too large" if damage == "big-step" else "does not carry")
     assert snapshot(work) == before
 
 

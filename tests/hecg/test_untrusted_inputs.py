@@ -94,6 +94,7 @@ def work(tmp_path) -> Path:
                  "fifo.sqlite"):
         os.mkfifo(tmp_path / name)
     shutil.copy(EXAMPLE, tmp_path / "a.jsonl")
+    (tmp_path / "tasks.txt").write_text(TASK + "\n")
     return tmp_path
 
 
@@ -433,9 +434,11 @@ def test_an_output_option_never_replaces_a_recorded_file(work, target, command):
     before = snapshot(work)
     args = {"diff-json": ["diff", "a.jsonl", "a.jsonl", "--json", out],
             "learn-out": ["learn", "a.jsonl", "--heldout", "a.jsonl", "--out", out],
-            "bench-json": ["bench", "--tasks", TASK, "--seeds", "1", "--variants", "full",
+            "bench-json": ["bench", "--tasks", "tasks.txt", "--seeds", "1", "--variants", "full",
                            "--no-sessions", "--json", out]}[command]
-    one_error(bounded(*args, cwd=work, timeout=60))
+    line = one_error(bounded(*args, cwd=work, timeout=60))
+    option = {"diff-json": "--json", "learn-out": "--out", "bench-json": "--json"}[command]
+    assert option in line and ("is a" in line or "read-only" in line), line
     assert snapshot(work) == before
 
 
@@ -447,6 +450,33 @@ def test_learn_never_rewrites_a_read_only_experience_file(work):
                       "--retrieval", "ccgr", "--experience", "x.json", "--learn", cwd=work,
                       timeout=60), "read-only")
     assert snapshot(work) == before
+
+
+# -- issue 30, point 16: one rule for every output's folder --------------------------------------
+@pytest.mark.parametrize("args", [["diff", "a.jsonl", "a.jsonl", "--json", "results/new/d.json"],
+                                  ["graph", "--task", TASK, "--out", "results/g.json"],
+                                  ["plot", "a.jsonl", "--out", "figs/p.svg"]],
+                         ids=["diff-json", "graph-out", "plot-out"])
+def test_a_missing_output_folder_inside_the_working_folder_is_created(work, args):
+    proc = bounded(*args, cwd=work, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert (work / args[-1]).is_file()
+
+
+@pytest.mark.parametrize("args", [
+    ["diff", "a.jsonl", "a.jsonl", "--json", "{x}/d.json"],
+    ["graph", "--task", TASK, "--out", "{x}/g.json"],
+    ["bench", "--tasks", "tasks.txt", "--seeds", "1", "--no-sessions", "--plots", "{x}/plots"],
+    ["bench", "--tasks", "tasks.txt", "--seeds", "1", "--no-sessions", "--json", "{x}/b.json"],
+    ["learn", "a.jsonl", "--heldout", "a.jsonl", "--out", "{x}/p.json"],
+    ["export", "results", "r.jsonl", "--out", "{x}/r.csv"],
+], ids=["diff-json", "graph-out", "bench-plots", "bench-json", "learn-out", "export-out"])
+def test_a_missing_output_folder_elsewhere_is_refused(work, tmp_path_factory, args):
+    outside = tmp_path_factory.mktemp("outside") / "no" / "such"
+    (work / "r.jsonl").write_text("")
+    args = [a.replace("{x}", str(outside)) for a in args]
+    one_error(bounded(*args, cwd=work, timeout=60), "only inside the working folder")
+    assert not outside.parent.exists()
 
 
 # -- 10. the TUI's replay and diff ---------------------------------------------------------------

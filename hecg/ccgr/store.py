@@ -222,11 +222,11 @@ class ExperienceStore:
         A store that has its meta table but lacks another is damaged, and refused."""
         have = {r[0] for r in self._conn.execute(
             "SELECT name FROM sqlite_master WHERE type = 'table'")}
-        if have and (self.readonly or "meta" in have):
-            missing = [t for t in _TABLES if t not in have]
-            if missing and "meta" in have:
-                raise ConfigError(f"experience store {self.path} is damaged: it has no "
-                                  f"table {missing[0]!r}")
+        missing = [t for t in _TABLES if t not in have]
+        if "meta" in have and missing and FORMAT in {r[0] for r in self._conn.execute(
+                "SELECT value FROM meta WHERE key = 'format'")}:
+            raise ConfigError(f"experience store {self.path} is damaged: no such table "
+                              f"{missing[0]!r}")
         if not self.readonly:
             if self._conn.execute("PRAGMA journal_mode").fetchone()[0].lower() != "wal":
                 self._conn.execute("PRAGMA journal_mode = WAL")

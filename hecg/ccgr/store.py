@@ -204,7 +204,16 @@ class ExperienceStore:
             if readonly and not self.path.is_file():
                 raise ConfigError(f"{what} does not exist")
             self._connect()
-            meta = _when_unlocked(self._open_tables)
+            try:
+                meta = _when_unlocked(self._open_tables)
+            except sqlite3.OperationalError:
+                # a store in a folder this process cannot write (no -shm file can be made
+                # beside it): read it as the immutable file it is to this process
+                if not readonly or os.access(self.path.parent, os.W_OK):
+                    raise
+                self._connection.close()
+                self._connect(immutable=True)
+                meta = _when_unlocked(self._open_tables)
         except sqlite3.Error as exc:
             raise ConfigError(f"{what} cannot be opened: {exc}") from None
         if meta.get("format") != FORMAT:
@@ -245,9 +254,10 @@ class ExperienceStore:
                 raise
         return dict(self._conn.execute("SELECT key, value FROM meta").fetchall())
 
-    def _connect(self) -> None:
+    def _connect(self, immutable: bool = False) -> None:
         if self.readonly:
-            uri = self.path.resolve().as_uri() + "?mode=ro"
+            uri = self.path.resolve().as_uri() + "?mode=ro" + ("&immutable=1" if immutable
+                                                                else "")
             conn = sqlite3.connect(uri, uri=True, timeout=60.0, isolation_level=None,
                                    check_same_thread=False)
         else:

@@ -393,6 +393,7 @@ def test_a_damaged_store(work, how, command):
     assert after == before
 
 
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into every folder")
 def test_a_store_in_a_read_only_folder_can_be_read(work):
     _store(work)
     (work / "ro").mkdir()

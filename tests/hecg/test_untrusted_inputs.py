@@ -27,7 +27,7 @@ XP = REPO / "sessions" / "examples" / "experience.json"
 TASK = "27_2"
 #: the time and memory every case must end within
 SECONDS = 20
-MEMORY = 700 * 2**20
+MEMORY = 500 * 2**20
 BIG = "1" + "0" * 400                      # an integer too large for a float
 
 
@@ -192,6 +192,24 @@ def test_a_table_carried_in_the_session_replays_and_learning_drops_its_path(tmp_
     table.unlink()             # replay reads the carried text, never the file
     proc = bounded("replay", "--check", "-q", session, cwd=tmp_path, timeout=120)
     assert proc.returncode == 0, proc.stderr
+
+
+@pytest.mark.slow
+def test_learning_from_outcomes_never_copies_a_table_path_into_its_policy(tmp_path):
+    table = tmp_path / "my_signatures.tsv"
+    shutil.copy(REPO / "hecg" / "data" / "error_signatures.tsv", table)
+    (tmp_path / "p.json").write_text(json.dumps({"signatures": str(table)}))
+    for seed in (1, 2):
+        proc = bounded("run", "--task", TASK, "--seed", seed, "--fault-rate", "0.4", "-q",
+                       "--policy", "p.json", "--sessions", f"s{seed}", cwd=tmp_path,
+                       timeout=120)
+        assert proc.returncode in (0, 1), proc.stderr
+    proc = bounded("learn", "--from", "outcomes", "s1", "--heldout", "s2", "--out", "o.json",
+                   cwd=tmp_path, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    params = json.loads((tmp_path / "o.json").read_text())["params"]
+    assert params.get("signatures") is None
+    assert str(table) not in (tmp_path / "o.json").read_text()
 
 
 # -- 3. an episode re-run from a header --------------------------------------------------------

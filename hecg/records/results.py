@@ -402,6 +402,14 @@ def flat_row(row: dict[str, Any], config: dict[str, Any] | None = None) -> dict[
     return out
 
 
+def _utf8(text: str) -> bool:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
+
+
 def to_dataframe(path: str | os.PathLike[str]):
     """A :class:`pandas.DataFrame` of a results file (``bench --results``) or a ``bench
     --json`` file: one row per episode, its configuration as columns (see :func:`flat_row`;
@@ -420,6 +428,11 @@ def to_dataframe(path: str | os.PathLike[str]):
                           "'hecg-workbench[export]')") from None
     rows, config = episode_rows(path)
     flat = [flat_row(r, config) for r in rows]
+    for i, r in enumerate(flat):      # a table's text is UTF-8: no lone surrogate in it
+        bad = next((k for k, v in r.items() if isinstance(v, str) and not _utf8(v)), None)
+        if bad is not None:
+            raise ConfigError(f"results file {path}: episode {i + 1}: field {bad!r} holds a "
+                              f"lone surrogate, which a table cannot hold")
     columns = list(dict.fromkeys(c for r in flat for c in r))
     counts = sorted(c for c in columns if c.startswith("errors_")) + sorted(
         c for c in columns if c.startswith("category_"))

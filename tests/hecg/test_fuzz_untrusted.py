@@ -13,7 +13,6 @@ import shutil
 import sqlite3
 import tomllib
 from functools import cache
-from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 

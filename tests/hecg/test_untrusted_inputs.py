@@ -294,11 +294,6 @@ def test_a_policy_file_with_a_huge_number(work, policy):
                       cwd=work), "too large")
 
 
-def test_export_results_with_a_huge_number(work):
-    (work / "r.jsonl").write_text(json.dumps({"task_id": TASK, "seed": int(BIG)}) + "\n")
-    one_error(bounded("export", "results", "r.jsonl", "--out", "r.csv", cwd=work))
-
-
 # -- 6. lone surrogates and NUL bytes -----------------------------------------------------------
 @pytest.mark.parametrize("value", ["\ud800.tsv", "a\u0000b.tsv"])
 def test_a_policy_table_path_with_a_surrogate_or_nul(work, value):
@@ -311,17 +306,40 @@ def test_a_policy_table_path_with_a_surrogate_or_nul(work, value):
 
 def test_learn_of_a_header_task_id_with_a_surrogate(work):
     with_header(work, task_id="\ud800")
-    proc = bounded("learn", "s.jsonl", "--heldout", "a.jsonl", "--out", "o.json", cwd=work)
-    assert "Traceback" not in proc.stderr, proc.stderr
+    from hecg.core.params import PolicyParams
+
+    one_error(bounded("learn", "s.jsonl", "--heldout", "a.jsonl", "--out", "o.json", cwd=work))
+    assert not (work / "o.json").exists()
+    # learning from outcomes re-runs the header's config (whose task id is readable): the
+    # policy it writes reads back
+    proc = bounded("learn", "--from", "outcomes", "s.jsonl", "--heldout", "a.jsonl", "--out",
+                   "o.json", cwd=work, timeout=120)
+    assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stderr
+    PolicyParams.load(work / "o.json")
+
+
+@pytest.fixture(scope="module")
+def bench_json(tmp_path_factory) -> dict:
+    """A real ``bench --json`` file's content (one episode)."""
+    tmp = tmp_path_factory.mktemp("bench")
+    (tmp / "tasks.txt").write_text(TASK + "\n")
+    proc = bounded("bench", "--tasks", "tasks.txt", "--seeds", "1", "--variants", "full",
+                   "--no-sessions", "--json", "b.json", cwd=tmp, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads((tmp / "b.json").read_text())
 
 
 @pytest.mark.parametrize("fmt", ["csv", "parquet"])
-def test_export_results_with_a_surrogate(work, fmt):
-    (work / "r.jsonl").write_text(json.dumps({"task_id": "\ud800", "variant": "a\u0000b",
-                                              "seed": 1}) + "\n")
-    proc = bounded("export", "results", "r.jsonl", "--format", fmt, "--out", f"r.{fmt}",
-                   cwd=work)
-    assert "Traceback" not in proc.stderr, proc.stderr
+@pytest.mark.parametrize("field, value", [("variant", "\ud800"), ("task_id", "x\udfffy"),
+                                          ("seed", int(BIG))])
+def test_export_results_with_a_surrogate_or_a_huge_number(work, bench_json, fmt, field, value):
+    doc = json.loads(json.dumps(bench_json))
+    doc["episodes"][0][field] = value
+    (work / "b.json").write_text(json.dumps(doc))
+    before = snapshot(work)
+    one_error(bounded("export", "results", "b.json", "--format", fmt, "--out", f"r.{fmt}",
+                      cwd=work, timeout=60))
+    assert snapshot(work) == before
 
 
 @pytest.mark.parametrize("field", ["task", "merged"])
@@ -333,7 +351,8 @@ def test_ccgr_import_of_a_surrogate(work, field):
         data["merged"] = {"\ud800": "x"}
     (work / "x.json").write_text(json.dumps(data))
     proc = bounded("hecg.ccgr", "import", "x.json", "x.sqlite", cwd=work, python=True)
-    assert "Traceback" not in proc.stderr, proc.stderr
+    one_error(proc, "surrogate" if field == "task" else "")
+    assert not (work / "x.sqlite").exists()
 
 
 # -- 7. one record checker: hecg learn checks steps as replay does ------------------------------

@@ -147,6 +147,20 @@ def test_a_world_naming_a_fifo_likelihood_table_is_refused(work):
                       cwd=work), "regular file")
 
 
+@pytest.mark.parametrize("target", ["/dev/zero", "fifo.tsv", "sparse.tsv"])
+@pytest.mark.parametrize("option", ["policy", "world"])
+def test_a_table_file_named_on_the_command_line_is_read_bounded(work, target, option):
+    _sparse(work / "sparse.tsv", 2 * 2**30 + 1)
+    if option == "policy":
+        (work / "p.json").write_text(json.dumps({"signatures": target}))
+        args = ["--policy", "p.json"]
+    else:
+        (work / "w.toml").write_text(f'[emc]\nlikelihoods = "{target}"\n')
+        args = ["--world", "w.toml"]
+    line = one_error(bounded("run", "--task", TASK, "-q", "--no-session", *args, cwd=work))
+    assert "regular file" in line or "too large" in line, line
+
+
 # -- 2. a session header's table references ----------------------------------------------------
 def _sparse(path: Path, size: int) -> Path:
     with open(path, "wb") as f:

@@ -550,10 +550,7 @@ def atomic_write(path: str | os.PathLike[str], data: str | bytes, *,
         if path.exists() and not os.stat(path).st_mode & 0o222:
             raise error(f"{path}: is read-only; refusing to replace it")
     folder = path.parent if str(path.parent) else Path(".")
-    why = missing_folder_problem(folder)
-    if why is not None:
-        raise error(f"cannot write {path}: {why}")
-    try:
+    try:        # (an output option's folder was checked by output_path)
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise error(f"{folder}: cannot create the folder ({_strerror(e)})") from None

@@ -229,10 +229,12 @@ BAD_OPTIONS = {
     "workers-negative": (["bench", "--limit", "1", "--workers", "-3"], "--workers"),
     "limit-0": (["bench", "--limit", "0", "--no-sessions"], "--limit"),
     "limit-negative": (["bench", "--limit", "-2", "--no-sessions"], "--limit"),
-    "json-folder-missing": (["bench", "--limit", "1", "--json", "no/such/b.json"], "--json"),
+    # (a missing folder is created only inside the working folder)
+    "json-folder-missing": (["bench", "--limit", "1", "--json", "/nonexist-hecg/no/such/b.json"],
+                            "--json"),
     "json-is-folder": (["bench", "--limit", "1", "--variants", "full", "--json", "sessions"],
                        "--json"),
-    "graph-out-unwritable": (["graph", "--task", TASK, "--out", "no/such/g.json"],
+    "graph-out-unwritable": (["graph", "--task", TASK, "--out", "/nonexist-hecg/no/such/g.json"],
                              "no/such/g.json"),
     "replay-no-file": (["replay"], "session"),
 }

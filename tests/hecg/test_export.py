@@ -73,8 +73,10 @@ def test_cli_export_and_its_errors(session, tmp_path):
              cwd=tmp_path)
     assert p.returncode == 0, p.stderr
     assert (tmp_path / "x.csv").read_text().startswith("session_id,")
-    p = hecg("export", "mcap", path, "--out", tmp_path / "no" / "x.mcap", cwd=tmp_path)
+    (tmp_path / "w").mkdir()     # a missing folder outside the working folder is refused
+    p = hecg("export", "mcap", path, "--out", tmp_path / "no" / "x.mcap", cwd=tmp_path / "w")
     assert p.returncode != 0 and "does not exist" in one_error_line(p)
+    assert not (tmp_path / "no").exists()
     bad = tmp_path / "bad.jsonl"
     bad.write_text("nonsense\n{}\n")
     p = hecg("export", "annotations", bad, "--out", tmp_path / "y.jsonl", cwd=tmp_path)

@@ -398,12 +398,13 @@ def recorded_kind(path: str | os.PathLike[str]) -> str | None:
                 return "an experience store"
             # the first line, read on to its end in blocks (a header of any length), and
             # the first MiB of a file whose first line is short (an indented JSON document)
-            buf, tail = head, b""
+            buf, tail, line_ended = head, b"", False
             while True:
                 m = _FORMAT_TAG.search(tail + buf)
                 if m:
                     return RECORDED[m.group(1)]
-                if b"\n" in buf and f.tell() > 2**20:
+                line_ended = line_ended or b"\n" in buf
+                if (line_ended and f.tell() > 2**20) or f.tell() > LIMITS["session"]:
                     return None
                 tail = (tail + buf)[-64:]
                 buf = f.read(1 << 20)

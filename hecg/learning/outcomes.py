@@ -215,7 +215,7 @@ def session_configs(paths: list[Path]) -> list[tuple[dict[str, Any], PolicyParam
 RERUN_WALL_S = 300.0
 
 
-class _OverTime(Exception):
+class _OverTime(BaseException):      # (no "except Exception" in an episode stops it)
     pass
 
 

@@ -288,6 +288,21 @@ def test_a_step_field_too_large_for_a_float(work, field, command):
     assert snapshot(work) == before
 
 
+@pytest.mark.parametrize("where", ["header", "last-line"])
+def test_hecg_sessions_lists_past_a_huge_number(work, where):
+    recs = lines_of(EXAMPLE)
+    if where == "header":
+        recs[0]["seed"] = int(BIG)
+    else:
+        recs[-1]["index"] = int(BIG)
+    (work / "d").mkdir()
+    write_session(work / "d" / "big.jsonl", recs)
+    shutil.copy(EXAMPLE, work / "d" / "good.jsonl")
+    proc = bounded("sessions", "d", cwd=work)
+    assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stderr
+    assert "good.jsonl" in proc.stdout and "skipped: d/big.jsonl" in proc.stdout, proc.stdout
+
+
 @pytest.mark.parametrize("text", [f"[durations]\ndefault = {BIG}\n",
                                   "[budget]\nslack = 1e308\n[durations]\ndefault = 1e308\n",
                                   "[durations]\ndefault = " + "1" * 4301 + "\n",

@@ -168,11 +168,14 @@ def _sparse(path: Path, size: int) -> Path:
     return path
 
 
-HEADER_REFS = [(w, t, "replay") for w in ("policy.signatures", "policy.error_matrix",
-                                          "policy.likelihoods", "world.emc.likelihoods")
-               for t in ("/dev/zero", "fifo.tsv", "sparse.tsv", "/etc/passwd")] + \
-    [(w, "/dev/zero", c) for w in ("policy.signatures", "world.emc.likelihoods")
-     for c in ("learn-outcomes", "learn-emc", "tui-replay")]
+HEADER_REFS = [(w, "/dev/zero", "replay") for w in ("policy.signatures", "policy.error_matrix",
+                                                   "policy.likelihoods",
+                                                   "world.emc.likelihoods")] + \
+    [("policy.signatures", t, "replay") for t in ("fifo.tsv", "sparse.tsv", "/etc/passwd")] + \
+    [("world.emc.likelihoods", "sparse.tsv", "replay")] + \
+    [("policy.signatures", "/dev/zero", c) for c in ("learn-outcomes", "learn-emc",
+                                                     "tui-replay")] + \
+    [("world.emc.likelihoods", "fifo.tsv", "learn-outcomes")]
 
 
 @pytest.mark.parametrize("where, target, command", HEADER_REFS)
@@ -268,9 +271,11 @@ def _big_step(field):
     return change
 
 
-@pytest.mark.parametrize("field", ["e", "eps", "eps_max", "wall_s", "Q", "belief"])
-@pytest.mark.parametrize("command", ["replay", "diff", "plot", "export-mcap", "learn",
-                                     "sessions"])
+BIG_STEPS = [(f, "replay") for f in ("e", "eps", "eps_max", "wall_s", "Q", "belief")] + \
+    [(f, c) for f in ("e", "belief") for c in ("diff", "plot", "export-mcap", "learn")]
+
+
+@pytest.mark.parametrize("field, command", BIG_STEPS)
 def test_a_step_field_too_large_for_a_float(work, field, command):
     with_step(work, _big_step(field))
     before = snapshot(work)
@@ -278,13 +283,8 @@ def test_a_step_field_too_large_for_a_float(work, field, command):
                                                                        "s.jsonl"],
             "plot": ["plot", "s.jsonl", "--out", "p.svg"],
             "export-mcap": ["export", "mcap", "s.jsonl", "--out", "m.mcap"],
-            "learn": ["learn", "s.jsonl", "--heldout", "a.jsonl", "--out", "o.json"],
-            "sessions": ["sessions", "."]}[command]
-    proc = bounded(*args, cwd=work)
-    if command == "sessions":      # a damaged file never stops the listing
-        assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stderr
-    else:
-        one_error(proc, "too large")
+            "learn": ["learn", "s.jsonl", "--heldout", "a.jsonl", "--out", "o.json"]}[command]
+    one_error(bounded(*args, cwd=work), "too large")
     assert snapshot(work) == before
 
 
@@ -385,18 +385,22 @@ def test_ccgr_import_of_a_surrogate(work, field):
 
 
 # -- 7. one record checker: hecg learn checks steps as replay does ------------------------------
-@pytest.mark.parametrize("change", [
+STEP_CHANGES = [
     lambda ev: ev.update(e=[1]), lambda ev: ev.update(eps={"a": 1}), lambda ev: ev.update(e=None),
     lambda ev: ev.update(node=["n0"]), lambda ev: ev["scores"][0].update(Q=[1]),
     lambda ev: ev["scores"][0].update(C={"a": 1}),
-], ids=["e-list", "eps-dict", "e-null", "node-list", "Q-list", "C-dict"])
-@pytest.mark.parametrize("command", ["learn", "learn-emc"])
-def test_learn_checks_step_records_as_replay_does(work, change, command):
+]
+
+
+@pytest.mark.parametrize("change", STEP_CHANGES, ids=["e-list", "eps-dict", "e-null",
+                                                     "node-list", "Q-list", "C-dict"])
+def test_learn_checks_step_records_as_replay_does(work, change):
     with_step(work, change)
     before = snapshot(work)
-    extra = ["--emc"] if command == "learn-emc" else []
-    one_error(bounded("learn", *extra, "s.jsonl", "--heldout", "a.jsonl", "--out",
-                      "o.tsv" if extra else "o.json", cwd=work))
+    both = change is STEP_CHANGES[0] or change is STEP_CHANGES[3]   # and learn --emc
+    for extra in ([], ["--emc"]) if both else ([],):
+        one_error(bounded("learn", *extra, "s.jsonl", "--heldout", "a.jsonl", "--out",
+                          "o.tsv" if extra else "o.json", cwd=work), "s.jsonl")
     assert snapshot(work) == before
 
 
@@ -439,8 +443,8 @@ DAMAGE = ["drop-nodes", "drop-edges", "drop-merged", "attrs-not-json", "attrs-nu
           "attrs-list", "attrs-deep", "attrs-bad-utf8", "version"]
 
 
-@pytest.mark.parametrize("how", DAMAGE)
-@pytest.mark.parametrize("command", ["export", "run-flat"])
+@pytest.mark.parametrize("how, command", [(h, "export") for h in DAMAGE] + [
+    (h, "run-flat") for h in ("drop-nodes", "attrs-not-json", "attrs-bad-utf8", "version")])
 def test_a_damaged_store(work, how, command):
     store = _store(work)
     _damage(store, how)

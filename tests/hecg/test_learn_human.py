@@ -294,7 +294,8 @@ def test_damaged_step_events_are_session_errors(human_sessions, tmp_path):
     lines[2] = json.dumps(rec).encode()
     bad = tmp_path / "bad.jsonl"
     bad.write_bytes(b"\n".join(lines))
-    with pytest.raises(SessionCorruptError, match="not a step event"):
+    # (checked by the one reader of step records, as replay checks them)
+    with pytest.raises(SessionCorruptError, match=r"bad\.jsonl: line 3: .*no field 'event\.index'"):
         dec.harvest([bad])
     with pytest.raises(ConfigError, match="no input"):
         dec.session_paths([])

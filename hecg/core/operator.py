@@ -305,7 +305,7 @@ def parse_rules(data: dict[str, Any], where: str, name: str) -> OperatorRules:
     """Check an operator file's content and build its rules (see the module notes)."""
 
     def bad(key: str, why: str) -> ConfigError:
-        return ConfigError(f"operator file {where}: key {key!r}: {why}")
+        return ConfigError(f"operator file {where}: key {quote(key)}: {why}")
 
     _known(data, SECTIONS, "", bad)
     head = data.get("operator", {})
@@ -344,13 +344,13 @@ def _rule(d: dict[str, Any], where: str, bad) -> PreferRule:
     types = [] if types == ["*"] else types
     for t in types:
         if t not in TYPES:
-            raise bad(f"{where}.when_type", f"unknown error type {t!r}{_hint(t, TYPES)}")
+            raise bad(f"{where}.when_type", f"unknown error type {quote(t)}{_hint(t, TYPES)}")
     prefer = _names(d["prefer"], f"{where}.prefer", bad)
     if not prefer:
         raise bad(f"{where}.prefer", "names no handler")
     for h in prefer:
         if h not in HANDLERS:
-            raise bad(f"{where}.prefer", f"unknown handler {h!r}; choose from {', '.join(HANDLERS)}")
+            raise bad(f"{where}.prefer", f"unknown handler {quote(h)}; choose from {', '.join(HANDLERS)}")
     fragile = d.get("when_fragile")
     return PreferRule(
         types=tuple(types),
@@ -374,34 +374,45 @@ def _hint(word: str, choices: tuple[str, ...]) -> str:
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
+def quote(v: Any) -> str:
+    """A value as an error line quotes it (at most 60 characters).
+
+    >>> quote("x" * 100)[-5:], quote(["a"])
+    ('xx...', "['a']")
+    """
+    from hecg.io.safeio import quote as cut
+
+    return cut(v)
+
+
 def _names(v: Any, key: str, bad) -> list[str]:
     v = [v] if isinstance(v, str) else v
     if not isinstance(v, list) or not all(isinstance(x, str) and x for x in v):
-        raise bad(key, f"must be a name or a list of names, got {v!r}")
+        raise bad(key, f"must be a name or a list of names, got {quote(v)}")
     return list(v)
 
 
 def _text(v: Any, key: str, bad) -> str:
     if not isinstance(v, str):
-        raise bad(key, f"must be a string, got {v!r}")
+        raise bad(key, f"must be a string, got {quote(v)}")
     return v
 
 
 def _flag(v: Any, key: str, bad) -> bool:
     if not isinstance(v, bool):
-        raise bad(key, f"must be true or false, got {v!r}")
+        raise bad(key, f"must be true or false, got {quote(v)}")
     return v
 
 
 def _count(v: Any, key: str, bad) -> int:
     if not isinstance(v, int) or isinstance(v, bool) or v < 0:
-        raise bad(key, f"must be a whole number at least 0, got {v!r}")
+        raise bad(key, f"must be a whole number at least 0, got {quote(v)}")
     return v
 
 
 def _answer(v: Any, key: str, bad) -> str:
     if v not in ANSWERS:
-        raise bad(key, f"unknown answer {v!r}; choose from {', '.join(ANSWERS)}")
+        raise bad(key, f"unknown answer {quote(v)}; choose from {', '.join(ANSWERS)}")
     return str(v)
 
 

@@ -567,10 +567,12 @@ def test_hecg_tui_replay_and_diff_of_a_hostile_session(work, damage, command):
 
 # -- 11. smaller --------------------------------------------------------------------------------
 def test_an_operator_error_quotes_a_short_value(work):
-    (work / "o.toml").write_text("fragile = [" + ", ".join(['"x"'] * 200_000) + "]\n")
-    line = one_error(bounded("run", "--task", TASK, "-q", "--no-session", "--operator",
-                             "o.toml", cwd=work))
-    assert len(line) < 400
+    for body in ("[operator]\nfragile = [" + ", ".join(["1"] * 200_000) + "]\n",
+                 "[[prefer]]\nwhen_type = \"" + "T" * 200_000 + "\"\nprefer = \"retry\"\n"):
+        (work / "o.toml").write_text(body)
+        line = one_error(bounded("run", "--task", TASK, "-q", "--no-session", "--operator",
+                                 "o.toml", cwd=work), "operator file")
+        assert len(line) < 400, len(line)
 
 
 def test_hecg_sessions_says_when_it_skips_an_unreadable_folder(work):

@@ -89,7 +89,9 @@ def test_bad_inputs_are_one_line(sweep, tmp_path):
                  ("export", "results", results, "--out", results),
                  ("export", "results", results, "--out", tmp_path / "no" / "a.csv"),
                  ("export", "results", results, "--format", "xls", "--out", tmp_path / "a")):
-        p = hecg(*args, cwd=tmp_path)
+        # (from another folder: a missing folder outside the working folder is refused)
+        (tmp_path / "w").mkdir(exist_ok=True)
+        p = hecg(*args, cwd=tmp_path / "w")
         assert p.returncode == 2, args
         one_error_line(p)
     assert not (tmp_path / "a.csv").exists()

@@ -277,7 +277,8 @@ def test_sweep_option_errors(work, capsys):
     assert "drop --no-sessions" in bench_error(capsys, "--learn", "--experience", "x.json",
                                                 "--no-sessions")
     assert "folder" in bench_error(capsys, "--results", ".", "--no-sessions")
-    assert "does not exist" in bench_error(capsys, "--results", "no/such/r.jsonl",
+    # (a missing folder is created only inside the working folder)
+    assert "does not exist" in bench_error(capsys, "--results", "/nonexist-hecg/no/r.jsonl",
                                            "--no-sessions")
     Path("r.jsonl").write_text("precious\n")
     assert "pass --resume" in bench_error(capsys, "--results", "r.jsonl", "--no-sessions")

@@ -42,7 +42,6 @@ from __future__ import annotations
 import difflib
 import os
 import re
-import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -277,7 +276,7 @@ def operator_path(spec: str | os.PathLike[str]) -> Path:
         return Path(str(resources.files("hecg") / "data" / "operators" / f"{text}.toml"))
     if text.endswith(".toml") or os.sep in text or "/" in text:
         path = Path(text)
-        if not path.is_file():
+        if not path.exists():
             raise ConfigError(f"operator file {text}: no such file")
         return path
     raise ConfigError(f"unknown operator {text!r}: choose {', '.join(names) or '(none shipped)'} "
@@ -297,10 +296,7 @@ def load_rules(spec: str | os.PathLike[str]) -> OperatorRules:
     if key not in _CACHE:
         text = safeio.read_text(path, kind="profile", error=ConfigError,
                                 what=f"operator file {path}")
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"operator file {path}: not valid TOML: {exc}") from None
+        data = safeio.loads_toml(text, error=ConfigError, what=f"operator file {path}")
         _CACHE[key] = parse_rules(data, str(path), path.stem)
     return _CACHE[key]
 
@@ -309,7 +305,7 @@ def parse_rules(data: dict[str, Any], where: str, name: str) -> OperatorRules:
     """Check an operator file's content and build its rules (see the module notes)."""
 
     def bad(key: str, why: str) -> ConfigError:
-        return ConfigError(f"operator file {where}: key {key!r}: {why}")
+        return ConfigError(f"operator file {where}: key {quote(key)}: {why}")
 
     _known(data, SECTIONS, "", bad)
     head = data.get("operator", {})
@@ -348,13 +344,13 @@ def _rule(d: dict[str, Any], where: str, bad) -> PreferRule:
     types = [] if types == ["*"] else types
     for t in types:
         if t not in TYPES:
-            raise bad(f"{where}.when_type", f"unknown error type {t!r}{_hint(t, TYPES)}")
+            raise bad(f"{where}.when_type", f"unknown error type {quote(t)}{_hint(t, TYPES)}")
     prefer = _names(d["prefer"], f"{where}.prefer", bad)
     if not prefer:
         raise bad(f"{where}.prefer", "names no handler")
     for h in prefer:
         if h not in HANDLERS:
-            raise bad(f"{where}.prefer", f"unknown handler {h!r}; choose from {', '.join(HANDLERS)}")
+            raise bad(f"{where}.prefer", f"unknown handler {quote(h)}; choose from {', '.join(HANDLERS)}")
     fragile = d.get("when_fragile")
     return PreferRule(
         types=tuple(types),
@@ -378,34 +374,45 @@ def _hint(word: str, choices: tuple[str, ...]) -> str:
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
+def quote(v: Any) -> str:
+    """A value as an error line quotes it (at most 60 characters).
+
+    >>> quote("x" * 100)[-5:], quote(["a"])
+    ('xx...', "['a']")
+    """
+    from hecg.io.safeio import quote as cut
+
+    return cut(v)
+
+
 def _names(v: Any, key: str, bad) -> list[str]:
     v = [v] if isinstance(v, str) else v
     if not isinstance(v, list) or not all(isinstance(x, str) and x for x in v):
-        raise bad(key, f"must be a name or a list of names, got {v!r}")
+        raise bad(key, f"must be a name or a list of names, got {quote(v)}")
     return list(v)
 
 
 def _text(v: Any, key: str, bad) -> str:
     if not isinstance(v, str):
-        raise bad(key, f"must be a string, got {v!r}")
+        raise bad(key, f"must be a string, got {quote(v)}")
     return v
 
 
 def _flag(v: Any, key: str, bad) -> bool:
     if not isinstance(v, bool):
-        raise bad(key, f"must be true or false, got {v!r}")
+        raise bad(key, f"must be true or false, got {quote(v)}")
     return v
 
 
 def _count(v: Any, key: str, bad) -> int:
     if not isinstance(v, int) or isinstance(v, bool) or v < 0:
-        raise bad(key, f"must be a whole number at least 0, got {v!r}")
+        raise bad(key, f"must be a whole number at least 0, got {quote(v)}")
     return v
 
 
 def _answer(v: Any, key: str, bad) -> str:
     if v not in ANSWERS:
-        raise bad(key, f"unknown answer {v!r}; choose from {', '.join(ANSWERS)}")
+        raise bad(key, f"unknown answer {quote(v)}; choose from {', '.join(ANSWERS)}")
     return str(v)
 
 

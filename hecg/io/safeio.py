@@ -26,7 +26,9 @@ import fcntl
 import json
 import os
 import re
+import stat
 import tempfile
+import tomllib
 from collections.abc import Iterator
 from itertools import accumulate
 from pathlib import Path
@@ -51,7 +53,19 @@ LIMITS: dict[str, int] = {
     "campaign key": 64 * 2**20,
     "ratings": 256 * 2**20,   # one rater's ratings file
     "rater rules": 1 * 2**20,
+    "table": 16 * 2**20,      # a table of the error matrix (.tsv)
 }
+
+#: The most characters of an offending value an error message quotes.
+QUOTE_LIMIT = 60
+
+#: The largest magnitude an integer read from a file may have: every number is used as a
+#: float somewhere, and a larger one cannot be one.
+MAX_INT = 2**1023
+
+
+class _TooLarge(ValueError):
+    """An integer in a file too large for a float."""
 
 #: JSON nesting deeper than this is refused before the parser recurses into it.
 MAX_DEPTH = 200
@@ -106,7 +120,9 @@ def loads(text: str | bytes, *, error: type[HECGError] = HECGError, what: str = 
     if not _depth_ok(text):
         raise error(f"{what}: invalid JSON (nested too deeply)")
     try:
-        return json.loads(text)
+        return json.loads(text, parse_int=_parse_int)
+    except _TooLarge:
+        raise error(f"{what}: invalid JSON (a number too large for a float)") from None
     except json.JSONDecodeError as e:
         raise error(f"{what}: invalid JSON ({e.msg}, line {e.lineno} column {e.colno})") from None
     except UnicodeDecodeError:
@@ -122,19 +138,135 @@ def loads(text: str | bytes, *, error: type[HECGError] = HECGError, what: str = 
         raise error(f"{what}: invalid JSON ({reason})") from None
 
 
+def _parse_int(text: str) -> int:
+    value = int(text)
+    if len(text) > 300 and abs(value) > MAX_INT:
+        raise _TooLarge(text[:20])
+    return value
+
+
+def quote(value: Any, limit: int = QUOTE_LIMIT) -> str:
+    """``repr(value)`` cut to ``limit`` characters, for an error line that names a value.
+
+    >>> quote("abc"), quote(list(range(100)), limit=20)
+    ("'abc'", '[0, 1, 2, 3, 4, 5...')
+    """
+    text = repr(value) if not isinstance(value, list | dict | tuple) or len(value) < 1000 \
+        else repr(value[:50] if not isinstance(value, dict) else dict(list(value.items())[:50]))
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def path_text(value: Any, *, error: type[HECGError] = HECGError, what: str = "path") -> str:
+    r"""``value`` as a file path read from a file, refused when the operating system cannot
+    name it (not a string, empty, a NUL byte, a lone surrogate, longer than 4096).
+
+    >>> path_text("tables/a.tsv")
+    'tables/a.tsv'
+    >>> path_text("a\x00b", what="policy: signatures")
+    Traceback (most recent call last):
+    ...
+    hecg.exceptions.HECGError: policy: signatures: not a usable file path (a NUL byte)
+    """
+    if not isinstance(value, str) or not value:
+        raise error(f"{what}: not a usable file path (must be a non-empty string)")
+    if "\x00" in value:
+        raise error(f"{what}: not a usable file path (a NUL byte)")
+    if len(value) > 4096:
+        raise error(f"{what}: not a usable file path (longer than 4096 characters)")
+    try:
+        value.encode("utf-8")
+    except UnicodeEncodeError:
+        raise error(f"{what}: not a usable file path (a lone surrogate)") from None
+    return value
+
+
+@contextlib.contextmanager
+def open_regular(path: str | os.PathLike[str], *, error: type[HECGError] = HECGError,
+                 what: str | None = None) -> Iterator[Any]:
+    """``path`` opened for reading in binary, refused with ``error`` in one line when it is
+    missing, a folder, or not a regular file (a FIFO, a device, a socket: reading one may
+    never end or never stop).
+
+    >>> import os, tempfile
+    >>> fifo = os.path.join(tempfile.mkdtemp(), "f.jsonl"); os.mkfifo(fifo)
+    >>> with open_regular(fifo, what="f.jsonl"):
+    ...     pass
+    Traceback (most recent call last):
+    ...
+    hecg.exceptions.HECGError: f.jsonl: not a regular file (a FIFO)
+    """
+    name = what or str(path)
+    if isinstance(path, str):
+        path_text(path, error=error, what=name)
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_NOCTTY", 0))
+    except FileNotFoundError:
+        raise error(f"{name}: no such file") from None
+    except IsADirectoryError:
+        raise error(f"{name}: is a folder, not a file") from None
+    except (ValueError, UnicodeEncodeError):
+        raise error(f"{name}: not a usable file path") from None
+    except OSError as e:
+        raise error(f"{name}: cannot read ({e.strerror or e})") from None
+    try:
+        mode = os.fstat(fd).st_mode
+        if stat.S_ISDIR(mode):
+            raise error(f"{name}: is a folder, not a file")
+        if not stat.S_ISREG(mode):
+            raise error(f"{name}: not a regular file ({_file_kind(mode)})")
+        os.set_blocking(fd, True)
+        f = os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+    with f:
+        yield f
+
+
+def _file_kind(mode: int) -> str:
+    if stat.S_ISFIFO(mode):
+        return "a FIFO"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    return "a special file"
+
+
+def is_regular(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` is a regular file (no link followed to a FIFO or device counts).
+
+    >>> is_regular("/dev/null"), is_regular(__file__)
+    (False, True)
+    """
+    try:
+        return stat.S_ISREG(os.stat(path).st_mode)
+    except (OSError, ValueError):
+        return False
+
+
 def read_bytes(path: str | os.PathLike[str], *, kind: str, error: type[HECGError] = HECGError,
                what: str | None = None) -> bytes:
-    """The bytes of ``path``, refused with ``error`` when missing, unreadable or over the limit."""
-    path = Path(path)
+    """The bytes of ``path``, refused with ``error`` when missing, unreadable, not a regular
+    file or over the limit."""
     name = what or str(path)
     limit = LIMITS[kind]
     try:
-        with open(path, "rb") as f:
+        with open_regular(path, error=error, what=name) as f:
             size = os.fstat(f.fileno()).st_size
             if size > limit:
                 raise error(f"{name}: too large for a {kind} file "
                             f"({size:,} bytes, at most {limit:,})")
-            data = f.read(limit + 1)
+            # the size it has now, then what it grew by (never a buffer of the limit's size)
+            parts = [f.read(size)]
+            got = len(parts[0])
+            while got <= limit:
+                block = f.read(min(1 << 20, limit + 1 - got))
+                if not block:
+                    break
+                parts.append(block)
+                got += len(block)
+            data = parts[0] if len(parts) == 1 else b"".join(parts)
     except FileNotFoundError:
         raise error(f"{name}: no such file") from None
     except IsADirectoryError:
@@ -163,22 +295,215 @@ def load(path: str | os.PathLike[str], *, kind: str, error: type[HECGError] = HE
     return loads(data, error=error, what=what or str(path))
 
 
+def loads_toml(text: str, *, error: type[HECGError] = HECGError, what: str = "input") -> Any:
+    """Parse TOML text; every way it can fail is one ``error`` naming ``what``: a syntax
+    error, an integer of thousands of digits or too large for a float, nesting too deep.
+
+    >>> loads_toml("a = 1", what="w.toml")
+    {'a': 1}
+    >>> loads_toml("a = 1" + "0" * 400, what="w.toml")
+    Traceback (most recent call last):
+    ...
+    hecg.exceptions.HECGError: w.toml: not valid TOML: a number too large for a float
+    >>> loads_toml("a = " + "[" * 50_000, what="w.toml")
+    Traceback (most recent call last):
+    ...
+    hecg.exceptions.HECGError: w.toml: not valid TOML: nested too deeply
+    """
+    if not _depth_ok(text):
+        raise error(f"{what}: not valid TOML: nested too deeply")
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{what}: not valid TOML: {str(exc)[:200]}") from None
+    except RecursionError:
+        raise error(f"{what}: not valid TOML: nested too deeply") from None
+    except ValueError as exc:       # int_max_str_digits
+        why = "a number with more than 4300 digits" if "digits" in str(exc) else "unreadable"
+        raise error(f"{what}: not valid TOML: {why}") from None
+    if not numbers_ok(data):
+        raise error(f"{what}: not valid TOML: a number too large for a float")
+    return data
+
+
+def text_ok(value: Any) -> bool:
+    r"""Whether every string in ``value`` (keys included, walked without recursion) is
+    text UTF-8 can hold: no lone surrogate, no NUL byte (for what goes into a database, a
+    file name or a table).
+
+    >>> text_ok({"a": ["b", {"c": "d"}]}), text_ok(["\ud800"]), text_ok({"a\x00": 1})
+    (True, False, False)
+    """
+    stack = [value]
+    while stack:
+        v = stack.pop()
+        if isinstance(v, str):
+            if "\x00" in v:
+                return False
+            try:
+                v.encode("utf-8")
+            except UnicodeEncodeError:
+                return False
+        elif isinstance(v, dict):
+            stack.extend(v.keys())
+            stack.extend(v.values())
+        elif isinstance(v, list | tuple):
+            stack.extend(v)
+    return True
+
+
+def numbers_ok(value: Any) -> bool:
+    """Whether every integer in ``value`` (lists and dicts, walked without recursion) fits
+    a float.
+
+    >>> numbers_ok({"a": [1, 2.5, {"b": 10**300}]}), numbers_ok([10**400])
+    (True, False)
+    """
+    stack = [value]
+    while stack:
+        v = stack.pop()
+        if isinstance(v, int) and not isinstance(v, bool):
+            if abs(v) > MAX_INT:
+                return False
+        elif isinstance(v, dict):
+            stack.extend(v.values())
+        elif isinstance(v, list | tuple):
+            stack.extend(v)
+    return True
+
+
 # ---------------------------------------------------------------------------------------------
 # writing
 
-# (an annotation line says "hecg-annotation"; the prefix also matches "hecg-annotations")
-_RECORDED_FORMATS = (b'"format":"hecg-session"', b'"format": "hecg-session"',
-                     b'"format":"hecg-annotation', b'"format": "hecg-annotation')
+#: the formats of recorded data, and how a message names each (an annotation line says
+#: "hecg-annotation", a results file "hecg-bench-results", an experience file
+#: "hecg-experience"); an SQLite file (an experience store) is recognised by its magic
+RECORDED = {b"hecg-session": "a recorded session", b"hecg-annotation": "an annotation file",
+            b"hecg-bench-results": "a results file", b"hecg-experience": "an experience file"}
+_FORMAT_TAG = re.compile(rb'"format"\s*:\s*"(hecg-session|hecg-annotation|hecg-bench-results'
+                         rb'|hecg-experience)')
+_SQLITE = b"SQLite format 3\x00"
+
+
+def recorded_kind(path: str | os.PathLike[str]) -> str | None:
+    """What recorded data ``path`` holds (``"a recorded session"``, ``"an experience
+    store"``, ...), recognised by its content whatever its first line's length; ``None``
+    for anything else (a missing file included).
+
+    >>> import tempfile, pathlib
+    >>> p = pathlib.Path(tempfile.mkdtemp()) / "x.jsonl"
+    >>> _ = p.write_text('{"config": {"model": "' + "m" * 70_000 + '"}, "format": "hecg-session"}')
+    >>> recorded_kind(p), recorded_kind(p.parent / "none.json")
+    ('a recorded session', None)
+    """
+    try:
+        with open_regular(path) as f:
+            head = f.read(len(_SQLITE))
+            if head == _SQLITE:
+                return "an experience store"
+            # the first line, read on to its end in blocks (a header of any length), and
+            # the first MiB of a file whose first line is short (an indented JSON document)
+            buf, tail, line_ended = head, b"", False
+            while True:
+                m = _FORMAT_TAG.search(tail + buf)
+                if m:
+                    return RECORDED[m.group(1)]
+                line_ended = line_ended or b"\n" in buf
+                if (line_ended and f.tell() > 2**20) or f.tell() > LIMITS["session"]:
+                    return None
+                tail = (tail + buf)[-64:]
+                buf = f.read(1 << 20)
+                if not buf:
+                    return None
+    except (OSError, HECGError):
+        return None
 
 
 def is_recorded_file(path: str | os.PathLike[str]) -> bool:
-    """Whether ``path`` is a session or annotation file (its first line says so)."""
+    """Whether ``path`` holds recorded data: a session, annotations, results, experience."""
+    return recorded_kind(path) is not None
+
+
+def _inside(folder: Path, base: Path) -> bool:
     try:
-        with open(path, "rb") as f:
-            first = f.readline(65536)
-    except OSError:
+        folder.resolve().relative_to(base.resolve())
+    except ValueError:
         return False
-    return any(tag in first for tag in _RECORDED_FORMATS)
+    return True
+
+
+def missing_folder_problem(folder: str | os.PathLike[str]) -> str | None:
+    """Why the missing ``folder`` of an output may not be created (``None``: it may, or
+    it exists). The one rule for every output option: a missing folder is created only
+    inside the working folder (``--json results/r.json`` on a fresh checkout works); one
+    elsewhere (``--plots /nonexist/dir``) must exist already.
+
+    >>> missing_folder_problem("results/new"), missing_folder_problem(".")
+    (None, None)
+    >>> missing_folder_problem("/nonexist/dir")
+    'the folder /nonexist/dir does not exist (hecg creates a missing folder only inside the working folder)'
+    """
+    folder = Path(folder) if str(folder) else Path(".")
+    if folder.is_dir():
+        return None
+    above = next((p for p in folder.absolute().parents if p.exists()), None)
+    if folder.exists() or (above is not None and not above.is_dir()):
+        return f"{folder if folder.exists() else above} is a file, not a folder"
+    if not _inside(folder.absolute(), Path.cwd()):
+        return (f"the folder {folder} does not exist (hecg creates a missing folder only "
+                f"inside the working folder)")
+    return None
+
+
+def output_path(option: str, path: str | os.PathLike[str], *,
+                inputs: Any = (), error: type[HECGError] = HECGError,
+                replace_kind: str | None = None) -> Path:
+    """``path`` once an output option may write it, else one ``error`` line: the one guard
+    of every output path.
+
+    Refused: a name the system cannot hold, a folder, a missing folder outside the working
+    folder (:func:`missing_folder_problem`), an existing file that is not a regular file,
+    that is read-only, that is an input of the same command (``inputs``), or that holds
+    recorded data (:func:`recorded_kind`: a session, annotations, results, experience,
+    a store) but ``replace_kind`` (the one kind a command may rewrite, e.g. its own
+    results file).
+
+    >>> import tempfile, pathlib
+    >>> d = pathlib.Path(tempfile.mkdtemp())
+    >>> output_path("--out", d / "new.json") == d / "new.json"
+    True
+    >>> _ = (d / "s.jsonl").write_text('{"format":"hecg-session","type":"header"}')
+    >>> output_path("--out", d / "s.jsonl")
+    Traceback (most recent call last):
+    ...
+    hecg.exceptions.HECGError: --out ...s.jsonl is a recorded session; choose another file
+    """
+    text = path_text(str(path), error=error, what=f"{option} {quote(str(path))}")
+    path = Path(text)
+    if path.is_dir():
+        raise error(f"{option} {path} is a folder; give a file name")
+    why = missing_folder_problem(path.parent)
+    if why is not None:
+        raise error(f"cannot write {option} {path}: {why}")
+    if not os.path.lexists(path):
+        return path
+    if path.is_symlink() and not path.exists():
+        raise error(f"{option} {path} is a broken link; choose another file")
+    if not is_regular(path):
+        raise error(f"{option} {path} is not a regular file; choose another file")
+    for src in inputs or ():
+        try:
+            if src is not None and os.path.samefile(path, src):
+                raise error(f"{option} {path} is an input of this command; choose another "
+                            f"file")
+        except (OSError, ValueError):
+            continue
+    kind = recorded_kind(path)
+    if kind is not None and kind != replace_kind:
+        raise error(f"{option} {path} is {kind}; choose another file")
+    if not os.stat(path).st_mode & 0o222:
+        raise error(f"{option} {path} is read-only; choose another file")
+    return path
 
 
 def fsync_dir(folder: str | os.PathLike[str]) -> None:
@@ -202,12 +527,14 @@ def _strerror(e: OSError) -> str:
 
 
 def atomic_write(path: str | os.PathLike[str], data: str | bytes, *,
-                 error: type[HECGError] = HECGError, protect: bool = True) -> Path:
+                 error: type[HECGError] = HECGError, protect: bool = True,
+                 replace_kind: str | None = None) -> Path:
     """Write ``data`` to ``path`` through a unique temporary file, fsync and rename.
 
     A failure (full disk, no permission) raises ``error`` in one line; the old ``path`` is
-    unchanged and no temporary file is left behind. With ``protect`` (the default) a session
-    or annotation file at ``path`` is never replaced.
+    unchanged and no temporary file is left behind. With ``protect`` (the default) recorded
+    data at ``path`` (:func:`recorded_kind`; but ``replace_kind``, the one kind the caller
+    rewrites) and a read-only file are never replaced.
 
     Examples
     --------
@@ -222,10 +549,14 @@ def atomic_write(path: str | os.PathLike[str], data: str | bytes, *,
         data = data.encode("utf-8", "surrogateescape")
     if path.is_dir():
         raise error(f"{path}: is a folder")
-    if protect and is_recorded_file(path):
-        raise error(f"{path}: is a recorded session or annotation file; refusing to replace it")
+    if protect:
+        kind = recorded_kind(path)
+        if kind is not None and kind != replace_kind:
+            raise error(f"{path}: is {kind}; refusing to replace it")
+        if path.exists() and not os.stat(path).st_mode & 0o222:
+            raise error(f"{path}: is read-only; refusing to replace it")
     folder = path.parent if str(path.parent) else Path(".")
-    try:
+    try:        # (an output option's folder was checked by output_path)
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise error(f"{folder}: cannot create the folder ({_strerror(e)})") from None
@@ -282,5 +613,8 @@ def locked(path: str | os.PathLike[str], *, error: type[HECGError] = HECGError) 
         os.close(fd)
 
 
-__all__ = ["LIMITS", "MAX_DEPTH", "loads", "load", "read_bytes", "read_text",
-           "is_recorded_file", "fsync_dir", "atomic_write", "locked"]
+__all__ = ["LIMITS", "MAX_DEPTH", "MAX_INT", "QUOTE_LIMIT", "loads", "load", "loads_toml",
+           "numbers_ok", "text_ok", "quote", "path_text", "open_regular", "is_regular", "read_bytes",
+           "read_text",
+           "is_recorded_file", "recorded_kind", "output_path", "missing_folder_problem",
+           "fsync_dir", "atomic_write", "locked"]

@@ -65,21 +65,19 @@ def _read(path: str | os.PathLike[str]) -> Session:
 
 
 def _events(session: Session) -> list[StepEvent]:
-    out = []
-    for i, rec in enumerate(session.steps):
-        try:
-            out.append(StepEvent.from_json(rec.get("event") or {}))
-        except (HECGError, TypeError, ValueError, KeyError, AttributeError) as exc:
-            raise ConfigError(f"{session.where(i)}: not a step event ({exc})") from None
-    return out
+    from hecg.records.step_records import step_events
+
+    try:     # checked as replay checks them
+        return step_events(session)
+    except HECGError as exc:
+        raise ConfigError(str(exc).splitlines()[0]) from None
 
 
 def session_params(session: Session) -> PolicyParams:
     """The policy parameters a session's header records (the defaults without any)."""
-    policy = session.header.get("policy")
-    if policy is None:
-        return PolicyParams()
-    return PolicyParams.from_json(policy, where=f"{session.path}: header policy")
+    from hecg.episodes.header import header_policy
+
+    return header_policy(session.header, where=f"{session.path}: line 1", error=ConfigError)
 
 
 def base_likelihoods(session: Session) -> str | None:
@@ -88,9 +86,16 @@ def base_likelihoods(session: Session) -> str | None:
     params = session_params(session)
     if params.likelihoods:
         return params.likelihoods
-    world = session.header.get("world") or {}
+    from hecg.episodes.header import header_world
+
+    world = header_world(session.header, where=f"{session.path}: line 1",
+                         error=ConfigError) or {}
     emc = world.get("emc") if isinstance(world, dict) else None
-    return (emc or {}).get("likelihoods") or None
+    value = emc.get("likelihoods") if isinstance(emc, dict) else None
+    if value is not None and not isinstance(value, str):
+        raise ConfigError(f"{session.path}: line 1: world: key 'emc.likelihoods' must be a "
+                          f"likelihood table's name or file")
+    return value or None
 
 
 def base_rows(matrix: ErrorMatrix) -> list[dict]:

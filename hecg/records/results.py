@@ -25,6 +25,7 @@ True
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import hashlib
 import json
@@ -220,6 +221,11 @@ class ResultsWriter:
         self.written = 0
         self._failed: str | None = None
         self._fd = -1
+        from hecg.io.safeio import missing_folder_problem
+
+        if resume_at is None and missing_folder_problem(self.path.parent) is None:
+            with contextlib.suppress(OSError):   # (the rule of every output's folder)
+                self.path.parent.mkdir(parents=True, exist_ok=True)
         try:
             if resume_at is None:
                 self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
@@ -400,6 +406,14 @@ def flat_row(row: dict[str, Any], config: dict[str, Any] | None = None) -> dict[
     return out
 
 
+def _utf8(text: str) -> bool:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
+
+
 def to_dataframe(path: str | os.PathLike[str]):
     """A :class:`pandas.DataFrame` of a results file (``bench --results``) or a ``bench
     --json`` file: one row per episode, its configuration as columns (see :func:`flat_row`;
@@ -418,6 +432,11 @@ def to_dataframe(path: str | os.PathLike[str]):
                           "'hecg-workbench[export]')") from None
     rows, config = episode_rows(path)
     flat = [flat_row(r, config) for r in rows]
+    for i, r in enumerate(flat):      # a table's text is UTF-8: no lone surrogate in it
+        bad = next((k for k, v in r.items() if isinstance(v, str) and not _utf8(v)), None)
+        if bad is not None:
+            raise ConfigError(f"results file {path}: episode {i + 1}: field {bad!r} holds a "
+                              f"lone surrogate, which a table cannot hold")
     columns = list(dict.fromkeys(c for r in flat for c in r))
     counts = sorted(c for c in columns if c.startswith("errors_")) + sorted(
         c for c in columns if c.startswith("category_"))

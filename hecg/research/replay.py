@@ -45,7 +45,7 @@ from hecg.records.session import (
     new_session_path,
     read_session,
 )
-from hecg.records.step_records import step_event
+from hecg.records.step_records import step_event, step_events  # noqa: F401  (re-exported)
 from hecg.research.decision_check import first_difference
 from hecg.vocab import StepKind
 
@@ -290,11 +290,11 @@ def session_config(s: Session) -> EpisodeConfig:
             raise bad("faults", "holds an unknown fault kind or a rate outside [0, 1]")
     # the operator's choices are in the log: replay needs no operator (nor its file)
     d = {k: v for k, v in d.items() if k not in ("policy", "operator")}
-    if s.header.get("policy") is not None:
-        from hecg.core.params import PolicyParams
+    from hecg.episodes.header import header_policy, header_world
 
-        d["policy"] = PolicyParams.from_json(s.header["policy"], where=f"{where}: policy",
-                                             error=SessionCorruptError)
+    # the header's table references resolve only to shipped or carried tables
+    if s.header.get("policy") is not None:
+        d["policy"] = header_policy(s.header, where=where, error=SessionCorruptError)
     method = s.header.get("method")     # the method's name and parameters (none before them)
     if method is not None:
         if not isinstance(method, dict) or not isinstance(method.get("params", {}), dict) \
@@ -306,8 +306,9 @@ def session_config(s: Session) -> EpisodeConfig:
         from hecg.envs.world import WorldProfile
         from hecg.exceptions import ConfigError
 
+        world = header_world(s.header, where=where, error=SessionCorruptError)
         try:
-            d["world"] = WorldProfile.from_json(s.header["world"], where=f"{where}: world")
+            d["world"] = WorldProfile.from_json(world, where=f"{where}: world")
         except ConfigError as exc:
             raise SessionCorruptError(str(exc).removeprefix("world profile ")) from None
     return EpisodeConfig.from_json(d)
@@ -337,24 +338,6 @@ def session_graph(s: Session) -> PlanGraph:
     return graph
 
 
-def step_events(s: Session) -> list[StepEvent]:
-    """The logged events of a session, every step record checked (see
-    :func:`hecg.records.step_records.step_event`).
-
-    Raises
-    ------
-    SessionCorruptError
-        A step record that cannot be read, naming the file, the line, the step and the field.
-    """
-    out = []
-    for n in range(len(s.steps)):
-        ev = step_event(s, n, required=("index", "kind", "node"))
-        try:
-            out.append(StepEvent.from_json(ev))
-        except (KeyError, TypeError, ValueError, AttributeError, HECGError) as exc:
-            raise SessionCorruptError(f"{s.where(n)}: unreadable step record "
-                                      f"({type(exc).__name__}: {short(str(exc))})") from None
-    return out
 
 
 def check_session(path: str | Path) -> int:

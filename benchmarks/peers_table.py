@@ -9,9 +9,9 @@ shown as ``full + ccgr``). One markdown table per source: each method's TSR, goa
 recovery steps and robot seconds with 95 % intervals over tasks
 (:func:`hecg.research.stats.ci95`), human answers and replans per episode, and the
 differences against ``full`` over the same task and seed with their p-values
-(:func:`hecg.research.stats.paired`: TSR and goal SR by the exact sign test on the
-discordant pairs, recovery steps by the signed-rank test; robot seconds by
-:func:`hecg.research.stats.signed_rank_test`). ``*`` marks p < 0.05.
+(:func:`hecg.research.stats.paired`: TSR, goal SR and recovery steps by a sign-flip
+permutation test of the mean difference with the task as the unit; robot seconds by
+:func:`hecg.research.stats.signed_rank_test`). ``*`` marks a raw p < 0.05.
 """
 
 from __future__ import annotations

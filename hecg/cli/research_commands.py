@@ -164,20 +164,47 @@ def _g(x: float | None) -> str:
 OUTCOME_STYLE = {"success": "green", "failure": "red"}
 
 
+#: the settings a sweep varies, each a column where the listed sessions differ in it (a
+#: session that names no world profile ran the ideal world)
+SETTINGS = (("faults", lambda s: _g(s.fault_rate)), ("scale", lambda s: _g(s.threshold_scale)),
+            ("world", lambda s: "ideal" if s.world == s.env else s.world))
+
+
+def shared_settings(sessions) -> dict[str, str]:
+    """The settings the listed sessions have alike where they record them (no column of
+    their own: the closing line names them), ``name -> value``.
+
+    >>> from hecg.records.sessions_index import SessionInfo
+    >>> shared_settings([SessionInfo("a", fault_rate=0.3), SessionInfo("b")])
+    {'faults': '0.3', 'world': 'ideal'}
+    """
+    out = {}
+    for name, value in SETTINGS:
+        seen = {value(s) for s in sessions} - {"-"}
+        if len(seen) == 1:
+            out[name] = seen.pop()
+        elif not seen:
+            out[name] = "-"
+    return {k: v for k, v in out.items() if v != "-"}
+
+
 def sessions_table(sessions) -> Table:
-    """The sessions as a table: each column as wide as its widest cell, the path last; on a
-    terminal narrower than the rows, the path folds inside its column (never past the
-    terminal's edge); in a pipe the rows are never wrapped (:mod:`hecg.cli.console`)."""
+    """The sessions as a table: each column as wide as its widest cell, the path last; the
+    settings of a sweep (fault rate, threshold scale, world) a column each where the sessions
+    differ in them (:func:`shared_settings`: the others); on a terminal narrower than the
+    rows, the path folds inside its column (never past the terminal's edge); in a pipe the
+    rows are never wrapped (:mod:`hecg.cli.console`)."""
     table = Table(box=None, pad_edge=False, show_edge=False, header_style="bold",
                   padding=(0, 1, 0, 0))
-    for name in ("created", "task", "variant", "seed", "faults", "scale", "world", "outcome",
+    varied = {n for n, v in SETTINGS if len({v(s) for s in sessions} - {"-"}) > 1}
+    settings = [(n, v) for n, v in SETTINGS if n in varied]
+    for name in ("created", "task", "variant", "seed", *(n for n, _ in settings), "outcome",
                  "steps"):
         table.add_column(name, no_wrap=True)
     table.add_column("path", overflow="fold", min_width=12)
     for s in sessions:
         table.add_row(text(s.created[:19].replace("T", " ")), text(s.task_id),
-                      text(s.variant), text(_n(s.seed)), text(_g(s.fault_rate)),
-                      text(_g(s.threshold_scale)), text(s.world),
+                      text(s.variant), text(_n(s.seed)), *(text(v(s)) for _, v in settings),
                       text(s.outcome, OUTCOME_STYLE.get(s.outcome, "yellow")),
                       text("?" if s.steps is None else s.steps), text(s.path))
     return table
@@ -195,7 +222,10 @@ def sessions_command(args) -> int:
         return 0
     if found.sessions:
         out.print(sessions_table(found.sessions))
+    shared = shared_settings(found.sessions) if found.sessions else {}
     out.print(line(f"{len(found.sessions)} session(s) in {args.folder}"
+                   + (" (" + ", ".join(f"{k} {v}" for k, v in shared.items()) + ")"
+                      if shared else "")
                    + (f"; {len(found.damaged)} damaged file(s) skipped" if found.damaged
                       else "")))
     for path, why in found.damaged:

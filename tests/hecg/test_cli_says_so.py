@@ -68,8 +68,10 @@ def test_sessions_of_a_sweep_are_told_apart(tmp_path):
     assert proc.returncode == 0, proc.stderr
     table = hecg("sessions", "s", cwd=tmp_path)
     assert table.returncode == 0, table.stderr
-    head, *rows = [ln for ln in table.stdout.splitlines() if ln.strip()][:-1]
-    assert head.split()[4:7] == ["faults", "scale", "world"]
+    *lines, closing = [ln for ln in table.stdout.splitlines() if ln.strip()]
+    head, *rows = lines
+    assert head.split()[4:6] == ["faults", "scale"]      # the settings the sweep varied
+    assert "world" not in head.split() and "(world ideal)" in closing
     assert len(rows) == 4
     assert len({tuple(r.split()[5:7]) for r in rows}) == 4     # after the date and time
     listed = json.loads(hecg("sessions", "s", "--json", cwd=tmp_path).stdout)["sessions"]

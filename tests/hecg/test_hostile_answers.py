@@ -277,7 +277,8 @@ def test_numbers_json_cannot_convert_are_unreadable_not_a_crash():
     lenient = parse_answer("{'WALK': [" + big + "]}", strict=False)
     assert "more than 4300 digits" in one_line(lenient.error)
     assert parse_ratings('{"option1": ' + big + "}", ["option1"]) == {"option1": 0.0}
-    assert parse_ratings('{"option1": 1' + "0" * 400 + "}", ["option1"]) == {"option1": 1.0}
+    # an integer too large for a float is refused by the JSON reader: no rating, as NaN
+    assert parse_ratings('{"option1": 1' + "0" * 400 + "}", ["option1"]) == {"option1": 0.0}
     assert parse_ratings('{"option1": NaN}', ["option1"]) == {"option1": 0.0}
     assert parse_ratings("[" * 100_000, ["option1"]) == {"option1": 0.0}
 

@@ -145,7 +145,7 @@ def test_peer_sessions_replay_and_record_the_method(tmp_path, method):
     header = json.loads(Path(res.session).read_text().splitlines()[0])
     assert header["method"] == {"name": method,
                                 "params": {"k": 1} if method == "retry_replan" else {}}
-    assert check_session(res.session) == res.steps + res.escalations
+    assert check_session(res.session) == res.steps     # human answers are steps too
 
 
 def test_the_tabletop_replans_at_l3_and_peer_sessions_replay(tmp_path):

@@ -3,8 +3,6 @@ each one guarded, so that a release that changes it fails here first."""
 
 from __future__ import annotations
 
-import inspect
-
 import networkx as nx
 
 from hecg.core.graph import _copy_nx
@@ -46,7 +44,15 @@ def test_virtualhome_state_delta_fields_exist():
 
 
 def test_ray_local_cluster_lookup_exists():
-    from ray._private.services import get_ray_address_from_environment
+    # in a child process: importing ray here would fix its node address before
+    # tests/hecg/test_sweep_ray.py sets it to the loopback
+    import subprocess
+    import sys
 
-    params = list(inspect.signature(get_ray_address_from_environment).parameters)
-    assert len(params) == 2
+    code = ("import inspect; from ray._private.services import "
+            "get_ray_address_from_environment as f; "
+            "print(len(inspect.signature(f).parameters))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "2"

@@ -120,7 +120,8 @@ def test_bad_inputs_are_one_line(session, tmp_path):
                  ("plot", tmp_path / "missing.jsonl", "--out", tmp_path / "t.png"),
                  ("plot", junk, "--out", tmp_path / "t.png"),
                  ("plot", session, "--out", session),
-                 ("plot", session, "--out", tmp_path / "no" / "t.png")):
+                 # a missing folder outside the working folder is not created
+                 ("plot", session, "--out", tmp_path.parent / f"{tmp_path.name}-no" / "t.png")):
         p = hecg(*args, cwd=tmp_path)
         assert p.returncode == 2
         one_error_line(p)

@@ -75,8 +75,20 @@ def test_override_jumps(tmp_path):
 def test_emc_mismatch_jumps(tmp_path):
     # the realistic world swaps fault signatures: the EMC calls some faults by another type
     # (an edited log would not do: replay checks the logged EMC report)
-    path = recorded(tmp_path, task_id="27_2", seed=3, fault_rate=0.3, world="realistic")
-    assert jump_targets(read_session(path), "emc_mismatch") == [2, 4]
+    from hecg.envs.faults import FAULT_TO_ERROR_TYPE
+    from hecg.vocab import StepKind
+
+    for seed in range(3, 13):       # a session with two mismatches or more, to go ] and [
+        path = recorded(tmp_path / str(seed), task_id="27_2", seed=seed, fault_rate=0.3,
+                        world="realistic")
+        evs = step_events(read_session(path))
+        want = [ev.index for ev in evs if ev.kind == StepKind.ACTION and ev.injected
+                and ev.injected in FAULT_TO_ERROR_TYPE
+                and FAULT_TO_ERROR_TYPE[ev.injected].value != ev.report.type]
+        if len(want) >= 2:
+            break
+    assert len(want) >= 2
+    assert jump_targets(read_session(path), "emc_mismatch") == want
     _walk(path, "emc_mismatch", "4")
 
 

@@ -33,7 +33,7 @@ from __future__ import annotations
 from typing import Any
 
 from hecg.core.method import Method, MethodSpec
-from hecg.methods.rules import decide_by, is_main
+from hecg.methods.rules import decide_by, is_main, next_step
 
 
 class AssertRecover(Method):
@@ -56,8 +56,7 @@ class AssertRecover(Method):
     def decide(self, ctx, edges, force_fallback=False):
         eps, _ = self.thresholds(ctx.node)
         if ctx.e <= eps:
-            return decide_by(edges, [(is_main, "the action succeeded: the next step")],
-                             {"corr": "no failure", "opt": "no failure", "fb": "no failure"})
+            return next_step(edges)
         return decide_by(edges, [(is_main, "the action failed: passed over, the program "
                                   "goes on")],
                          {"corr": "no recovery after an action: assertions come before it",

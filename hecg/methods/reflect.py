@@ -34,7 +34,7 @@ from __future__ import annotations
 from typing import Any
 
 from hecg.core.method import Method, MethodSpec
-from hecg.methods.rules import decide_by, is_human, is_main, is_replan
+from hecg.methods.rules import decide_by, is_human, is_replan, next_step
 from hecg.vocab import StepKind
 
 
@@ -47,8 +47,7 @@ class Reflect(Method):
     def decide(self, ctx, edges, force_fallback=False):
         eps, _ = self.thresholds(ctx.node)
         if ctx.e <= eps:
-            return decide_by(edges, [(is_main, "the action succeeded: the next step")],
-                             {"corr": "no failure", "opt": "no failure", "fb": "no failure"})
+            return next_step(edges)
         return decide_by(edges, [(is_replan, "a failure, explained: replan from the explained "
                                   "step"), (is_human, "no replanning edge: ask a human")],
                          {"main": "the action failed", "corr": "the correction is a replan",

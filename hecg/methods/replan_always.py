@@ -27,7 +27,7 @@ Examples
 from __future__ import annotations
 
 from hecg.core.method import Method, MethodSpec
-from hecg.methods.rules import decide_by, is_human, is_main, is_replan
+from hecg.methods.rules import decide_by, is_human, is_replan, next_step
 
 
 class ReplanAlways(Method):
@@ -39,8 +39,7 @@ class ReplanAlways(Method):
     def decide(self, ctx, edges, force_fallback=False):
         eps, _ = self.thresholds(ctx.node)
         if ctx.e <= eps:
-            return decide_by(edges, [(is_main, "the action succeeded: the next step")],
-                             {"corr": "no failure", "opt": "no failure", "fb": "no failure"})
+            return next_step(edges)
         return decide_by(edges, [(is_replan, "a failure: replan at once with the failure "
                                   "history"), (is_human, "no replanning edge: ask a human")],
                          {"main": "the action failed", "corr": "no local recovery: replan",

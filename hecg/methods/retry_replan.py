@@ -32,7 +32,7 @@ Examples
 from __future__ import annotations
 
 from hecg.core.method import Method, MethodSpec
-from hecg.methods.rules import decide_by, is_human, is_main, is_replan, is_retry
+from hecg.methods.rules import decide_by, is_human, is_replan, is_retry, next_step
 
 
 class RetryReplan(Method):
@@ -45,8 +45,7 @@ class RetryReplan(Method):
     def decide(self, ctx, edges, force_fallback=False):
         eps, _ = self.thresholds(ctx.node)
         if ctx.e <= eps:
-            return decide_by(edges, [(is_main, "the action succeeded: the next step")],
-                             {"corr": "no failure", "opt": "no failure", "fb": "no failure"})
+            return next_step(edges)
         k = self.options["k"]
         n = ctx.node_failures           # failures at this node, this one included
         rules = []

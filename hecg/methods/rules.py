@@ -50,4 +50,10 @@ def decide_by(edges: Sequence[Edge], rules: Sequence[Rule],
     return Decision(scores, chosen.key if chosen is not None else None, rule)
 
 
-__all__ = ["decide_by", "is_retry", "is_main", "is_replan", "is_human", "Rule"]
+def next_step(edges: Sequence[Edge]):
+    """Every peer's decision after an action that succeeded: the main edge on."""
+    return decide_by(edges, [(is_main, "the action succeeded: the next step")],
+                     {"corr": "no failure", "opt": "no failure", "fb": "no failure"})
+
+
+__all__ = ["decide_by", "next_step", "is_retry", "is_main", "is_replan", "is_human", "Rule"]

@@ -138,7 +138,8 @@ class Method:
 
     def decide(self, ctx: Context, edges: list[Edge], force_fallback: bool = False
                ) -> Decision:
-        raise NotImplementedError
+        """The edge to take at a node (every method defines its own)."""
+        raise NotImplementedError(f"{type(self).__name__} does not define decide()")
 
     def check(self, node: Node, env: Any) -> list[tuple[Condition, Action]]:
         return []

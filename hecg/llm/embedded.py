@@ -133,7 +133,9 @@ def _model(name: str) -> EmbeddedModel:
 def threads() -> int:
     """Threads for generation: ``$HECG_LLM_THREADS``, else 1 on a machine already busier than
     its cores (llama.cpp's threads wait for each other at every layer, and a descheduled one
-    stalls them all: one thread was 4 to 7 times faster here under load), else up to 4."""
+    stalls them all: one thread was 4 to 7 times faster here under load), else up to 4.
+    A bench's pool worker gets its share of the cores in ``$HECG_LLM_THREADS``
+    (:func:`hecg.research.pool.share_cores`)."""
     env = os.environ.get("HECG_LLM_THREADS")
     if env and env.isdigit() and int(env) > 0:
         return int(env)

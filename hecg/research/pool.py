@@ -177,6 +177,22 @@ def describe(runner: Runner) -> str:
     return runner.describe() if isinstance(runner, Describes) else runner.name
 
 
+def share_cores(workers: int) -> None:
+    """In a pool worker: give the embedded model this worker's share of the cores
+    (``$HECG_LLM_THREADS``, unless it is set already). Without it every worker took all
+    the cores when the sweep started on an idle machine, and the workers' threads then
+    waited for each other: a Phi call took 40 to 85 s instead of 2 to 4 s (two workers, two
+    cores).
+
+    >>> import os
+    >>> old = os.environ.pop("HECG_LLM_THREADS", None)
+    >>> share_cores(64); os.environ["HECG_LLM_THREADS"]
+    '1'
+    >>> _ = os.environ.pop("HECG_LLM_THREADS"); os.environ.update({"HECG_LLM_THREADS": old} if old else {})
+    """
+    os.environ.setdefault("HECG_LLM_THREADS", str(max(1, (os.cpu_count() or 1) // max(1, workers))))
+
+
 class LocalPool:
     """Episodes in this process (``workers=1``) or in a pool of forked worker processes.
 
@@ -200,7 +216,8 @@ class LocalPool:
                 yield run_job(j)
             return
         parts = chunks(jobs, self.workers, self.chunk)
-        pool = mp.get_context("fork").Pool(min(self.workers, len(parts)))
+        n = min(self.workers, len(parts))
+        pool = mp.get_context("fork").Pool(n, initializer=share_cores, initargs=(n,))
         try:
             for rows in pool.imap_unordered(run_chunk, parts):
                 yield from rows

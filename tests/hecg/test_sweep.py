@@ -316,3 +316,22 @@ def test_ray_option_errors(work, capsys, monkeypatch):
     with pytest.raises(ConfigError, match="HOST:PORT"):
         RayRunner("10.0.0.1")
     assert not Path("sessions").exists() and os.listdir(work) == ["t.txt"]
+
+
+def threads_seen(jobs, experience=None):
+    """A pool worker's ``$HECG_LLM_THREADS`` (stands in for :func:`pool.run_chunk`)."""
+    return [{"threads": os.environ.get("HECG_LLM_THREADS"), "pid": os.getpid()}]
+
+
+def test_pool_workers_share_the_cores_between_them(monkeypatch):
+    from hecg.research import pool
+
+    monkeypatch.delenv("HECG_LLM_THREADS", raising=False)
+    monkeypatch.setattr(pool, "run_chunk", threads_seen)
+    monkeypatch.setattr(os, "cpu_count", lambda: 8)
+    jobs = [{"config": {"task_id": f"t{i}"}, "key": str(i)} for i in range(6)]
+    rows = list(LocalPool(workers=2, chunk=1).run(jobs))
+    assert {r["threads"] for r in rows} == {"4"}          # 8 cores, 2 workers
+    assert "HECG_LLM_THREADS" not in os.environ           # the parent's own is untouched
+    monkeypatch.setenv("HECG_LLM_THREADS", "3")           # a user's own setting wins
+    assert {r["threads"] for r in LocalPool(workers=2, chunk=1).run(jobs)} == {"3"}

@@ -74,8 +74,11 @@ from hecg.envs.virtualhome_data import (
     task_ids,
     task_name,
 )
+from hecg.envs.virtualhome_preconditions import MOVES, STAND, precondition_table
 from hecg.envs.virtualhome_state import (
     HOLDS,
+    RELATIONS,
+    STATES,
     SimStateView,
     StepDiff,
     canonical_delta,
@@ -138,6 +141,7 @@ class VirtualHomeEnv:
         self._graph = self.task.graph
         self._nodes = self.task.nodes_by_id     # shared by the task's episodes, read only
         self._vocabulary = action_vocabulary()     # a copy of its own
+        self._preconditions = precondition_table(task_id)   # shared by the task's episodes
         self.reset()
 
     @property
@@ -290,7 +294,7 @@ class VirtualHomeEnv:
         if node is None:
             return
         if cond.to_id is None:
-            value = State.__members__.get(cond.relation)
+            value = STATES.get(cond.relation)
             if value is not None and (value in node.states) != present:
                 changed = node.copy()
                 (changed.states.add if present else changed.states.discard)(value)
@@ -302,7 +306,7 @@ class VirtualHomeEnv:
         if cond.relation == HOLDS:
             rels = [Relation.HOLDS_RH] if present else [Relation.HOLDS_RH, Relation.HOLDS_LH]
         else:
-            rel = Relation.__members__.get(cond.relation)
+            rel = RELATIONS.get(cond.relation)
             rels = [] if rel is None else [rel]
         for rel in rels:
             if present:
@@ -329,7 +333,7 @@ class VirtualHomeEnv:
         """
         if cond.to_id is None:
             node = self._state.get_node(cond.from_id)
-            value = State.__members__.get(cond.relation)
+            value = STATES.get(cond.relation)
             result = node is not None and value is not None and value in node.states
         else:
             result = has_edge(self._state, cond.from_id, cond.relation, cond.to_id)
@@ -398,7 +402,8 @@ class VirtualHomeEnv:
         assertions of an assertion-style method, checked with :meth:`holds`): standing up
         before a walk, holding the object it puts or pours, being close to its object (the
         target of a put), the target of a ``PUTIN`` open, the closed containers of a grabbed
-        object open.
+        object open. What depends on the scene alone is made once per task and action
+        (:mod:`hecg.envs.virtualhome_preconditions`).
 
         Examples
         --------
@@ -409,38 +414,14 @@ class VirtualHomeEnv:
         >>> env.preconditions(Action("WALK", (("bedroom", 67),)))[0][1].script()
         '[STANDUP]'
         """
-        ch, name, ids = CHARACTER_ID, action.name, action.object_ids
+        if action.name in MOVES:
+            return [STAND[0]] if self.holds(STAND[0][0]) is False else [STAND[1]]
         state = self._state
-
-        def named(i: int) -> tuple[str, int] | None:
-            node = state.get_node(i)
-            return (node.class_name, i) if node is not None else None
-
-        out: list[tuple[Condition, Action]] = []
-        if name in ("WALK", "RUN", "FIND"):
-            out += [(Condition("SITTING", ch, None, True), Action("STANDUP")),
-                    (Condition("LYING", ch, None, True), Action("STANDUP"))]
-            return out[:1] if self.holds(out[0][0]) is False else out[1:]
-        x = named(ids[0]) if ids else None
-        y = named(ids[1]) if len(ids) > 1 else None
-        if x is None:
-            return out
-        if name in ("PUTBACK", "PUTIN", "POUR", "PUTOBJBACK", "DROP", "RELEASE", "PUTON"):
-            out.append((Condition(HOLDS, ch, x[1]), Action("GRAB", (x,))))
-        near = y if name in ("PUTBACK", "PUTIN", "POUR") and y is not None else x
-        room = state.get_node(near[1])
-        if name not in ("DROP", "RELEASE", "PUTON", "PUTOFF", "STANDUP") and \
-                room is not None and room.category != "Rooms":
-            out.append((Condition("CLOSE", ch, near[1]), Action("WALK", (near,))))
-        if name == "PUTIN" and y is not None:
-            target = state.get_node(y[1])
-            if target is not None and Property.CAN_OPEN in target.properties:
-                out.append((Condition("CLOSED", y[1], None, True), Action("OPEN", (y,))))
-        if name == "GRAB":
-            for c in self._closed_containers(x[1]):
-                box = named(c)
-                if box is not None:
-                    out.append((Condition("CLOSED", c, None, True), Action("OPEN", (box,))))
+        fixed, grabbed = self._preconditions.fixed(action, state.get_node)
+        out = list(fixed)
+        if grabbed is not None:
+            for c in self._closed_containers(grabbed):
+                out.append(self._preconditions.open_first(state.get_node(c).class_name, c))
         return out
 
     # the scene -------------------------------------------------------------

@@ -25,12 +25,18 @@ from virtualhome_eval.simulation.evolving_graph.environment import (
     EnvironmentGraph,
     EnvironmentState,
     Relation,
+    State,
 )
 
 from hecg.core.environment import Condition
 
 HOLDS = "HOLDS"
 """Pseudo relation of conditions: the character holds the object in either hand."""
+
+#: the simulator's relations and node states by name (the enums' ``__members__`` makes a
+#: new mapping at every read: these are read at every condition checked)
+RELATIONS: dict[str, Relation] = dict(Relation.__members__)
+STATES: dict[str, State] = dict(State.__members__)
 
 
 def _cond(relation: str, from_id: int, to_id: int | None = None) -> dict[str, Any]:
@@ -213,15 +219,27 @@ class SimStateView:
 
 
 def has_edge(state: EnvironmentState, from_id: int, relation: str, to_id: int) -> bool:
-    a, b = state.get_node(from_id), state.get_node(to_id)
-    if a is None or b is None:
+    """Whether the edge ``(from_id, relation, to_id)`` exists in ``state`` (``HOLDS``: either
+    hand), as ``state.has_edge`` of its two nodes says, its delta read directly."""
+    if state.get_node(from_id) is None or state.get_node(to_id) is None:
         return False
     if relation == HOLDS:
-        return (state.has_edge(a, Relation.HOLDS_RH, b)
-                or state.has_edge(a, Relation.HOLDS_LH, b))
-    rel = Relation.__members__.get(relation)
-    return rel is not None and state.has_edge(a, rel, b)
+        return (_has_edge(state, from_id, Relation.HOLDS_RH, to_id)
+                or _has_edge(state, from_id, Relation.HOLDS_LH, to_id))
+    rel = RELATIONS.get(relation)
+    return rel is not None and _has_edge(state, from_id, rel, to_id)
 
+
+def _has_edge(state: EnvironmentState, from_id: int, rel: Relation, to_id: int) -> bool:
+    # EnvironmentState.has_edge over its delta, then its base graph's, with the key made once
+    key = (from_id, rel)
+    removed = state._removed_edges_from.get(key)
+    if removed is not None and to_id in removed:
+        return False
+    added = state._new_edges_from.get(key)
+    if added is not None and to_id in added:
+        return True
+    return to_id in state._graph._edge_map.get(key, ())
 
 def precondition_text(negate: bool, pre: dict) -> str:
     if "state" in pre:

@@ -48,20 +48,28 @@ class AssertRecover(Method):
         """The preconditions of ``node``'s action that do not hold on the observed state, with
         their recovery actions (an environment without ``preconditions`` asserts nothing;
         one whose sensors cannot tell, ``holds`` ``None``, is not asserted against)."""
-        pre = getattr(env, "preconditions", None)
-        if pre is None or node.action is None:
+        if node.action is None:
             return []
-        return [(c, a) for c, a in pre(node.action) if env.holds(c) is False]
+        if env is not self._env:        # the environment's hook, asked once per environment
+            self._env, self._pre = env, getattr(env, "preconditions", None)
+        if self._pre is None:
+            return []
+        holds = env.holds
+        return [(c, a) for c, a in self._pre(node.action) if holds(c) is False]
 
     def decide(self, ctx, edges, force_fallback=False):
         eps, _ = self.thresholds(ctx.node)
         if ctx.e <= eps:
             return next_step(edges)
-        return decide_by(edges, [(is_main, "the action failed: passed over, the program "
-                                  "goes on")],
-                         {"corr": "no recovery after an action: assertions come before it",
-                          "opt": "no recovery after an action: assertions come before it",
-                          "fb": "no replanning, no human: the program goes on"})
+        return decide_by(edges, _PASS_OVER, _WHY_NOT)
 
+    _env: Any = None
+    _pre: Any = None
+
+
+_PASS_OVER = ((is_main, "the action failed: passed over, the program goes on"),)
+_WHY_NOT = {"corr": "no recovery after an action: assertions come before it",
+            "opt": "no recovery after an action: assertions come before it",
+            "fb": "no replanning, no human: the program goes on"}
 
 __all__ = ["AssertRecover", "MethodSpec"]

@@ -34,26 +34,28 @@ def decide_by(edges: Sequence[Edge], rules: Sequence[Rule],
               why_not: dict[str, str] | None = None) -> Decision:
     """The first edge of the first rule that has one; every edge's reason (``why_not`` by
     edge kind for the edges left, else ``not the rule``)."""
-    why_not = why_not or {}
     chosen, rule = None, "no edge the rule can take"
     for wanted, text in rules:
-        chosen = next((e for e in edges if wanted(e)), None)
+        for e in edges:
+            if wanted(e):
+                chosen, rule = e, text
+                break
         if chosen is not None:
-            rule = text
             break
-    scores = []
-    for e in edges:
-        mine = e is chosen
-        scores.append(EdgeScore(e.key, e.kind, e.target, e.handler, mine,
-                                f"chosen: {rule}" if mine else why_not.get(e.kind, "not the rule"),
-                                p=1.0 if mine else 0.0))
+    mine = f"chosen: {rule}"
+    why = (why_not or {}).get
+    scores = [EdgeScore(e.key, e.kind, e.target, e.handler, True, mine, p=1.0) if e is chosen
+              else EdgeScore(e.key, e.kind, e.target, e.handler, False,
+                             why(e.kind, "not the rule"))
+              for e in edges]
     return Decision(scores, chosen.key if chosen is not None else None, rule)
-
 
 def next_step(edges: Sequence[Edge]):
     """Every peer's decision after an action that succeeded: the main edge on."""
-    return decide_by(edges, [(is_main, "the action succeeded: the next step")],
-                     {"corr": "no failure", "opt": "no failure", "fb": "no failure"})
+    return decide_by(edges, _NEXT, _NO_FAILURE)
 
+
+_NEXT = ((is_main, "the action succeeded: the next step"),)
+_NO_FAILURE = {"corr": "no failure", "opt": "no failure", "fb": "no failure"}
 
 __all__ = ["decide_by", "next_step", "is_retry", "is_main", "is_replan", "is_human", "Rule"]

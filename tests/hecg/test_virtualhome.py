@@ -425,3 +425,35 @@ def test_refusals_name_the_container_to_open():
     names = {o.id: o.class_name for o in env.objects()}.get
     fix = repair_actions(obs.missing_preconditions, names)
     assert [a.name for a in fix] == ["WALK", "OPEN"]
+
+
+def test_preconditions_keep_the_scene_part_and_read_the_state_at_each_call():
+    """What an action needs that the scene alone decides is made once per task (and
+    shared by its episodes); what the state decides (the closed containers of a grabbed
+    object, whether the character sits) is read at each call."""
+    env = VirtualHomeEnv("27_2")
+    program = gold_program("27_2")
+    jacket = program[10]        # [GRAB] <clothes_jacket> (1003), in the closed washing machine
+
+    def asserted(e: VirtualHomeEnv, action: Action) -> list[tuple[str, str]]:
+        return [(c.describe(), a.script()) for c, a in e.preconditions(action)]
+
+    close = ("CLOSE(65, 1003)", "[WALK] <clothes_jacket> (1003)")
+    assert asserted(env, jacket) == [close, ("not CLOSED(1001)",
+                                             "[OPEN] <washing_machine> (1001)")]
+    for a in program[:8]:                       # ... opens the washing machine
+        assert env.execute(a).status == OK
+    assert asserted(env, jacket) == [close]
+    assert VirtualHomeEnv("27_2").preconditions(jacket)[0] is env.preconditions(jacket)[0]
+    put = Action("PUTIN", (("soap", 1002), ("washing_machine", 1001)))
+    assert asserted(env, put) == [("HOLDS(65, 1002)", "[GRAB] <soap> (1002)"),
+                                  ("CLOSE(65, 1001)", "[WALK] <washing_machine> (1001)"),
+                                  ("not CLOSED(1001)", "[OPEN] <washing_machine> (1001)")]
+    assert env.preconditions(Action("GRAB", (("ghost", 999999),))) == []
+
+    sofa = VirtualHomeEnv("3_1")
+    walk = Action("WALK", (("couch", 352),))
+    assert asserted(sofa, walk) == [("not LYING(65)", "[STANDUP]")]
+    for a in gold_program("3_1"):               # ... sits on the couch
+        sofa.execute(a)
+    assert asserted(sofa, walk) == [("not SITTING(65)", "[STANDUP]")]

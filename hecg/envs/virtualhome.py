@@ -84,6 +84,7 @@ from hecg.envs.virtualhome_state import (
     canonical_delta,
     delta_diff,
     has_edge,
+    node_of,
     precondition_text,
 )
 from hecg.error_types import RuntimeClass
@@ -332,7 +333,7 @@ class VirtualHomeEnv:
         (True, True)
         """
         if cond.to_id is None:
-            node = self._state.get_node(cond.from_id)
+            node = node_of(self._state, cond.from_id)
             value = STATES.get(cond.relation)
             result = node is not None and value is not None and value in node.states
         else:
@@ -416,12 +417,12 @@ class VirtualHomeEnv:
         """
         if action.name in MOVES:
             return [STAND[0]] if self.holds(STAND[0][0]) is False else [STAND[1]]
-        state = self._state
-        fixed, grabbed = self._preconditions.fixed(action, state.get_node)
+        fixed, grabbed = self._preconditions.fixed(action, self._state)
+        if grabbed is None:
+            return list(fixed)
         out = list(fixed)
-        if grabbed is not None:
-            for c in self._closed_containers(grabbed):
-                out.append(self._preconditions.open_first(state.get_node(c).class_name, c))
+        for c in self._closed_containers(grabbed):
+            out.append(self._preconditions.open_first(self._state.get_node(c).class_name, c))
         return out
 
     # the scene -------------------------------------------------------------

@@ -15,9 +15,9 @@ Examples
 >>> task = load_task("11_1")
 >>> table = PreconditionTable(task.nodes_by_id)
 >>> light = Action("SWITCHON", (("light", 245),))
->>> [(c.describe(), a.script()) for c, a in table.fixed(light, task.graph.get_node)[0]]
+>>> [(c.describe(), a.script()) for c, a in table.fixed(light, task.graph)[0]]
 [('CLOSE(65, 245)', '[WALK] <light> (245)')]
->>> table.fixed(light, task.graph.get_node) is table.fixed(light, task.graph.get_node)
+>>> table.fixed(light, task.graph) is table.fixed(light, task.graph)
 True
 """
 
@@ -85,17 +85,19 @@ class PreconditionTable:
 
     def __init__(self, nodes: Mapping[int, Any]):
         self._nodes = nodes
-        self._fixed: dict[Action, tuple[tuple[Pair, ...], int | None]] = {}
+        # by (name, args): the action's own hash is a Python function, the tuple's is not
+        self._fixed: dict[tuple, tuple[tuple[Pair, ...], int | None]] = {}
         self._open: dict[tuple[str, int], Pair] = {}
 
-    def fixed(self, action: Action, node_of: Callable[[int], Any]
-              ) -> tuple[tuple[Pair, ...], int | None]:
-        """:func:`fixed_preconditions` of ``action``, kept where its objects allow."""
-        hit = self._fixed.get(action)
+    def fixed(self, action: Action, state: Any) -> tuple[tuple[Pair, ...], int | None]:
+        """:func:`fixed_preconditions` of ``action`` in ``state`` (the simulator's), kept
+        where its objects allow."""
+        key = (action.name, action.args)
+        hit = self._fixed.get(key)
         if hit is None:
-            hit = fixed_preconditions(action, node_of)
+            hit = fixed_preconditions(action, state.get_node)
             if all(i in self._nodes for i in action.object_ids[:2]):
-                self._fixed[action] = hit
+                self._fixed[key] = hit
         return hit
 
     def open_first(self, class_name: str, box: int) -> Pair:

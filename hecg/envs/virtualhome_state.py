@@ -220,14 +220,22 @@ class SimStateView:
 
 def has_edge(state: EnvironmentState, from_id: int, relation: str, to_id: int) -> bool:
     """Whether the edge ``(from_id, relation, to_id)`` exists in ``state`` (``HOLDS``: either
-    hand), as ``state.has_edge`` of its two nodes says, its delta read directly."""
-    if state.get_node(from_id) is None or state.get_node(to_id) is None:
-        return False
+    hand), as ``state.has_edge`` of its two nodes says: the state's delta and base graph are
+    read directly (a condition is checked before and after every action)."""
+    new, base = state._new_nodes, state._graph._node_map
+    if (from_id not in new and from_id not in base) or (to_id not in new and to_id not in base):
+        return False        # no such node (``state.get_node`` gives None)
     if relation == HOLDS:
         return (_has_edge(state, from_id, Relation.HOLDS_RH, to_id)
                 or _has_edge(state, from_id, Relation.HOLDS_LH, to_id))
     rel = RELATIONS.get(relation)
     return rel is not None and _has_edge(state, from_id, rel, to_id)
+
+
+def node_of(state: EnvironmentState, node_id: int) -> Any:
+    """``state.get_node(node_id)``, read directly."""
+    node = state._new_nodes.get(node_id)
+    return state._graph._node_map.get(node_id) if node is None else node
 
 
 def _has_edge(state: EnvironmentState, from_id: int, rel: Relation, to_id: int) -> bool:
@@ -240,6 +248,7 @@ def _has_edge(state: EnvironmentState, from_id: int, rel: Relation, to_id: int) 
     if added is not None and to_id in added:
         return True
     return to_id in state._graph._edge_map.get(key, ())
+
 
 def precondition_text(negate: bool, pre: dict) -> str:
     if "state" in pre:

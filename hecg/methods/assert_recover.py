@@ -55,7 +55,11 @@ class AssertRecover(Method):
         if self._pre is None:
             return []
         holds = env.holds
-        return [(c, a) for c, a in self._pre(node.action) if holds(c) is False]
+        failed = []
+        for pair in self._pre(node.action):
+            if holds(pair[0]) is False:
+                failed.append(pair)
+        return failed
 
     def decide(self, ctx, edges, force_fallback=False):
         eps, _ = self.thresholds(ctx.node)

@@ -48,10 +48,7 @@ class Reflect(Method):
         eps, _ = self.thresholds(ctx.node)
         if ctx.e <= eps:
             return next_step(edges)
-        return decide_by(edges, [(is_replan, "a failure, explained: replan from the explained "
-                                  "step"), (is_human, "no replanning edge: ask a human")],
-                         {"main": "the action failed", "corr": "the correction is a replan",
-                          "opt": "the correction is a replan"})
+        return decide_by(edges, _RULES, _WHY_NOT)
 
     def explain(self, event: Any, executor: Any) -> dict[str, Any]:
         """The earliest executed step whose effect the failure of ``event`` contradicts, else
@@ -59,11 +56,18 @@ class Reflect(Method):
         env, graph = executor.env, executor.graph
         node = graph.node(event.node)
         ids = set(node.action.object_ids) if node.action is not None else set()
-        for past in executor.events:
-            if past.kind != StepKind.ACTION or past.failed or not graph.has_node(past.node):
+        # a node met again reads the same expected conditions on the same state: each node
+        # is looked at once, at its first step that succeeded
+        seen: set[str] = set()
+        action = StepKind.ACTION
+        for past in executor.events if ids else ():
+            if past.kind != action or past.node in seen or past.e > past.eps:
+                continue        # (``past.failed``, spelled out: this loop reads every step)
+            seen.add(past.node)
+            if not graph.has_node(past.node):
                 continue
             for c in graph.node(past.node).o_hat:
-                if {c.from_id, c.to_id} & ids and env.holds(c) is False:
+                if (c.from_id in ids or c.to_id in ids) and env.holds(c) is False:
                     text = (f"{event.action} failed because {c.describe()}, the effect of "
                             f"step {past.index} ({past.action}), no longer holds")
                     return {"step": past.index, "node": past.node, "action": past.action,
@@ -86,5 +90,10 @@ class Reflect(Method):
             request.explanation = why["text"]
         return request
 
+
+_RULES = ((is_replan, "a failure, explained: replan from the explained step"),
+          (is_human, "no replanning edge: ask a human"))
+_WHY_NOT = {"main": "the action failed", "corr": "the correction is a replan",
+            "opt": "the correction is a replan"}
 
 __all__ = ["Reflect", "MethodSpec"]

@@ -50,6 +50,7 @@ def decide_by(edges: Sequence[Edge], rules: Sequence[Rule],
               for e in edges]
     return Decision(scores, chosen.key if chosen is not None else None, rule)
 
+
 def next_step(edges: Sequence[Edge]):
     """Every peer's decision after an action that succeeded: the main edge on."""
     return decide_by(edges, _NEXT, _NO_FAILURE)
@@ -57,5 +58,6 @@ def next_step(edges: Sequence[Edge]):
 
 _NEXT = ((is_main, "the action succeeded: the next step"),)
 _NO_FAILURE = {"corr": "no failure", "opt": "no failure", "fb": "no failure"}
+
 
 __all__ = ["decide_by", "next_step", "is_retry", "is_main", "is_replan", "is_human", "Rule"]

@@ -1,29 +1,37 @@
 """What one decision costs under each recovery method: the executor's step and the method's
-own hook, against ``full`` in the same run.
+own hooks, against ``full`` in the same run.
 
 For each method, the same episodes (tasks x seeds, the ideal world, ``--fault-rate``) are
 set up once and stepped to the end; every action step's wall time (``StepEvent.wall_s``:
-execute, measure, classify, decide, move) and, separately, the method's ``decide`` alone
-(timed around the call) are collected. The ``--repeats`` runs go round the methods in turn
-(each method's run ``r`` beside ``full``'s run ``r``: a load that changes during the
-benchmark reaches every method alike). The figures are, over the runs, the median of the
-median action step and of the hooks' time per action step (``decide``, ``check``,
-``explain``, ``replan_request`` together: hook by hook, its median call times its calls per
-action step, so that a hook called at failures only, an explanation, counts at its own
-price); the ratio is each method's over ``full``'s.
+execute, measure, classify, decide, move) and, separately, each call of the method's hooks
+(``decide``, ``check``, ``explain``, ``replan_request``, timed around the call; the
+executor keeps the last two from its method when it is made, and those references are timed
+too) are collected. The ``--repeats`` runs go round the methods in turn (each method's run
+``r`` beside ``full``'s run ``r``: a load that changes during the benchmark reaches every
+method alike). Every figure is the median over the runs; each ratio is the method's figure
+over ``full``'s.
 
-"step" is over each method's own steps, and those differ in what they execute: a peer that
-retries and replans walks more often and fails more often than ``full`` (a walk costs the
-simulator ten times a switch), so that median compares two mixes of actions as much as two
-methods. "same steps" compares the very same steps: those an episode of the method and the
-same episode of ``full`` took from the same state (every step before it the same kind,
-node, action, outcome and chosen edge; the step itself the same action and outcome, its
-decision the method's): the method's median step on them, and the median over them of
-its step's time over ``full``'s on the same step (a paired ratio: the two medians of a few
-dozen steps that range from 0.1 to 6 ms move with the one step that falls in the middle),
-each the median of the runs. The hooks' time is the method's own cost; "same decisions"
-times each method's ``decide`` (with ``check`` for an asserting method) on the very
-decisions ``full``'s episodes took, one pass over them, the median of ``--repeats`` passes.
+Steps. "step" is the median action step of the method's own episodes, and those differ in
+what they execute: a peer that retries and replans walks more often and fails more often
+than ``full`` (a walk costs the simulator ten times a switch), so that median compares two
+mixes of actions as much as two methods. "same steps" compares the very same steps: those
+an episode of the method and the same episode of ``full`` took from the same state (every
+step before it the same kind, node, action, outcome and chosen edge; the step itself the
+same action and outcome, its decision the method's): how many, the method's median step on
+them, and the median over them of the method's step over ``full``'s on the same step (a
+paired ratio: the two medians of a few dozen steps that range from 0.1 to 6 ms move with
+whichever step falls in the middle).
+
+Hooks, the method's own cost. "per step": hook by hook, its median call times its calls
+per action step, summed (a hook called at failures only, an explanation, counts at its own
+price and as often as the method fails: a method whose episodes fail more often pays it
+more often). "success" and "failure": the median, over the action steps that succeeded and
+those that failed, of the time of the hooks called in the step (the decision, with an
+assertion before it or an explanation after a failure; a replan's request is in the replan
+step, in neither), a comparison of decisions of one kind whatever a method's mix of them.
+"same decisions" times each method's ``decide`` (with ``check`` for an asserting method) on
+the very decisions ``full``'s episodes took, outside any episode, one pass over them, the
+median of ``--repeats`` passes.
 
     python benchmarks/method_cost.py --tasks 27_2,11_1,6_1 --seeds 1-3 --repeats 5
 """

@@ -1,31 +1,48 @@
-"""How far a calibration map fitted on some tasks and seeds brings the belief's ECE down on
-others (realistic world): evidence for calibrating the belief, not yet part of the EMC.
+"""Fit the belief's calibration map on the development tasks and judge it on other tasks and
+seeds (realistic world, ``full``, gold plans).
 
-    python benchmarks/belief_calibration.py [--seeds 3] [--bins 10]
+    python benchmarks/belief_calibration.py [--write hecg/data/likelihoods/realistic.calibration.json]
 
-Runs ``full`` on every other dev task (the 1st, 3rd, ...) x seeds 1..N to fit and on the
-other tasks x seeds 6..5+N to judge, in the realistic world, not recorded. The population is
-the steps the belief judged (``emc_pairs`` and ``emc_confidence`` of each episode, as
-:func:`hecg.research.stats.emc_ece` counts them). The map is isotonic regression of whether
-the belief's type was right on its confidence (pool-adjacent-violators, non-decreasing),
-fitted on the first split and applied to the second; it keeps the type the belief chose, so
-the macro accuracy over the same steps cannot change. Prints ECE before and after on both
-splits, the macro accuracy, and the reliability table (confidence bins, accuracy, count).
+1. *Fit set*: the 51 development tasks (``benchmarks/dev_tasks.txt``) x seeds 1-10. The
+   population is the steps the belief judged (:func:`hecg.episodes.episode.emc_truth`:
+   failed action steps under an injected label), each with the belief's posterior
+   probability of the report's type and the failures at the node before it.
+2. *Choice by cross-validation over the fit set's tasks only*: every candidate of
+   :data:`hecg.learning.belief_fit.METHODS` (the identity, Platt scaling, isotonic regression
+   as steps or lines with a smallest block of 1, 10 or 30 steps; each alone or one map per
+   first / repeated failure at the node) is scored by its out-of-fold ECE (5 folds of tasks,
+   3 dealings); the lowest wins. It is refitted on the whole fit set; ``--write`` writes it
+   with a header saying what it was fitted on.
+3. *Held-out judgement*, run once with the chosen map: every VirtualHome task not in the
+   development list (291 of the 342) x seeds 11-15. Prints the ECE (10 bins) and macro
+   accuracy before (the posterior) and after (the map), and the reliability table.
+
+Nothing is recorded; the held-out figures are printed and never fed back into the choice.
 """
 
 from __future__ import annotations
 
 import argparse
-import bisect
+import json
+import subprocess
 import sys
 from pathlib import Path
 
 from hecg.episodes.episode import EpisodeConfig, run_episode
-from hecg.records.episode_result import label
+from hecg.envs.virtualhome_data import task_ids
+from hecg.learning.belief_fit import (
+    choose,
+    cross_validate,
+    ece,
+    fit,
+    judged_steps,
+    reliability,
+)
 from hecg.research.metrics import emc_macro_accuracy
-from hecg.research.stats import episode_confidences, expected_calibration_error
 
 TASKS = Path(__file__).with_name("dev_tasks.txt")
+WORLD = "realistic"
+VARIANT = "full"
 
 
 def dev_tasks() -> list[str]:
@@ -33,77 +50,98 @@ def dev_tasks() -> list[str]:
             if ln.strip() and not ln.startswith("#")]
 
 
-def judged(tasks: list[str], seeds: range) -> tuple[list[tuple], list[float]]:
-    pairs, conf = [], []
+def held_out_tasks() -> list[str]:
+    """Every task of the VirtualHome list that is not a development task, in list order."""
+    dev = set(dev_tasks())
+    return [t for t in task_ids() if t not in dev]
+
+
+def collect(tasks: list[str], seeds: range) -> list:
+    steps = []
     for t in tasks:
         for s in seeds:
-            r = run_episode(EpisodeConfig(t, "full", s, world="realistic"), record=False)
-            pairs += list(r.emc_pairs)
-            conf += episode_confidences(r)
-    return pairs, conf
+            events: list = []
+            run_episode(EpisodeConfig(t, VARIANT, s, world=WORLD), record=False,
+                        on_step=lambda ev, _ex, acc=events: acc.append(ev))
+            steps += judged_steps(t, events)
+    return steps
 
 
-def isotonic(x: list[float], y: list[float]) -> tuple[list[float], list[float]]:
-    """Pool-adjacent-violators: the knots (upper confidence of each block) and values."""
-    tied: dict[float, list[float]] = {}     # equal confidences are one point
-    for xi, yi in zip(x, y, strict=True):
-        tied.setdefault(xi, []).append(yi)
-    blocks: list[list[float]] = []          # [sum y, count, max x]
-    for xi in sorted(tied):
-        blocks.append([sum(tied[xi]), float(len(tied[xi])), xi])
-        while len(blocks) > 1 and blocks[-2][0] / blocks[-2][1] > blocks[-1][0] / blocks[-1][1]:
-            s, n, hi = blocks.pop()
-            blocks[-1][0] += s
-            blocks[-1][1] += n
-            blocks[-1][2] = hi
-    return [b[2] for b in blocks], [b[0] / b[1] for b in blocks]
+def commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, check=True, cwd=TASKS.parent).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
 
 
-def apply(knots: list[float], values: list[float], c: float) -> float:
-    i = min(bisect.bisect_left(knots, c), len(values) - 1)
-    return values[i]
+def _num(v: float | None) -> str:
+    return "-" if v is None else f"{v:.3f}"
 
 
-def reliability(pairs, conf, bins: int) -> list[tuple[str, float | None, int]]:
-    rows = []
-    for b in range(bins):
-        lo, hi = b / bins, (b + 1) / bins
-        got = [label(t) == label(p) for (t, p), c in zip(pairs, conf, strict=True)
-               if lo <= c < hi or (b == bins - 1 and c == 1.0)]
-        rows.append((f"{lo:.1f}-{hi:.1f}", sum(got) / len(got) if got else None, len(got)))
-    return rows
-
-
-def _show(a: float | None, n: int) -> str:
-    return "-" if a is None else f"{a:.3f} ({n})"
-
-
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--fit-seeds", type=int, nargs=2, default=(1, 10), metavar=("FROM", "TO"))
+    ap.add_argument("--held-seeds", type=int, nargs=2, default=(11, 15),
+                    metavar=("FROM", "TO"))
     ap.add_argument("--bins", type=int, default=10)
-    args = ap.parse_args()
+    ap.add_argument("--write", type=Path, default=None, metavar="FILE",
+                    help="write the chosen map (with its header) into FILE")
+    ap.add_argument("--no-held-out", action="store_true",
+                    help="fit and choose only (no held-out judgement)")
+    args = ap.parse_args(argv)
+    fit_seeds = range(args.fit_seeds[0], args.fit_seeds[1] + 1)
     tasks = dev_tasks()
-    fit_pairs, fit_conf = judged(tasks[0::2], range(1, 1 + args.seeds))
-    test_pairs, test_conf = judged(tasks[1::2], range(6, 6 + args.seeds))
-    right = [float(label(t) == label(p)) for t, p in fit_pairs]
-    knots, values = isotonic(fit_conf, right)
-    cal_fit = [apply(knots, values, c) for c in fit_conf]
-    cal_test = [apply(knots, values, c) for c in test_conf]
-    print(f"fit: {len(fit_pairs)} judged steps ({len(tasks[0::2])} tasks x seeds 1-"
-          f"{args.seeds}); judged on: {len(test_pairs)} steps ({len(tasks[1::2])} other tasks "
-          f"x seeds 6-{5 + args.seeds})")
-    for name, pairs, before, after in (("fit", fit_pairs, fit_conf, cal_fit),
-                                       ("held out", test_pairs, test_conf, cal_test)):
-        print(f"{name}: ECE {expected_calibration_error(pairs, before, args.bins):.4f} before, "
-              f"{expected_calibration_error(pairs, after, args.bins):.4f} after; macro accuracy "
-              f"{emc_macro_accuracy(pairs):.4f} (the same types, so the same after)")
-    print("\n| confidence | held-out accuracy before (n) | after (n) |")
-    print("|---|---|---|")
-    for (b, a0, n0), (_, a1, n1) in zip(reliability(test_pairs, test_conf, args.bins),
-                                        reliability(test_pairs, cal_test, args.bins),
-                                        strict=True):
-        print(f"| {b} | {_show(a0, n0)} | {_show(a1, n1)} |")
+    steps = collect(tasks, fit_seeds)
+    print(f"fit set: {len(steps)} judged steps ({len(tasks)} development tasks x seeds "
+          f"{fit_seeds.start}-{fit_seeds.stop - 1}, {WORLD} world, {VARIANT})")
+    scores = cross_validate(steps, bins=args.bins)
+    print("\n| map | smallest block | conditioned on | CV ECE | CV Brier |\n|---|---|---|---|---|")
+    for s in scores:
+        print(f"| {s['kind']} | {s['min_block'] or '-'} | {s['by']} | {s['ece']:.4f} "
+              f"| {s['brier']:.4f} |")
+    best = choose(scores)
+    print(f"\nchosen by cross-validation: {best['kind']}, smallest block "
+          f"{best['min_block'] or '-'}, conditioned on {best['by']} (CV ECE {best['ece']:.4f})")
+    header = {"likelihoods": "realistic.tsv", "world": WORLD, "variant": VARIANT,
+              "plans": "gold", "tasks": f"benchmarks/dev_tasks.txt ({len(tasks)} tasks)",
+              "seeds": f"{fit_seeds.start}-{fit_seeds.stop - 1}", "steps": len(steps),
+              "method": f"{best['kind']}" + (f", smallest block {best['min_block']}"
+                                             if best["min_block"] else ""),
+              "chosen_by": f"5-fold cross-validation over tasks (3 dealings), lowest ECE "
+                           f"({args.bins} bins) of {len(scores)} candidates",
+              "cv_ece": best["ece"], "commit": commit(),
+              "command": "python benchmarks/belief_calibration.py --write " +
+                         (str(args.write) if args.write else "FILE")}
+    cal = fit(steps, best["kind"], best["min_block"], best["by"], header)
+    before_fit = [s.p for s in steps]
+    after_fit = cal.values(before_fit, [s.failures_at_node for s in steps])
+    print(f"fit set: ECE {ece(steps, before_fit, args.bins):.4f} before, "
+          f"{ece(steps, after_fit, args.bins):.4f} after (in-sample)")
+    if args.write:
+        args.write.write_text(json.dumps(cal.to_json(), indent=1) + "\n", encoding="utf-8")
+        print(f"wrote {args.write}")
+    if args.no_held_out:
+        return 0
+    held_seeds = range(args.held_seeds[0], args.held_seeds[1] + 1)
+    others = held_out_tasks()
+    held = collect(others, held_seeds)
+    before = [s.p for s in held]
+    after = cal.values(before, [s.failures_at_node for s in held])
+    pairs = [(s.truth, s.predicted) for s in held]
+    print(f"\nheld out: {len(held)} judged steps ({len(others)} tasks not in the development "
+          f"list x seeds {held_seeds.start}-{held_seeds.stop - 1})")
+    print(f"held out: ECE {ece(held, before, args.bins):.4f} before, "
+          f"{ece(held, after, args.bins):.4f} after; macro accuracy "
+          f"{emc_macro_accuracy(pairs):.4f} before and {emc_macro_accuracy(pairs):.4f} after "
+          f"(the map keeps every report's type)")
+    print("\n| confidence | before: mean confidence | accuracy | n | after: mean confidence "
+          "| accuracy | n |\n|---|---|---|---|---|---|---|")
+    for (lo, hi, c0, a0, n0), (_, _, c1, a1, n1) in zip(
+            reliability(held, before, args.bins), reliability(held, after, args.bins),
+            strict=True):
+        print(f"| {lo:.1f}-{hi:.1f} | {_num(c0)} | {_num(a0)} | {n0} | {_num(c1)} | "
+              f"{_num(a1)} | {n1} |")
     return 0
 
 

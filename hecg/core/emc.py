@@ -27,6 +27,16 @@ distribution and :attr:`ErrorReport.hypotheses` the report each type would be, f
 transition policy's expectation. Without a likelihood table the belief is empty and the
 report is the signature's, as it always was.
 
+A likelihood table may come with a **calibration map** (``<name>.calibration.json`` beside
+it, :mod:`hecg.core.calibration`), read with it: :attr:`ErrorReport.confidence` is then the
+map's value at the belief's probability of the report's type -- how often a report stating
+that much was right on the episodes it was fitted on -- and :meth:`ErrorReport.stated_belief`
+the belief with the other types rescaled to the rest. The map is monotone and the report
+keeps its type; the belief and the hypotheses stay the posterior, so the policy's decisions
+are those of the uncalibrated error matrix. A separate field rather than a rewritten belief:
+the logged belief is what replay checks against the likelihood table, so old sessions replay
+unchanged, and a refitted map changes what a report says, never a recorded decision.
+
 Examples
 --------
 >>> from hecg.core.environment import Action, Observation, TIMEOUT
@@ -45,6 +55,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from hecg.core.calibration import Calibration, calibration_for
 from hecg.core.environment import Observation
 from hecg.core.params import PolicyParams
 from hecg.exceptions import ConfigError
@@ -70,6 +81,10 @@ class ErrorReport:
     features: dict[str, str] = field(default_factory=dict)
     #: error type -> probability given the observation, most likely first (empty: no belief)
     belief: dict[str, float] = field(default_factory=dict)
+    #: the probability the report states for its own type: the belief's, through the
+    #: likelihood table's calibration map where it has one (:mod:`hecg.core.calibration`);
+    #: ``None`` without a belief. What a person is shown; never what the policy scores
+    confidence: float | None = None
     #: ``(p, report)`` for each type of the belief: the report that type would be (its
     #: source, severity, level and handler); not logged
     hypotheses: list[tuple[float, ErrorReport]] = field(default_factory=list, repr=False,
@@ -87,13 +102,33 @@ class ErrorReport:
         """
         return sorted(self.belief.items(), key=lambda kv: -kv[1])[:n]
 
+    def stated_belief(self) -> dict[str, float]:
+        """The belief as the report states it: its own type at :attr:`confidence`, the other
+        types' posterior shares rescaled to the rest (the posterior itself without a
+        calibrated confidence).
+
+        >>> r = ErrorReport("Timeout", belief={"Timeout": 0.8, "CollisionDetected": 0.2},
+        ...                 confidence=0.6)
+        >>> r.stated_belief()
+        {'Timeout': 0.6, 'CollisionDetected': 0.4}
+        """
+        if self.confidence is None or self.type not in self.belief:
+            return dict(self.belief)
+        rest = 1.0 - self.belief[self.type]
+        scale = (1.0 - self.confidence) / rest if rest > 0 else 0.0
+        return {t: round(self.confidence if t == self.type else p * scale, 4)
+                for t, p in self.belief.items()}
+
     def to_json(self) -> dict[str, Any]:
-        """The report's fields (``belief`` only when there is one; never ``hypotheses``)."""
+        """The report's fields (``belief`` and ``confidence`` only when there is one; never
+        ``hypotheses``)."""
         d = {k: getattr(self, k) for k in self.__dataclass_fields__
-             if k not in ("belief", "hypotheses")}
+             if k not in ("belief", "hypotheses", "confidence")}
         d["features"] = dict(self.features)
         if self.belief:
             d["belief"] = dict(self.belief)
+        if self.confidence is not None:
+            d["confidence"] = self.confidence
         return d
 
     @classmethod
@@ -107,6 +142,10 @@ class ErrorReport:
                     isinstance(v, int | float) and not isinstance(v, bool) for v in belief.values()):
                 raise ValueError("report: belief must be an object of error types and numbers")
             d["belief"] = {str(k): float(v) for k, v in belief.items()}
+        conf = d.get("confidence")
+        if conf is not None and not (isinstance(conf, int | float)
+                                     and not isinstance(conf, bool) and 0 <= conf <= 1):
+            raise ValueError("report: confidence must be a number in [0, 1]")
         return cls(**d)
 
 
@@ -263,14 +302,19 @@ class ErrorMatrix:
         ``repeated`` and ``persistent`` (default those of :class:`PolicyParams`).
     likelihoods : the rows of a likelihood table (:func:`read_likelihoods`; ``None``: no
         belief).
+    calibration : the likelihood table's calibration map
+        (:class:`~hecg.core.calibration.Calibration`; ``None``: the report states the
+        posterior's probability as its confidence).
     """
 
     def __init__(self, signatures: list[dict[str, str]], matrix: list[dict[str, str]],
                  repeated_after: int | None = None, persistent_after: int | None = None,
-                 likelihoods: list[dict] | None = None):
+                 likelihoods: list[dict] | None = None,
+                 calibration: Calibration | None = None):
         self.signatures = signatures
         self.matrix = matrix
         self.likelihoods = likelihoods
+        self.calibration = calibration
         self._patterns = _patterns(likelihoods) if likelihoods else []
         p = PolicyParams()
         self.repeated_after = p.repeated_after if repeated_after is None else repeated_after
@@ -304,12 +348,14 @@ class ErrorMatrix:
         """The tables of these files (the packaged ones for those not given); ``likelihoods``
         is a likelihood table's name (``"realistic"``) or file."""
         base = _default_matrix()
-        rows = _likelihood_rows(*_likelihood_key(likelihoods)) if likelihoods else None
+        key = _likelihood_key(likelihoods) if likelihoods else None
+        rows = _likelihood_rows(*key) if key else None
+        cal = _calibration(*key) if key else None
         try:
             return cls(_read_tsv(Path(signatures), SIGNATURE_COLUMNS) if signatures
                        else base.signatures,
                        _read_tsv(Path(matrix), MATRIX_COLUMNS) if matrix else base.matrix,
-                       repeated_after, persistent_after, rows)
+                       repeated_after, persistent_after, rows, cal)
         except ConfigError as exc:
             msg = str(exc)
             if not msg.startswith("likelihood table: "):
@@ -466,6 +512,9 @@ class ErrorMatrix:
                            failures_at_node, feats)
         top.belief = {h.type: round(p, 4) for p, h in hyps}
         top.hypotheses = hyps
+        posterior = top.belief.get(top.type, 0.0)
+        top.confidence = posterior if self.calibration is None else \
+            self.calibration.apply(posterior, failures_at_node)
         return top
 
     def _report(self, type_: str, source: str, severity: str, sim_error: str | None, e: float,
@@ -557,6 +606,13 @@ def _likelihood_key(name: str | Path | None) -> tuple[str | None, int | None]:
         return str(Path(text)), _stamp(text)
     raise ConfigError(f"unknown likelihood table {text!r}: choose "
                       f"{', '.join(packaged_likelihoods())} or a .tsv file")
+
+
+@lru_cache(maxsize=8)
+def _calibration(key: str, stamp: int | None) -> Calibration | None:
+    """The calibration map of a likelihood table by its key (read once while the table is
+    unchanged): :func:`hecg.core.calibration.calibration_for`."""
+    return calibration_for(key)
 
 
 @lru_cache(maxsize=8)

@@ -295,6 +295,7 @@ def episode_result(cfg: EpisodeConfig, ex: Executor, gold: list[Action], wall_s:
     corrections = {lvl: 0 for lvl in LEVELS}
     emc_pairs = []
     confidence: list[float] = []
+    posterior: list[float] = []
     undetected = 0
     failures = recovery = steps = 0
     in_recovery = False
@@ -310,7 +311,10 @@ def episode_result(cfg: EpisodeConfig, ex: Executor, gold: list[Action], wall_s:
         if judged is not None:
             emc_pairs.append((judged, ev.report.type))
             belief = ev.report.belief     # no belief: the one type, with certainty
-            confidence.append(float(belief.get(ev.report.type, 0.0)) if belief else 1.0)
+            prob = float(belief.get(ev.report.type, 0.0)) if belief else 1.0
+            posterior.append(prob)
+            stated = ev.report.confidence
+            confidence.append(float(stated) if belief and stated is not None else prob)
         elif ev.kind == StepKind.ACTION and ev.injected and ev.injected != FALSE_ALARM:
             undetected += 1               # a fault that acted, unseen at its step
         if ev.kind == StepKind.ACTION and ev.failed:
@@ -345,6 +349,7 @@ def episode_result(cfg: EpisodeConfig, ex: Executor, gold: list[Action], wall_s:
         wall_s=wall_s, unrecoverable=not goal.success and ex.state == Status.FAILED,
         exec_success=exec_success, session=session, transitions=transitions,
         plan_source=cfg.plan_source, end_reason=end, emc_confidence=confidence,
+        emc_posterior=posterior,
         world=cfg.world.name, robot_time=round(clock.clock_s(), 3) if clock else 0.0,
         retries=retry_outcomes(ex.events), emc_undetected=undetected,
         method_error=ex.memory.method_error)

@@ -63,8 +63,13 @@ class EpisodeResult:
         met), ``budget`` (robot time spent), ``irreversible`` (a consequence that cannot be
         undone), ``unrecoverable`` (no admissible edge left), ``aborted`` (by a human),
         ``max_steps`` (the decision budget), ``awaiting_human`` (stopped at an escalation).
-    emc_confidence : the EMC's probability of its predicted type, one per ``emc_pairs``
-        entry (1.0 where it gives no belief).
+    emc_confidence : the confidence the EMC report stated for its predicted type, one per
+        ``emc_pairs`` entry: the belief's probability through the likelihood table's
+        calibration map where it has one (:mod:`hecg.core.calibration`), 1.0 where it gives
+        no belief.
+    emc_posterior : the belief's (uncalibrated) probability of the predicted type, one per
+        ``emc_pairs`` entry (1.0 where it gives no belief); empty in results written before
+        it existed.
     world : the world profile's name (``ideal`` unless ``--world`` said otherwise).
     robot_time : robot seconds the episode took (0 in a world without durations).
     method_error : the error the recovery method raised (the episode ended ``FAILED``,
@@ -106,6 +111,7 @@ class EpisodeResult:
     plan_source: str = "gold"
     end_reason: str = ""
     emc_confidence: list[float] = field(default_factory=list)
+    emc_posterior: list[float] = field(default_factory=list)
     world: str = "ideal"
     robot_time: float = 0.0
     retries: dict[str, list[int]] = field(default_factory=dict)

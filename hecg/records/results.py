@@ -56,7 +56,8 @@ ROW_FIELDS = {
     "llm_cached": "int", "phi_missing": "int",
     "emc_pairs": "list[list[str]]", "wall_s": "num", "unrecoverable": "bool",
     "exec_success": "bool", "session": "str?", "transitions": "dict[int]",
-    "plan_source": "str", "end_reason": "str", "emc_confidence": "list[num]", "world": "str",
+    "plan_source": "str", "end_reason": "str", "emc_confidence": "list[num]",
+    "emc_posterior": "list[num]", "world": "str",
     "robot_time": "num", "retries": "dict[list[int]]", "emc_undetected": "int"}
 ROW_REQUIRED = ("key", "task_id", "variant", "seed", "fault_rate", "goal", "state")
 GOAL_FIELDS = {"node_total": "int", "node_met": "int", "edge_total": "int", "edge_met": "int",

@@ -10,7 +10,9 @@ Numbers are equal within :data:`REL_TOL` (relative) or :data:`ABS_TOL` (absolute
 session stores floats exactly (shortest round-trip text), so the tolerance only absorbs the
 last-bit differences of another machine's floating point; an edited value is far outside
 it. A field the log holds and this version no longer derives (or the reverse) is not
-compared: old sessions stay checkable.
+compared: old sessions stay checkable. The report's stated ``confidence`` (the belief
+through its calibration map, :mod:`hecg.core.calibration`) is not a decision and is not
+compared either; its ``belief``, the posterior the policy scores against, is.
 
 Examples
 --------
@@ -30,6 +32,9 @@ from typing import Any
 
 #: the decision fields compared, in the order the executor derives them
 DECISION_FIELDS = ("e", "report", "scores", "chosen")
+#: report fields that are what the report states, not what the executor decided: not
+#: compared (a refitted calibration map changes them, never a decision)
+STATED_ONLY = ("confidence",)
 #: relative and absolute tolerance of a number's comparison
 REL_TOL = 1e-9
 ABS_TOL = 1e-12
@@ -49,6 +54,9 @@ def first_difference(logged: dict[str, Any], replayed: dict[str, Any]) -> Differ
             continue
         if name == "scores":
             diff = _scores(logged[name], replayed[name])
+        elif name == "report" and isinstance(logged[name], dict):
+            diff = _compare(name, {k: v for k, v in logged[name].items()
+                                   if k not in STATED_ONLY}, replayed[name])
         else:
             diff = _compare(name, logged[name], replayed[name])
         if diff is not None:
@@ -108,4 +116,4 @@ def _number(v: Any) -> float | None:
     return None
 
 
-__all__ = ["DECISION_FIELDS", "REL_TOL", "ABS_TOL", "first_difference"]
+__all__ = ["DECISION_FIELDS", "STATED_ONLY", "REL_TOL", "ABS_TOL", "first_difference"]

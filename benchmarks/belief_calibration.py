@@ -28,8 +28,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from hecg.episodes.episode import EpisodeConfig, run_episode
 from hecg.envs.virtualhome_data import task_ids
+from hecg.episodes.episode import EpisodeConfig, run_episode
 from hecg.learning.belief_fit import (
     choose,
     cross_validate,

@@ -129,10 +129,10 @@ def check_map(m: Any, where: str) -> dict[str, Any]:
     if not (isinstance(x, list) and isinstance(y, list) and x and len(x) == len(y)):
         raise ConfigError(f"{where}: x and y must be lists of the same length, not empty")
     if not all(_number(v) and 0.0 <= v <= 1.0 for v in x) or \
-            any(b <= a for a, b in zip(x, x[1:])):
+            any(b <= a for a, b in zip(x, x[1:], strict=False)):
         raise ConfigError(f"{where}: x must be numbers in [0, 1], increasing")
     if not all(_number(v) and 0.0 <= v <= 1.0 for v in y) or \
-            any(b < a for a, b in zip(y, y[1:])):
+            any(b < a for a, b in zip(y, y[1:], strict=False)):
         raise ConfigError(f"{where}: y must be numbers in [0, 1], non-decreasing")
     out = {"kind": kind, "x": [float(v) for v in x], "y": [float(v) for v in y]}
     n = m.get("n")

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from hecg.core.calibration import CONDITIONS, Calibration, condition_key
-from hecg.research.stats import expected_calibration_error
+from hecg.research.stats import expected_calibration_error, reliability_table
 
 #: the candidate maps: (kind, smallest block of isotonic regression, condition)
 METHODS: tuple[tuple[str, int, str], ...] = tuple(
@@ -240,16 +240,9 @@ def choose(scores: Sequence[dict[str, Any]]) -> dict[str, Any]:
 
 def reliability(steps: Sequence[JudgedStep], confidences: Sequence[float],
                 bins: int = 10) -> list[tuple[float, float, float | None, float | None, int]]:
-    """``(low, high, mean confidence, accuracy, n)`` of each equal-width confidence bin
-    (a confidence of 1.0 in the last; ``None`` where a bin is empty)."""
-    acc: list[list[float]] = [[] for _ in range(bins)]
-    cs: list[list[float]] = [[] for _ in range(bins)]
-    for s, c in zip(steps, confidences, strict=True):
-        b = min(int(c * bins), bins - 1)
-        acc[b].append(float(s.right))
-        cs[b].append(c)
-    return [(b / bins, (b + 1) / bins, sum(cs[b]) / len(cs[b]) if cs[b] else None,
-             sum(acc[b]) / len(acc[b]) if acc[b] else None, len(acc[b])) for b in range(bins)]
+    """The reliability table of ``confidences`` over ``steps``
+    (:func:`hecg.research.stats.reliability_table`)."""
+    return reliability_table([(s.truth, s.predicted) for s in steps], confidences, bins)
 
 
 __all__ = ["METHODS", "JudgedStep", "judged_steps", "isotonic_blocks", "platt", "fit_map",

@@ -1,4 +1,5 @@
-"""PNG figures of a bench run: threshold sensitivity, transition distribution, EMC confusion.
+"""PNG figures of a bench run: threshold sensitivity, transition distribution, EMC confusion,
+the belief's reliability diagram.
 
 The figures need matplotlib (a core dependency). It is imported only when a figure is
 drawn, and every figure is a :class:`matplotlib.figure.Figure` drawn on the Agg canvas of
@@ -16,11 +17,12 @@ Examples
 >>> out = bench(["27_2"], ["flat", "full"], seeds=[1], fault_rates=[0.1, 0.3],
 ...             threshold_scales=[0.5, 1.0])
 >>> [p.name for p in write_plots(out, tempfile.mkdtemp())]
-['threshold_sensitivity.png', 'transition_distribution.png', 'emc_confusion.png']
+['threshold_sensitivity.png', 'transition_distribution.png', 'emc_confusion.png', 'belief_reliability.png']
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -33,6 +35,7 @@ from hecg.research.report import (
     threshold_sensitivity,
     transition_shares,
 )
+from hecg.research.stats import expected_calibration_error, reliability_table
 from hecg.vocab import EdgeKind
 
 DPI = 150
@@ -44,6 +47,8 @@ pixels); each further rate adds :data:`TRANSITION_EXTRA_WIDTH`."""
 TRANSITION_EXTRA_WIDTH = 3.5
 CONFUSION_SIZE = (9.0, 7.5)
 """Inches of ``emc_confusion.png`` (1350 x 1125 pixels)."""
+RELIABILITY_SIZE = (8.0, 6.0)
+"""Inches of ``belief_reliability.png`` (1200 x 900 pixels)."""
 
 KIND_LABELS = {EdgeKind.MAIN: "main", EdgeKind.OPT: "option", EdgeKind.CORR: "correction",
                EdgeKind.FB: "fallback"}
@@ -234,15 +239,111 @@ def plot_emc_confusion(episodes: Sequence[dict[str, Any]], path: Path) -> Path |
         return _save(fig, path)
 
 
+def _confidences(e: dict[str, Any], key: str) -> list[float] | None:
+    """An episode row's confidences of one field (``None``: the row lacks them)."""
+    pairs = e.get("emc_pairs", [])
+    given = e.get(key)
+    if not isinstance(given, list) or len(given) != len(pairs):
+        return None
+    return [float(c) if isinstance(c, int | float) and not isinstance(c, bool)
+            and math.isfinite(c) else 1.0 for c in given]
+
+
+def belief_reliability(episodes: Sequence[dict[str, Any]], bins: int = 10
+                       ) -> dict[str, Any] | None:
+    """The numbers of ``belief_reliability.png``: the judged steps' pairs and, for what the
+    reports stated (``emc_confidence``) and, where every row has it, for the posterior
+    before calibration (``emc_posterior``), the reliability table and the ECE
+    (:func:`hecg.research.stats.reliability_table`). ``None`` without judged steps.
+
+    >>> row = {"emc_pairs": [["Timeout", "Timeout"], ["Timeout", "None"]],
+    ...        "emc_confidence": [0.7, 0.6], "emc_posterior": [0.9, 0.8]}
+    >>> out = belief_reliability([row], bins=2)
+    >>> sorted(out["series"]), round(out["series"]["stated"]["ece"], 3), out["steps"]
+    (['posterior', 'stated'], 0.15, 2)
+    """
+    eps, _ = nominal_episodes(episodes)
+    eps = [e for e in eps if e.get("emc_pairs")]
+    pairs = [tuple(p) for e in eps for p in e["emc_pairs"]]
+    if not pairs:
+        return None
+    series = {}
+    for name, key in (("posterior", "emc_posterior"), ("stated", "emc_confidence")):
+        got = [_confidences(e, key) for e in eps]
+        if key == "emc_confidence":
+            got = [c if c is not None else [1.0] * len(e["emc_pairs"])
+                   for c, e in zip(got, eps, strict=True)]
+        if any(c is None for c in got):
+            continue
+        conf = [c for cs in got for c in cs]
+        series[name] = {"table": reliability_table(pairs, conf, bins),
+                        "ece": expected_calibration_error(pairs, conf, bins)}
+    if "posterior" in series and series["posterior"]["table"] == series["stated"]["table"]:
+        del series["posterior"]         # nothing calibrated: one series
+    return {"steps": len(pairs), "series": series}
+
+
+def plot_belief_reliability(episodes: Sequence[dict[str, Any]], path: Path) -> Path | None:
+    """The belief's reliability diagram over the steps it judged: accuracy against the
+    confidence stated, in ten bins, each bar labelled with its count, the diagonal of a
+    calibrated belief; the posterior before calibration beside it when the rows hold it.
+
+    Parameters
+    ----------
+    episodes : list of dict
+        The bench output's ``episodes`` (threshold scale 1 when the bench ran it).
+    path : Path
+        The PNG to write.
+
+    Returns
+    -------
+    Path or None
+        ``path``, or ``None`` when the error matrix judged no step.
+    """
+    data = belief_reliability(episodes)
+    if data is None:
+        return None
+    names = [n for n in ("posterior", "stated") if n in data["series"]]
+    colors = {"posterior": "#c44e52", "stated": "#4c72b0"}
+    titles = {"posterior": "posterior (before calibration)",
+              "stated": "stated confidence" + (" (calibrated)" if len(names) > 1 else "")}
+    width = 0.1 / len(names)
+    with _context():
+        fig = _figure(RELIABILITY_SIZE)
+        ax = fig.add_subplot()
+        ax.plot([0, 1], [0, 1], color="#888888", linestyle="--", linewidth=1,
+                label="calibrated (accuracy = confidence)")
+        for i, name in enumerate(names):
+            s = data["series"][name]
+            rows = [r for r in s["table"] if r[4]]
+            xs = [r[0] + width * (i + 0.5) for r in rows]
+            ax.bar(xs, [r[3] for r in rows], width=width * 0.9, color=colors[name],
+                   alpha=0.8, label=f"{titles[name]}: ECE {s['ece']:.3f}")
+            ax.plot([r[2] for r in rows], [r[3] for r in rows], marker="o",
+                    color=colors[name], linewidth=1)
+            for x, r in zip(xs, rows, strict=True):
+                ax.text(x, r[3] + 0.01, str(r[4]), ha="center", va="bottom", fontsize=8)
+        ax.set_xlim(0, 1)
+        ax.set_ylim(0, 1.08)
+        ax.set_xticks([b / 10 for b in range(11)])
+        ax.set_xlabel("confidence of the reported type (bins of 0.1; dots: mean confidence)")
+        ax.set_ylabel("share of reports whose type was right")
+        ax.set_title(f"Belief reliability: {data['steps']} judged steps (count on each bar)")
+        ax.legend(loc="upper left")
+        return _save(fig, path)
+
+
 PLOTS: dict[str, Callable[[Sequence[dict[str, Any]], Path], Path | None]] = {
     "threshold_sensitivity.png": plot_threshold_sensitivity,
     "transition_distribution.png": plot_transition_distribution,
     "emc_confusion.png": plot_emc_confusion,
+    "belief_reliability.png": plot_belief_reliability,
 }
 SKIP_REASONS = {
     "threshold_sensitivity.png": "needs at least two threshold scales",
     "transition_distribution.png": "no transition was recorded",
     "emc_confusion.png": "no fault was injected",
+    "belief_reliability.png": "the error matrix judged no step",
 }
 
 
@@ -264,8 +365,8 @@ def write_plots(result: dict[str, Any] | Sequence[dict[str, Any]], folder: str |
     -------
     list of Path
         The files written, among ``threshold_sensitivity.png`` (needs two threshold scales
-        or more), ``transition_distribution.png`` and ``emc_confusion.png`` (needs injected
-        faults).
+        or more), ``transition_distribution.png``, ``emc_confusion.png`` (needs injected
+        faults) and ``belief_reliability.png`` (needs steps the error matrix judged).
 
     Raises
     ------

@@ -674,23 +674,54 @@ def expected_calibration_error(pairs: Iterable[tuple[Any, Any]], confidences: It
                      for a, c in zip(acc, cs, strict=True) if a)
 
 
-def episode_confidences(r: EpisodeResult) -> list[float]:
+def reliability_table(pairs: Iterable[tuple[Any, Any]], confidences: Iterable[float],
+                      bins: int = 10) -> list[tuple[float, float, float | None, float | None,
+                                                    int]]:
+    """The reliability diagram's numbers: ``(low, high, mean confidence, accuracy, n)`` of
+    each of ``bins`` equal-width confidence bins, as :func:`expected_calibration_error`
+    bins them (``None`` where a bin is empty).
+
+    >>> pairs = [("Timeout", "Timeout"), ("Timeout", "SensorFailure")]
+    >>> reliability_table(pairs, [0.9, 0.95], 2)
+    [(0.0, 0.5, None, None, 0), (0.5, 1.0, 0.925, 0.5, 2)]
+    """
+    pairs = [(label(t), label(p)) for t, p in pairs]
+    conf = [min(1.0, max(0.0, float(c))) for c in confidences]
+    if len(conf) != len(pairs):
+        raise ValueError(f"{len(pairs)} EMC pairs but {len(conf)} confidences")
+    acc: list[list[float]] = [[] for _ in range(bins)]
+    cs: list[list[float]] = [[] for _ in range(bins)]
+    for (t, p), c in zip(pairs, conf, strict=True):
+        b = min(int(c * bins), bins - 1)
+        acc[b].append(float(t == p))
+        cs[b].append(c)
+    return [(b / bins, (b + 1) / bins, sum(cs[b]) / len(cs[b]) if cs[b] else None,
+             sum(acc[b]) / len(acc[b]) if acc[b] else None, len(acc[b])) for b in range(bins)]
+
+
+def episode_confidences(r: EpisodeResult, field: str = "emc_confidence") -> list[float]:
     """One EMC confidence per ``emc_pairs`` entry of an episode: 1.0 where it gives none
-    (or gives something that is not a number).
+    (or gives something that is not a number). ``field``: ``emc_confidence`` (what the
+    report stated, calibrated where the likelihood table has a map) or ``emc_posterior``
+    (the belief's own probability).
 
     >>> r = EpisodeResult("t", "v", 0, 0.3, {}, "DONE", emc_confidence=[0.6, "x"],
     ...                   emc_pairs=[("Timeout", "Timeout")] * 3)
     >>> episode_confidences(r)
     [0.6, 1.0, 1.0]
     """
-    given = r.emc_confidence if isinstance(r.emc_confidence, list) else []
+    given = getattr(r, field, None)
+    given = given if isinstance(given, list) else []
     given = [float(c) if isinstance(c, int | float) and not isinstance(c, bool)
              and math.isfinite(c) else 1.0 for c in given]
     return (given + [1.0] * len(r.emc_pairs))[: len(r.emc_pairs)]
 
 
-def emc_ece(results: Iterable[EpisodeResult], bins: int = 10) -> float | None:
-    """Expected calibration error of the EMC over the steps it judged.
+def emc_ece(results: Iterable[EpisodeResult], bins: int = 10,
+            field: str = "emc_confidence") -> float | None:
+    """Expected calibration error of the EMC over the steps it judged, of the confidence
+    its reports stated (``field="emc_posterior"``: of the belief's own probability, before
+    calibration).
 
     The population is each episode's ``emc_pairs`` (:func:`hecg.episodes.episode.emc_truth`):
     the failed action steps that carry an injected label, a fault (its error type) or a
@@ -706,7 +737,7 @@ def emc_ece(results: Iterable[EpisodeResult], bins: int = 10) -> float | None:
     """
     results = list(results)
     pairs = [p for r in results for p in r.emc_pairs]
-    conf = [c for r in results for c in episode_confidences(r)]
+    conf = [c for r in results for c in episode_confidences(r, field)]
     return expected_calibration_error(pairs, conf, bins)
 
 
@@ -715,4 +746,4 @@ __all__ = ["PAIR_KEY", "PAIRED_TESTS", "PAIRED_METRICS", "TABLE_METRICS", "CORRE
            "pair_key", "episode_values", "match_pairs", "sign_test", "sign_flip_test",
            "signed_rank_test", "mde_mean", "floor_power", "mde_floor", "mde_proportion",
            "task_sums", "mde_tasks", "holm", "paired", "correct_table", "expected_calibration_error",
-           "episode_confidences", "emc_ece"]
+           "episode_confidences", "emc_ece", "reliability_table"]

@@ -229,6 +229,7 @@ class EmcFields:
     verdict: str        # "e <= eps", "eps < e <= eps_max" or "e > eps_max"
     injected: str
     belief: str = ""    # the three most likely types, "Timeout 0.90 · CollisionDetected 0.10"
+    #                     (as the report states them: its type at its calibrated confidence)
     belief_rows: tuple[tuple[str, str], ...] = ()   # the same as (type, probability) pairs
     taken: str = ""     # the edge taken where it carries out another handler, and why
     explanation: str = ""   # a recovery method's explanation of the failure (``reflect``)
@@ -273,10 +274,11 @@ def emc_panel(ev: StepEvent | dict[str, Any]) -> EmcFields:
         r = ev.escalation.report
     gap = handler_gap(ev) if ev.kind == StepKind.ACTION else None
     taken = f"{gap[1]} ({r.handler} {gap[0]})" if gap else ""
+    stated = r.stated_belief()     # the report's type at its calibrated confidence
     return EmcFields(r.type, r.source, r.severity, r.level, r.handler, r.category, num(ev.e),
                      num(ev.eps), num(ev.eps_max),
                      verdict(ev.e, ev.eps, ev.eps_max) if ev.kind == StepKind.ACTION else "-",
-                     ev.injected or "-", belief_text(r.belief), belief_rows(r.belief), taken,
+                     ev.injected or "-", belief_text(stated), belief_rows(stated), taken,
                      str((ev.explanation or {}).get("text", "")), ev.rule)
 
 

@@ -54,7 +54,12 @@ def session(tmp_path_factory):
 
 def test_the_tui_panel_shows_the_belief_of_a_replayed_step(session):
     path, ev = session
-    want = panels.belief_text(ev["report"]["belief"])
+    report = ErrorReport.from_json(ev["report"])
+    # the report states its type at the calibration map's confidence, not the posterior's
+    assert ev["report"]["belief"]["ActionExecutionError.recoverable"] == 0.42
+    assert report.confidence == pytest.approx(0.388, abs=0.005)
+    want = panels.belief_text(report.stated_belief())
+    assert panels.emc_panel(ev).belief == want
     app = replay_app(path)
 
     async def go():
@@ -63,12 +68,12 @@ def test_the_tui_panel_shows_the_belief_of_a_replayed_step(session):
             text = widget_text(app.screen.query_one("#emc"))
             lines = text.splitlines()
             at = next(i for i, ln in enumerate(lines) if "belief" in ln)
-            assert want.startswith("ActionExecutionError.recoverable 0.42 · "
-                                   "SensorFailure 0.29 · ")
+            assert want.startswith("ActionExecutionError.recoverable 0.39 · "
+                                   "SensorFailure 0.31 · ")
             # one row a type, the probability first (the panel crops long names)
-            assert "belief   0.42 ActionExecutionError" in lines[at]
-            assert "         0.29 SensorFailure" in lines[at + 1]
-            assert "         0.25 " in lines[at + 2]
+            assert "belief   0.39 ActionExecutionError" in lines[at]
+            assert "         0.31 SensorFailure" in lines[at + 1]
+            assert "         0.26 None" in lines[at + 2]
             assert "source" in lines[at + 3]
 
     run(go())

@@ -105,16 +105,19 @@ class ErrorReport:
     def stated_belief(self) -> dict[str, float]:
         """The belief as the report states it: its own type at :attr:`confidence`, the other
         types' posterior shares rescaled to the rest (the posterior itself without a
-        calibrated confidence).
+        confidence). A belief of one type leaves the rest to no type: "right 84 % of the
+        time" says nothing of what else it might be.
 
         >>> r = ErrorReport("Timeout", belief={"Timeout": 0.8, "CollisionDetected": 0.2},
         ...                 confidence=0.6)
         >>> r.stated_belief()
         {'Timeout': 0.6, 'CollisionDetected': 0.4}
+        >>> ErrorReport("Timeout", belief={"Timeout": 1.0}, confidence=0.84).stated_belief()
+        {'Timeout': 0.84}
         """
         if self.confidence is None or self.type not in self.belief:
             return dict(self.belief)
-        rest = 1.0 - self.belief[self.type]
+        rest = sum(p for t, p in self.belief.items() if t != self.type)
         scale = (1.0 - self.confidence) / rest if rest > 0 else 0.0
         return {t: round(self.confidence if t == self.type else p * scale, 4)
                 for t, p in self.belief.items()}
@@ -608,10 +611,17 @@ def _likelihood_key(name: str | Path | None) -> tuple[str | None, int | None]:
                       f"{', '.join(packaged_likelihoods())} or a .tsv file")
 
 
+def _calibration(key: str, stamp: int | None = None) -> Calibration | None:
+    """The calibration map of a likelihood table by its key
+    (:func:`hecg.core.calibration.calibration_for`), read once while its file is unchanged.
+    """
+    beside = None if stamp is None and key in packaged_likelihoods() else \
+        _stamp(str(Path(key).with_name(f"{Path(key).stem}.calibration.json")))
+    return _calibration_at(key, beside)
+
+
 @lru_cache(maxsize=8)
-def _calibration(key: str, stamp: int | None) -> Calibration | None:
-    """The calibration map of a likelihood table by its key (read once while the table is
-    unchanged): :func:`hecg.core.calibration.calibration_for`."""
+def _calibration_at(key: str, stamp: int | None) -> Calibration | None:
     return calibration_for(key)
 
 

@@ -76,7 +76,8 @@ def test_ties_go_to_the_first_row_and_unmatched_observations_keep_the_signature(
     r = _emc().classify(Observation(GRAB, status=FAULT), 1.0)
     plain = ErrorMatrix.default().classify(Observation(GRAB, status=FAULT), 1.0)
     assert r.belief == {"HardwareFault": 1.0} and len(r.hypotheses) == 1
-    assert replace(r, belief={}) == plain
+    assert r.confidence == 1.0      # no calibration map: the posterior, stated as it is
+    assert replace(r, belief={}, confidence=None) == plain
 
 
 def test_a_table_from_a_file_and_by_params(tmp_path):
@@ -128,11 +129,13 @@ def test_without_a_table_classify_is_unchanged(obs, unmet, sensors, failures):
     r = emc.classify(obs, 1.0, unmet, failures, sensors)
     assert r.belief == {} and r.hypotheses == []
     assert list(r.to_json()) == OLD_KEYS
-    # a table with no pattern for it keeps the class, only adds the one-type belief
+    # a table with no pattern for it keeps the class, only adds the one-type belief (and
+    # the confidence it states: the posterior's, without a calibration map)
     t = _emc(HEADER + "parse_error\t*\t*\t*\t*\tScriptParsingError\tllm_output\thigh\t1\n")
     with_table = t.classify(obs, 1.0, unmet, failures, sensors)
-    assert with_table.belief == {r.type: 1.0}
-    assert {k: v for k, v in with_table.to_json().items() if k != "belief"} == r.to_json()
+    assert with_table.belief == {r.type: 1.0} and with_table.confidence == 1.0
+    assert {k: v for k, v in with_table.to_json().items()
+            if k not in ("belief", "confidence")} == r.to_json()
 
 
 def test_report_json_round_trip_and_bad_beliefs():

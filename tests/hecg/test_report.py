@@ -255,7 +255,7 @@ def test_rich_table_rows(episodes):
 
 # -- the figures ----------------------------------------------------------------------------
 SIZES = {"threshold_sensitivity.png": (1200, 750), "transition_distribution.png": (1800, 825),
-         "emc_confusion.png": (1350, 1125)}
+         "emc_confusion.png": (1350, 1125), "belief_reliability.png": (1200, 900)}
 
 
 def check_png(path: Path, size: tuple[int, int]) -> None:
@@ -292,7 +292,8 @@ def test_write_plots_skips_what_has_no_data(episodes, tmp_path):
     notes: list[str] = []
     one_scale = [e for e in episodes if e["threshold_scale"] == 1.0]
     written = write_plots({"episodes": one_scale}, tmp_path, on_skip=notes.append)
-    assert [p.name for p in written] == ["transition_distribution.png", "emc_confusion.png"]
+    assert [p.name for p in written] == ["transition_distribution.png", "emc_confusion.png",
+                                         "belief_reliability.png"]
     assert len(notes) == 1 and notes[0].startswith("threshold_sensitivity.png:")
     assert not (tmp_path / "threshold_sensitivity.png").exists()
 
@@ -309,7 +310,7 @@ def test_plots_never_import_pyplot(result, tmp_path):
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=120, cwd=tmp_path, env=_env())
     assert proc.returncode == 0, proc.stderr
-    assert len(list((tmp_path / "img").glob("*.png"))) == 3
+    assert len(list((tmp_path / "img").glob("*.png"))) == 4
 
 
 # -- the command ----------------------------------------------------------------------------

@@ -34,6 +34,15 @@ def test_the_panel_rows_name_the_three_most_likely_types():
     assert panels.emc_panel({"event": _event(SPLIT).to_json()}) == f
 
 
+def test_the_panels_show_the_calibrated_confidence_of_the_report():
+    ev = _event(SPLIT)
+    ev.report.confidence = 0.5      # what a calibration map made of the posterior's 0.62
+    f = panels.emc_panel(ev)
+    assert f.belief_rows[0] == ("CollisionDetected", "0.50")
+    assert "CollisionDetected 0.50" in views.emc_html(ev)
+    assert panels.emc_panel(_event(SPLIT)).belief_rows[0] == ("CollisionDetected", "0.62")
+
+
 def test_the_notebook_panel_shows_the_belief():
     html = views.emc_html(_event(SPLIT))
     assert "CollisionDetected 0.62 · Timeout 0.38 · SensorFailure 0.05" in html

@@ -5,5 +5,6 @@ from outcomes, the error model from annotations (``hecg learn``).
 :mod:`hecg.learning.fit` fits the softmax's weights and temperature to them by maximum
 likelihood, :mod:`hecg.learning.outcomes` learns from the episodes' outcomes,
 :mod:`hecg.learning.emc_learn` corrects the error matrix's likelihood table from
-annotations, and :mod:`hecg.learning.cli` is the command.
+annotations, :mod:`hecg.learning.belief_fit` fits the belief's calibration map
+(``benchmarks/belief_calibration.py``), and :mod:`hecg.learning.cli` is the command.
 """

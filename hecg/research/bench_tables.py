@@ -192,9 +192,25 @@ def print_bench(result: dict[str, Any], console: Console, tasks: int, seeds: int
                 + (f" ({' and '.join(pooled)} pooled)" if pooled else "")
                 + " (rows true, columns "
                 f"predicted): macro accuracy {num(s.get('emc_macro_accuracy'))}, "
-                f"ECE {num(s.get('emc_ece'))} over the {num(s.get('emc_judged'))} steps it "
+                f"ECE {num(s.get('emc_ece'))}{_posterior_note(s)} over the "
+                f"{num(s.get('emc_judged'))} steps it "
                 f"judged; faults undetected at their step {num(s.get('emc_undetected'))}"))
             console.print(conf)
+
+
+def _posterior_note(s: dict) -> str:
+    """`` (the posterior's X before calibration)`` where a calibration map changed the
+    ECE of what the reports stated, else ``""``.
+
+    >>> _posterior_note({"emc_ece": 0.04, "emc_ece_posterior": 0.07})
+    " (the posterior's 0.070 before calibration)"
+    >>> _posterior_note({"emc_ece": 0.04, "emc_ece_posterior": 0.04})
+    ''
+    """
+    post = s.get("emc_ece_posterior")
+    if post is None or post == s.get("emc_ece"):
+        return ""
+    return f" (the posterior's {num(post)} before calibration)"
 
 
 __all__ = ["num", "with_ci", "p_value", "success_table", "detail_table", "paired_table",

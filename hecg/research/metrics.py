@@ -541,6 +541,24 @@ def _seconds(r: EpisodeResult) -> float:
     return float(t)
 
 
+def emc_posterior_ece(results: Sequence[EpisodeResult]) -> float | None:
+    """Expected calibration error of the belief's posterior (``emc_posterior``, before its
+    calibration map) over the steps the EMC judged; ``None`` without judged steps or where
+    an episode that has them lacks its posterior (results written before it was kept).
+
+    >>> r = EpisodeResult("t", "v", 0, 0.3, {}, "DONE", emc_pairs=[("Timeout", "Timeout")],
+    ...                   emc_confidence=[0.8], emc_posterior=[0.6])
+    >>> round(emc_posterior_ece([r]), 3), emc_posterior_ece([EpisodeResult("t", "v", 0, 0.3,
+    ...     {}, "DONE", emc_pairs=[("Timeout", "Timeout")], emc_confidence=[0.8])])
+    (0.4, None)
+    """
+    judged = [r for r in results if r.emc_pairs]
+    if not judged or any(not isinstance(r.emc_posterior, list)
+                         or len(r.emc_posterior) != len(r.emc_pairs) for r in judged):
+        return None
+    return emc_ece(judged, field="emc_posterior")
+
+
 def summarize(results: Sequence[EpisodeResult]) -> dict[str, Any]:
     """Every metric of a set of episodes, as one JSON-ready dict.
 
@@ -549,8 +567,9 @@ def summarize(results: Sequence[EpisodeResult]) -> dict[str, Any]:
     ``escalations`` (total), ``replans`` (total), ``corrections`` (total by level ``L1..L4``),
     ``error_ratios, goal_compliance, emc_macro_accuracy, emc_confusion, wall_s_median``,
     ``autonomous_goal_sr``, ``end_reasons`` (episodes by end reason), ``robot_time`` (mean
-    robot seconds), ``emc_ece`` (expected calibration error of the EMC, ``None`` without
-    judged steps), ``emc_judged`` (steps the EMC judged: the population of its macro
+    robot seconds), ``emc_ece`` (expected calibration error of the confidence the EMC
+    stated, ``None`` without judged steps), ``emc_ece_posterior`` (the same of the belief's
+    posterior before calibration: :func:`emc_posterior_ece`), ``emc_judged`` (steps the EMC judged: the population of its macro
     accuracy, confusion matrix and ECE), ``emc_undetected`` (:func:`emc_undetected_share`).
 
     Examples
@@ -598,6 +617,7 @@ def summarize(results: Sequence[EpisodeResult]) -> dict[str, Any]:
         "end_reasons": end_reasons(results),
         "robot_time": mean(_seconds(r) for r in results),
         "emc_ece": emc_ece(results),
+        "emc_ece_posterior": emc_posterior_ece(results),
         "emc_judged": len(pairs),
         "emc_undetected": emc_undetected_share(results),
     }
@@ -606,5 +626,5 @@ def summarize(results: Sequence[EpisodeResult]) -> dict[str, Any]:
 __all__ = ["EpisodeResult", "LEVELS", "STATES", "mean", "lcs_length", "tsr", "tsr_r", "tsr_c",
            "er", "goal_sr", "exec_sr", "cv", "aa", "efficiency", "episode_goal_compliance",
            "goal_compliance", "error_ratios", "emc_confusion", "emc_macro_accuracy",
-           "per_completed", "autonomous_goal_sr", "end_reasons", "emc_ece", "emc_undetected_share",
+           "per_completed", "autonomous_goal_sr", "end_reasons", "emc_ece", "emc_posterior_ece", "emc_undetected_share",
            "summarize"]

@@ -18,6 +18,8 @@ seeds (realistic world, ``full``, gold plans).
    accuracy before (the posterior) and after (the map), and the reliability table.
 
 Nothing is recorded; the held-out figures are printed and never fed back into the choice.
+``--held-out-list`` prints the held-out task ids, for ``hecg bench --tasks`` (which draws the
+reliability diagram of the same episodes with ``--plots``).
 """
 
 from __future__ import annotations
@@ -89,7 +91,12 @@ def main(argv: list[str] | None = None) -> int:
                     help="write the chosen map (with its header) into FILE")
     ap.add_argument("--no-held-out", action="store_true",
                     help="fit and choose only (no held-out judgement)")
+    ap.add_argument("--held-out-list", action="store_true",
+                    help="print the held-out task ids, one a line (for hecg bench --tasks)")
     args = ap.parse_args(argv)
+    if args.held_out_list:
+        print("\n".join(held_out_tasks()))
+        return 0
     fit_seeds = range(args.fit_seeds[0], args.fit_seeds[1] + 1)
     tasks = dev_tasks()
     steps = collect(tasks, fit_seeds)

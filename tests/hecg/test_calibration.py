@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from hecg.core.calibration import Calibration, calibration_for, packaged_calibration
-from hecg.core.emc import ErrorMatrix, _likelihood_rows
+from hecg.core.emc import ErrorMatrix, ErrorReport, _likelihood_rows
 from hecg.core.params import PolicyParams
 from hecg.episodes.episode import EpisodeConfig, run_episode
 from hecg.exceptions import ConfigError
@@ -80,6 +80,12 @@ def test_the_confidence_is_logged_but_is_no_decision():
                                                           "confidence": 0.9}}) is None
     assert first_difference(logged, {**logged, "report": {"type": "SensorFailure"}})[0] == \
         "report.type"
+    r = ErrorReport("Timeout", belief={"Timeout": 0.7, "None": 0.3}, confidence=0.6)
+    assert ErrorReport.from_json(json.loads(json.dumps(r.to_json()))) == r
+    assert "confidence" not in ErrorReport("Timeout").to_json()
+    for bad in ("x", 1.5, True):
+        with pytest.raises(ValueError, match="confidence must be a number in"):
+            ErrorReport.from_json({**r.to_json(), "confidence": bad})
 
 
 @pytest.mark.parametrize("text, why", [

@@ -1,25 +1,30 @@
-"""Fit the belief's calibration map on the development tasks and judge it on other tasks and
-seeds (realistic world, ``full``, gold plans).
+"""Fit the belief's calibration map on tasks spread over the whole task list and judge it on
+the other tasks and unseen seeds (realistic world, ``full``, gold plans).
 
     python benchmarks/belief_calibration.py [--write hecg/data/likelihoods/realistic.calibration.json]
 
-1. *Fit set*: the 51 development tasks (``benchmarks/dev_tasks.txt``) x seeds 1-10. The
-   population is the steps the belief judged (:func:`hecg.episodes.episode.emc_truth`:
-   failed action steps under an injected label), each with the belief's posterior
-   probability of the report's type and the failures at the node before it.
+1. *Fit set*: every other task of the VirtualHome task list in its listed order (the 1st,
+   3rd, 5th, ... of the 342: 171 tasks, development tasks included where they fall) x
+   seeds 1-10. The likelihood table is derived over all 342 programs, so the map is fitted
+   on the population it is used on. The population is the steps the belief judged
+   (:func:`hecg.episodes.episode.emc_truth`: failed action steps under an injected label),
+   each with the belief's posterior probability of the report's type and the failures at
+   the node before it.
 2. *Choice by cross-validation over the fit set's tasks only*: every candidate of
    :data:`hecg.learning.belief_fit.METHODS` (the identity, Platt scaling, isotonic regression
    as steps or lines with a smallest block of 1, 10 or 30 steps; each alone or one map per
    first / repeated failure at the node) is scored by its out-of-fold ECE (5 folds of tasks,
-   3 dealings); the lowest wins. It is refitted on the whole fit set; ``--write`` writes it
-   with a header saying what it was fitted on.
-3. *Held-out judgement*, run once with the chosen map: every VirtualHome task not in the
-   development list (291 of the 342) x seeds 11-15. Prints the ECE (10 bins) and macro
-   accuracy before (the posterior) and after (the map), and the reliability table.
+   3 dealings); the lowest wins (the identity when nothing beats it). It is refitted on the
+   whole fit set; ``--write`` writes it with a header saying what it was fitted on.
+3. *Held-out judgement*, run once with the chosen map: the other tasks (the 2nd, 4th, ...:
+   171) x seeds 21-25. Prints the ECE (10 bins) and macro accuracy before (the posterior)
+   and after (the map), and the reliability table.
 
-Nothing is recorded; the held-out figures are printed and never fed back into the choice.
-``--held-out-list`` prints the held-out task ids, for ``hecg bench --tasks`` (which draws the
-reliability diagram of the same episodes with ``--plots``).
+``--fit-rule dev --held-seeds 11 15`` repeats the first fit, on the 51 development tasks
+(``benchmarks/dev_tasks.txt``) judged on the 291 others. Nothing is recorded; the held-out
+figures are printed and never fed back into the choice. ``--held-out-list`` prints the
+held-out task ids, for ``hecg bench --tasks`` (which draws the reliability diagram of the
+same episodes with ``--plots``).
 """
 
 from __future__ import annotations
@@ -52,10 +57,23 @@ def dev_tasks() -> list[str]:
             if ln.strip() and not ln.startswith("#")]
 
 
-def held_out_tasks() -> list[str]:
-    """Every task of the VirtualHome list that is not a development task, in list order."""
-    dev = set(dev_tasks())
-    return [t for t in task_ids() if t not in dev]
+#: how the task list is split into the fit set and the held-out tasks
+RULES = {
+    "alternate": "every other task of the VirtualHome task list (the 1st, 3rd, ...)",
+    "dev": "benchmarks/dev_tasks.txt",
+}
+
+
+def fit_tasks(rule: str = "alternate") -> list[str]:
+    """The fit set's tasks: every other task of the list (``alternate``, the 1st, 3rd, ...)
+    or the development tasks (``dev``)."""
+    return task_ids()[0::2] if rule == "alternate" else dev_tasks()
+
+
+def held_out_tasks(rule: str = "alternate") -> list[str]:
+    """The tasks of the VirtualHome list not in the fit set, in list order."""
+    inside = set(fit_tasks(rule))
+    return [t for t in task_ids() if t not in inside]
 
 
 def collect(tasks: list[str], seeds: range) -> list:
@@ -84,7 +102,10 @@ def _num(v: float | None) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--fit-seeds", type=int, nargs=2, default=(1, 10), metavar=("FROM", "TO"))
-    ap.add_argument("--held-seeds", type=int, nargs=2, default=(11, 15),
+    ap.add_argument("--fit-rule", choices=sorted(RULES), default="alternate",
+                    help="the fit set's tasks: every other task of the list (alternate, the "
+                         "default) or the development tasks (dev)")
+    ap.add_argument("--held-seeds", type=int, nargs=2, default=(21, 25),
                     metavar=("FROM", "TO"))
     ap.add_argument("--bins", type=int, default=10)
     ap.add_argument("--write", type=Path, default=None, metavar="FILE",
@@ -95,12 +116,13 @@ def main(argv: list[str] | None = None) -> int:
                     help="print the held-out task ids, one a line (for hecg bench --tasks)")
     args = ap.parse_args(argv)
     if args.held_out_list:
-        print("\n".join(held_out_tasks()))
+        print("\n".join(held_out_tasks(args.fit_rule)))
         return 0
     fit_seeds = range(args.fit_seeds[0], args.fit_seeds[1] + 1)
-    tasks = dev_tasks()
+    tasks = fit_tasks(args.fit_rule)
     steps = collect(tasks, fit_seeds)
-    print(f"fit set: {len(steps)} judged steps ({len(tasks)} development tasks x seeds "
+    print(f"fit set: {len(steps)} judged steps ({len(tasks)} tasks, {RULES[args.fit_rule]}, "
+          f"x seeds "
           f"{fit_seeds.start}-{fit_seeds.stop - 1}, {WORLD} world, {VARIANT})")
     scores = cross_validate(steps, bins=args.bins)
     print("\n| map | smallest block | conditioned on | CV ECE | CV Brier |\n|---|---|---|---|---|")
@@ -111,15 +133,15 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\nchosen by cross-validation: {best['kind']}, smallest block "
           f"{best['min_block'] or '-'}, conditioned on {best['by']} (CV ECE {best['ece']:.4f})")
     header = {"likelihoods": "realistic.tsv", "world": WORLD, "variant": VARIANT,
-              "plans": "gold", "tasks": f"benchmarks/dev_tasks.txt ({len(tasks)} tasks)",
+              "plans": "gold", "tasks": f"{RULES[args.fit_rule]} ({len(tasks)} tasks)",
               "seeds": f"{fit_seeds.start}-{fit_seeds.stop - 1}", "steps": len(steps),
               "method": f"{best['kind']}" + (f", smallest block {best['min_block']}"
                                              if best["min_block"] else ""),
               "chosen_by": f"5-fold cross-validation over tasks (3 dealings), lowest ECE "
                            f"({args.bins} bins) of {len(scores)} candidates",
               "cv_ece": best["ece"], "commit": commit(),
-              "command": "python benchmarks/belief_calibration.py --write " +
-                         (str(args.write) if args.write else "FILE")}
+              "command": " ".join(["python", "benchmarks/belief_calibration.py",
+                                   *(sys.argv[1:] if argv is None else argv)])}
     cal = fit(steps, best["kind"], best["min_block"], best["by"], header)
     before_fit = [s.p for s in steps]
     after_fit = cal.values(before_fit, [s.failures_at_node for s in steps])
@@ -131,13 +153,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.no_held_out:
         return 0
     held_seeds = range(args.held_seeds[0], args.held_seeds[1] + 1)
-    others = held_out_tasks()
+    others = held_out_tasks(args.fit_rule)
     held = collect(others, held_seeds)
     before = [s.p for s in held]
     after = cal.values(before, [s.failures_at_node for s in held])
     pairs = [(s.truth, s.predicted) for s in held]
-    print(f"\nheld out: {len(held)} judged steps ({len(others)} tasks not in the development "
-          f"list x seeds {held_seeds.start}-{held_seeds.stop - 1})")
+    print(f"\nheld out: {len(held)} judged steps ({len(others)} tasks not in the fit set "
+          f"x seeds {held_seeds.start}-{held_seeds.stop - 1})")
     print(f"held out: ECE {ece(held, before, args.bins):.4f} before, "
           f"{ece(held, after, args.bins):.4f} after; macro accuracy "
           f"{emc_macro_accuracy(pairs):.4f} before and {emc_macro_accuracy(pairs):.4f} after "

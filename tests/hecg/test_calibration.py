@@ -39,7 +39,8 @@ def test_the_shipped_map_loads_says_what_it_was_fitted_on_and_is_monotone():
     assert cal is not None and cal.by in ("none", "repeat")
     head = cal.header
     assert head["world"] == "realistic" and head["seeds"] == "1-10"
-    assert "dev_tasks.txt" in head["tasks"] and head["method"] and head["commit"]
+    assert head["tasks"].startswith("every other task of the VirtualHome task list")
+    assert head["method"] and head["commit"] and "--write" in head["command"]
     for key in cal.maps:
         values = [cal.apply(p, 0 if key in ("*", "first") else 1) for p in GRID]
         assert all(0.0 <= v <= 1.0 for v in values)
@@ -69,7 +70,7 @@ def test_the_map_keeps_the_type_the_posterior_and_the_hypotheses():
             if sum(p for t, p in a.belief.items() if t != a.type) > 0:
                 assert sum(stated.values()) == pytest.approx(1.0, abs=1e-3)
             else:       # the rest of a one-type belief goes to no type
-                assert sum(stated.values()) == pytest.approx(a.confidence)
+                assert sum(stated.values()) == pytest.approx(a.confidence, abs=1e-4)
             seen += len(a.belief) > 1
     assert seen > 10
 

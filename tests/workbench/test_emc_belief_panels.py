@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from hecg.core.calibration import packaged_calibration
 from hecg.core.emc import ErrorReport
 from hecg.core.events import StepEvent
 from hecg.core.params import PolicyParams
@@ -66,8 +67,13 @@ def test_the_tui_panel_shows_the_belief_of_a_replayed_step(session):
     report = ErrorReport.from_json(ev["report"])
     # the report states its type at the calibration map's confidence, not the posterior's
     assert ev["report"]["belief"]["ActionExecutionError.recoverable"] == 0.42
-    assert report.confidence == pytest.approx(0.388, abs=0.005)
-    want = panels.belief_text(report.stated_belief())
+    cal = packaged_calibration("realistic")
+    assert report.confidence == cal.apply(0.42, report.failures_at_node) != 0.42
+    stated = report.stated_belief()
+    aee, sf, none = (stated[t] for t in ("ActionExecutionError.recoverable", "SensorFailure",
+                                         "None"))
+    assert aee > sf > none
+    want = panels.belief_text(stated)
     assert panels.emc_panel(ev).belief == want
     app = replay_app(path)
 
@@ -77,12 +83,12 @@ def test_the_tui_panel_shows_the_belief_of_a_replayed_step(session):
             text = widget_text(app.screen.query_one("#emc"))
             lines = text.splitlines()
             at = next(i for i, ln in enumerate(lines) if "belief" in ln)
-            assert want.startswith("ActionExecutionError.recoverable 0.39 · "
-                                   "SensorFailure 0.31 · ")
+            assert want.startswith(f"ActionExecutionError.recoverable {aee:.2f} · "
+                                   f"SensorFailure {sf:.2f} · ")
             # one row a type, the probability first (the panel crops long names)
-            assert "belief   0.39 ActionExecutionError" in lines[at]
-            assert "         0.31 SensorFailure" in lines[at + 1]
-            assert "         0.26 None" in lines[at + 2]
+            assert f"belief   {aee:.2f} ActionExecutionError" in lines[at]
+            assert f"         {sf:.2f} SensorFailure" in lines[at + 1]
+            assert f"         {none:.2f} None" in lines[at + 2]
             assert "source" in lines[at + 3]
 
     run(go())

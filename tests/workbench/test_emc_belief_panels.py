@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from hecg.core.calibration import packaged_calibration
 from hecg.core.emc import ErrorReport
 from hecg.core.events import StepEvent
 from hecg.core.params import PolicyParams
@@ -34,6 +35,15 @@ def test_the_panel_rows_name_the_three_most_likely_types():
     assert panels.emc_panel({"event": _event(SPLIT).to_json()}) == f
 
 
+def test_the_panels_show_the_calibrated_confidence_of_the_report():
+    ev = _event(SPLIT)
+    ev.report.confidence = 0.5      # what a calibration map made of the posterior's 0.62
+    f = panels.emc_panel(ev)
+    assert f.belief_rows[0] == ("CollisionDetected", "0.50")
+    assert "CollisionDetected 0.50" in views.emc_html(ev)
+    assert panels.emc_panel(_event(SPLIT)).belief_rows[0] == ("CollisionDetected", "0.62")
+
+
 def test_the_notebook_panel_shows_the_belief():
     html = views.emc_html(_event(SPLIT))
     assert "CollisionDetected 0.62 · Timeout 0.38 · SensorFailure 0.05" in html
@@ -54,7 +64,17 @@ def session(tmp_path_factory):
 
 def test_the_tui_panel_shows_the_belief_of_a_replayed_step(session):
     path, ev = session
-    want = panels.belief_text(ev["report"]["belief"])
+    report = ErrorReport.from_json(ev["report"])
+    # the report states its type at the calibration map's confidence, not the posterior's
+    assert ev["report"]["belief"]["ActionExecutionError.recoverable"] == 0.42
+    cal = packaged_calibration("realistic")
+    assert report.confidence == cal.apply(0.42, report.failures_at_node) != 0.42
+    stated = report.stated_belief()
+    aee, sf, none = (stated[t] for t in ("ActionExecutionError.recoverable", "SensorFailure",
+                                         "None"))
+    assert aee > sf > none
+    want = panels.belief_text(stated)
+    assert panels.emc_panel(ev).belief == want
     app = replay_app(path)
 
     async def go():
@@ -63,12 +83,12 @@ def test_the_tui_panel_shows_the_belief_of_a_replayed_step(session):
             text = widget_text(app.screen.query_one("#emc"))
             lines = text.splitlines()
             at = next(i for i, ln in enumerate(lines) if "belief" in ln)
-            assert want.startswith("ActionExecutionError.recoverable 0.42 · "
-                                   "SensorFailure 0.29 · ")
+            assert want.startswith(f"ActionExecutionError.recoverable {aee:.2f} · "
+                                   f"SensorFailure {sf:.2f} · ")
             # one row a type, the probability first (the panel crops long names)
-            assert "belief   0.42 ActionExecutionError" in lines[at]
-            assert "         0.29 SensorFailure" in lines[at + 1]
-            assert "         0.25 " in lines[at + 2]
+            assert f"belief   {aee:.2f} ActionExecutionError" in lines[at]
+            assert f"         {sf:.2f} SensorFailure" in lines[at + 1]
+            assert f"         {none:.2f} None" in lines[at + 2]
             assert "source" in lines[at + 3]
 
     run(go())

@@ -284,3 +284,17 @@ def test_small_bench_commands():
     assert small("hecg bench --limit 10 --seeds 0-2") == "hecg bench --limit 2 --seeds 0"
     assert small(".venv/bin/hecg run --task 27_2") == "hecg run --task 27_2"
     assert expected_exit("hecg run --task nope   # exit 2") == 2
+
+
+# --- the CI command -----------------------------------------------------------------------
+
+CHECKS = re.compile(r"ruff check .*? sphinx-build [^\n`]*")
+
+
+def test_the_ci_command_is_the_one_the_docs_show():
+    """``.ci/run``, README.md and the getting-started page run the same lint, tests and build
+    (the install step differs only by pip's ``-q``)."""
+    shown = {f: CHECKS.findall((ROOT / f).read_text(encoding="utf-8"))
+             for f in (".ci/run", "README.md", "docs/getting-started.md")}
+    assert all(len(found) == 1 for found in shown.values()), shown
+    assert len({found[0].strip() for found in shown.values()}) == 1, shown

@@ -5,6 +5,7 @@ recorded in another world, and a bad profile as one line before the app starts."
 from __future__ import annotations
 
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -27,7 +28,7 @@ from workbench.notebook import Stepper
 from workbench.tui.app import build_parser, config_from_args, diff_app, main, make_app
 
 REPO = Path(__file__).resolve().parents[2]
-TUI = REPO / ".venv" / "bin" / "hecg-tui"
+TUI = Path(sys.executable).with_name("hecg-tui")     # the script beside this Python
 
 CUSTOM = """[world]
 name = "sticky"

@@ -273,11 +273,13 @@ class OllamaBackend:
 
     # -- failures ---------------------------------------------------------------------------
     def _retrying(self, call: Callable[[], T]) -> T:
-        """``call()`` under one deadline (``timeout_s`` from now), retried with backoff
-        after a transient failure while the deadline leaves time; every failure becomes an
-        :class:`LLMError`."""
+        """``call()`` under one deadline (``timeout_s`` from when the client is made), retried
+        with backoff after a transient failure while the deadline leaves time; every failure
+        becomes an :class:`LLMError`."""
+        # made here, not in the call's thread, and before the deadline: building the client
+        # (its SSL context) is not the server answering, and takes seconds on a busy CPU
+        _ = self.client
         deadline = time.monotonic() + self.timeout_s
-        _ = self.client                      # made here, not in the call's thread
         wait = self.backoff
         attempt = 0
         while True:

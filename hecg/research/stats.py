@@ -628,6 +628,25 @@ def correct_table(per_variant: Mapping[str, dict[str, Any]],
 # calibration
 
 
+def _confidence_bins(pairs: Iterable[tuple[Any, Any]], confidences: Iterable[float],
+                     bins: int) -> tuple[list[list[float]], list[list[float]]]:
+    """Each of ``bins`` equal-width confidence bins: whether each of its steps' type was
+    right (1.0 / 0.0), and its confidences (clipped to [0, 1])."""
+    pairs = [(label(t), label(p)) for t, p in pairs]
+    conf = [min(1.0, max(0.0, float(c))) for c in confidences]
+    if len(conf) != len(pairs):
+        raise ValueError(f"{len(pairs)} EMC pairs but {len(conf)} confidences")
+    if bins < 1:
+        raise ValueError("bins must be at least 1")
+    acc: list[list[float]] = [[] for _ in range(bins)]
+    cs: list[list[float]] = [[] for _ in range(bins)]
+    for (t, p), c in zip(pairs, conf, strict=True):
+        b = min(int(c * bins), bins - 1)
+        acc[b].append(float(t == p))
+        cs[b].append(c)
+    return acc, cs
+
+
 def expected_calibration_error(pairs: Iterable[tuple[Any, Any]], confidences: Iterable[float],
                                bins: int = 10) -> float | None:
     r"""Expected calibration error of the EMC.
@@ -655,21 +674,10 @@ def expected_calibration_error(pairs: Iterable[tuple[Any, Any]], confidences: It
     >>> expected_calibration_error([], []) is None
     True
     """
-    pairs = [(label(t), label(p)) for t, p in pairs]
-    conf = [min(1.0, max(0.0, float(c))) for c in confidences]
-    if len(conf) != len(pairs):
-        raise ValueError(f"{len(pairs)} EMC pairs but {len(conf)} confidences")
-    if bins < 1:
-        raise ValueError("bins must be at least 1")
-    if not pairs:
+    acc, cs = _confidence_bins(pairs, confidences, bins)
+    n = sum(map(len, acc))
+    if not n:
         return None
-    acc: list[list[float]] = [[] for _ in range(bins)]
-    cs: list[list[float]] = [[] for _ in range(bins)]
-    for (t, p), c in zip(pairs, conf, strict=True):
-        b = min(int(c * bins), bins - 1)
-        acc[b].append(float(t == p))
-        cs[b].append(c)
-    n = len(pairs)
     return math.fsum(len(a) / n * abs(math.fsum(a) / len(a) - math.fsum(c) / len(c))
                      for a, c in zip(acc, cs, strict=True) if a)
 
@@ -685,16 +693,7 @@ def reliability_table(pairs: Iterable[tuple[Any, Any]], confidences: Iterable[fl
     >>> reliability_table(pairs, [0.9, 0.95], 2)
     [(0.0, 0.5, None, None, 0), (0.5, 1.0, 0.925, 0.5, 2)]
     """
-    pairs = [(label(t), label(p)) for t, p in pairs]
-    conf = [min(1.0, max(0.0, float(c))) for c in confidences]
-    if len(conf) != len(pairs):
-        raise ValueError(f"{len(pairs)} EMC pairs but {len(conf)} confidences")
-    acc: list[list[float]] = [[] for _ in range(bins)]
-    cs: list[list[float]] = [[] for _ in range(bins)]
-    for (t, p), c in zip(pairs, conf, strict=True):
-        b = min(int(c * bins), bins - 1)
-        acc[b].append(float(t == p))
-        cs[b].append(c)
+    acc, cs = _confidence_bins(pairs, confidences, bins)
     return [(b / bins, (b + 1) / bins, sum(cs[b]) / len(cs[b]) if cs[b] else None,
              sum(acc[b]) / len(acc[b]) if acc[b] else None, len(acc[b])) for b in range(bins)]
 
